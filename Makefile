@@ -1,0 +1,45 @@
+# sgreward: set-up and checks. `make test` and `make reproduce` work on a fresh clone.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+PIP    := $(BIN)/python -m pip --disable-pip-version-check -q
+OUT    ?= results
+
+.PHONY: help install test lint typecheck pytest reproduce bench clean
+
+help:  ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(PIP) install -e .
+	touch $@
+
+$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
+	$(PIP) install -e '.[test]'
+	touch $@
+
+install: $(VENV)/.installed  ## create .venv and install sgreward
+
+lint: $(VENV)/.installed-test  ## ruff lint and format check
+	$(BIN)/ruff check src tests benchmarks examples
+	$(BIN)/ruff format --check src tests benchmarks examples
+
+typecheck: $(VENV)/.installed-test  ## mypy --strict on the package
+	$(BIN)/mypy
+
+pytest: $(VENV)/.installed-test  ## the test suite alone
+	$(BIN)/python -m pytest -q
+
+test: lint typecheck pytest  ## everything CI runs: ruff, mypy, pytest
+
+reproduce: $(VENV)/.installed  ## the paper's path-learning experiment, 10 seeds, into $(OUT)/
+	$(BIN)/sgreward reproduce --out $(OUT)
+
+bench: $(VENV)/.installed-test  ## benchmarks against the reference implementation
+	$(BIN)/python benchmarks/run.py
+
+clean:  ## remove the virtual environment and caches
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

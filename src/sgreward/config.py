@@ -1,0 +1,268 @@
+"""SGR configuration in TOML: sensors, integration, ``gamma_e``, predictor.
+
+A config file looks like ``configs/paper.toml`` (the paper's values)::
+
+    gamma_e = 0.02                      # Eq. 12
+
+    [integration]
+    method = "logarithmic"              # or "weighted_average"
+    [integration.logarithmic]           # Eq. 16
+    rho = 1.0
+    [integration.weighted_average]      # Eq. 15
+    x1 = 2.0
+    x2 = 2.4
+    x3 = 0.5
+    x4 = 1.1
+
+    [predictor]                         # Eqs. 5-6, the default of every sensor
+    kind = "svr"
+    window = 5
+    history = 100
+
+    [[sensor]]                          # Eqs. 1-8, one table per sensor
+    name = "vibration"
+    min = 0.0
+    max = 10.0
+    n = 0.08
+    delta0 = 5.0
+    beta = 0.001
+    s = 20.0
+    k = 250.0
+    gamma_t = 0.9
+    # [sensor.predictor] overrides fields of [predictor] for this sensor
+
+Every field is checked; an error names the file, the table and the field, e.g.
+``bad.toml: sensor 'vibration': n must be > 0, got -1``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, TypeVar
+
+from sgreward._validation import check_number, config_error
+from sgreward.errors import ConfigError
+from sgreward.generator import DEFAULT_GAMMA_E
+from sgreward.integration import (
+    INTEGRATIONS,
+    Integration,
+    LogarithmicIntegration,
+    WeightedAverageIntegration,
+)
+from sgreward.predictors import PredictorSpec
+from sgreward.sensor import SensorSpec
+
+__all__ = ["SGRConfig", "dump_config", "load_config", "paper_config"]
+
+_PREDICTOR_FIELDS = tuple(f.name for f in dataclasses.fields(PredictorSpec))
+_SENSOR_FIELDS = tuple(f.name for f in dataclasses.fields(SensorSpec) if f.name != "predictor")
+_TOP_FIELDS = ("gamma_e", "integration", "predictor", "sensor")
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class SGRConfig:
+    """A validated SGR configuration.
+
+    Attributes:
+        sensors: The sensors, in column order.
+        gamma_e: Discount rate of Eq. 12.
+        integration: Name of the integration used by default.
+        logarithmic: Parameters of the proposed integration (Eq. 16).
+        weighted_average: Parameters of the prior integration (Eq. 15).
+        source: The file the config was read from, if any.
+    """
+
+    sensors: tuple[SensorSpec, ...]
+    gamma_e: float = DEFAULT_GAMMA_E
+    integration: str = "logarithmic"
+    logarithmic: LogarithmicIntegration = field(default_factory=LogarithmicIntegration)
+    weighted_average: WeightedAverageIntegration = field(default_factory=WeightedAverageIntegration)
+    source: str | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.sensors:
+            raise config_error("SGRConfig", "sensor", "at least one [[sensor]] is needed")
+        names = [s.name for s in self.sensors]
+        for name in names:
+            if names.count(name) > 1:
+                raise config_error("SGRConfig", "name", f"sensor name {name!r} appears twice")
+        check_number("SGRConfig", "gamma_e", self.gamma_e, gt=0, le=1)
+        if self.integration not in INTEGRATIONS:
+            raise config_error(
+                "SGRConfig",
+                "method",
+                f"method must be one of {', '.join(INTEGRATIONS)}, got {self.integration!r}",
+            )
+
+    @property
+    def sensor_names(self) -> tuple[str, ...]:
+        """Names of the sensors, in column order."""
+        return tuple(s.name for s in self.sensors)
+
+    def integration_method(self, name: str | None = None) -> Integration:
+        """The configured integration ``name`` (default: the config's own choice)."""
+        chosen = self.integration if name is None else name
+        if chosen == "logarithmic":
+            return self.logarithmic
+        if chosen == "weighted_average":
+            return self.weighted_average
+        raise ConfigError(
+            f"unknown integration {chosen!r}; choose one of {', '.join(INTEGRATIONS)}",
+            field="method",
+        )
+
+    def replace(self, **changes: Any) -> SGRConfig:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _table(data: object, name: str) -> Mapping[str, Any]:
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"[{name}] must be a table, got {type(data).__name__}", table=name)
+    return data
+
+
+def _check_keys(data: Mapping[str, Any], allowed: tuple[str, ...], table: str) -> None:
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(
+                f"{table}: unknown field {key!r} (allowed: {', '.join(allowed)})",
+                table=table,
+                field=key,
+                detail=f"unknown field {key!r} (allowed: {', '.join(allowed)})",
+            )
+
+
+def _build(factory: Callable[..., T], table: str, **kwargs: Any) -> T:
+    try:
+        return factory(**kwargs)
+    except ConfigError as exc:
+        if factory is SGRConfig:
+            table = "integration" if exc.field == "method" else "top level"
+        raise ConfigError(
+            f"{table}: {exc.detail}", table=table, field=exc.field, detail=exc.detail
+        ) from None
+
+
+def config_from_dict(data: Mapping[str, Any], source: str | None = None) -> SGRConfig:
+    """Validate a parsed TOML document (see the module docstring for its layout).
+
+    Raises:
+        ConfigError: Naming the table and the field of the first problem found.
+    """
+    _check_keys(data, _TOP_FIELDS, "top level")
+    default_predictor = dict(_table(data.get("predictor", {}), "predictor"))
+    _check_keys(default_predictor, _PREDICTOR_FIELDS, "predictor")
+    _build(PredictorSpec, "predictor", **default_predictor)
+
+    raw_sensors = data.get("sensor", [])
+    if not isinstance(raw_sensors, list) or not raw_sensors:
+        raise ConfigError(
+            "no sensors: add one [[sensor]] table per sensor", table="sensor", field="sensor"
+        )
+    sensors = []
+    for number, raw in enumerate(raw_sensors, start=1):
+        entry = dict(_table(raw, f"sensor #{number}"))
+        name = entry.get("name")
+        table = f"sensor {name!r}" if isinstance(name, str) else f"sensor #{number}"
+        if "name" not in entry:
+            raise ConfigError(f"{table}: name is missing", table=table, field="name")
+        predictor = dict(default_predictor)
+        override = dict(_table(entry.pop("predictor", {}), f"{table}.predictor"))
+        _check_keys(override, _PREDICTOR_FIELDS, f"{table}.predictor")
+        predictor.update(override)
+        _check_keys(entry, _SENSOR_FIELDS, table)
+        for required in ("min", "max"):
+            if required not in entry:
+                raise ConfigError(f"{table}: {required} is missing", table=table, field=required)
+        spec_predictor = _build(PredictorSpec, f"{table}.predictor", **predictor)
+        sensors.append(_build(SensorSpec, table, predictor=spec_predictor, **entry))
+
+    integ = dict(_table(data.get("integration", {}), "integration"))
+    _check_keys(integ, ("method", *INTEGRATIONS), "integration")
+    kwargs: dict[str, Any] = {}
+    for key, cls in INTEGRATIONS.items():
+        params = dict(_table(integ.get(key, {}), f"integration.{key}"))
+        allowed = tuple(f.name for f in dataclasses.fields(cls))
+        _check_keys(params, allowed, f"integration.{key}")
+        kwargs[key] = _build(cls, f"integration.{key}", **params)
+    if "method" in integ:
+        kwargs["integration"] = integ["method"]
+    if "gamma_e" in data:
+        kwargs["gamma_e"] = data["gamma_e"]
+    return _build(
+        SGRConfig,
+        "top level",
+        sensors=tuple(sensors),
+        source=source,
+        **kwargs,
+    )
+
+
+def load_config(path: str | Path) -> SGRConfig:
+    """Read and validate an SGR config file.
+
+    Args:
+        path: A TOML file laid out as in the module docstring.
+
+    Raises:
+        ConfigError: If the file is missing, is not TOML, or any field is invalid; the
+            message starts with the file's path.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read config: {exc.strerror}", file=str(p)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}", file=str(p)) from None
+    try:
+        return config_from_dict(data, source=str(p))
+    except ConfigError as exc:
+        raise ConfigError(
+            f"{p}: {exc}", file=str(p), table=exc.table, field=exc.field, detail=exc.detail
+        ) from None
+
+
+def paper_config() -> SGRConfig:
+    """The configuration of the paper's experiment (``configs/paper.toml``, shipped)."""
+    ref = resources.files("sgreward").joinpath("configs", "paper.toml")
+    with resources.as_file(ref) as path:
+        return load_config(path)
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def dump_config(config: SGRConfig) -> str:
+    """The config as TOML text that :func:`load_config` reads back to an equal config."""
+    lines = [f"gamma_e = {_toml_value(config.gamma_e)}", "", "[integration]"]
+    lines.append(f"method = {_toml_value(config.integration)}")
+    for key in INTEGRATIONS:
+        lines += ["", f"[integration.{key}]"]
+        method = getattr(config, key)
+        for f in dataclasses.fields(method):
+            lines.append(f"{f.name} = {_toml_value(getattr(method, f.name))}")
+    for spec in config.sensors:
+        lines += ["", "[[sensor]]"]
+        for name in _SENSOR_FIELDS:
+            lines.append(f"{name} = {_toml_value(getattr(spec, name))}")
+        lines += ["", "[sensor.predictor]"]
+        for name in _PREDICTOR_FIELDS:
+            lines.append(f"{name} = {_toml_value(getattr(spec.predictor, name))}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,53 @@
+"""Gymnasium environments for the experiment of section 4 of the paper.
+
+:class:`PathGridEnv` is the 7x9 path-learning grid world with simulated vibration,
+temperature and collision sensors (Eqs. 20-22) and the external reward of Eq. 29. Importing
+this package registers it as ``"sgreward/PathGrid-v0"``::
+
+    import gymnasium
+    import sgreward.envs
+
+    env = gymnasium.make("sgreward/PathGrid-v0")
+
+Maps are text files (format in :mod:`sgreward.envs.maps`); :func:`default_map` is the
+reconstruction of the paper's Fig. 2.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+from sgreward.envs.maps import (
+    ACTION_NAMES,
+    GridMap,
+    Position,
+    branch_label,
+    default_map,
+    load_map,
+    parse_map,
+    parse_square,
+    square_name,
+)
+from sgreward.envs.path_grid import SENSOR_NAMES, PathGridEnv, sensor_block
+
+__all__ = [
+    "ACTION_NAMES",
+    "ENV_ID",
+    "SENSOR_NAMES",
+    "GridMap",
+    "PathGridEnv",
+    "Position",
+    "branch_label",
+    "default_map",
+    "load_map",
+    "parse_map",
+    "parse_square",
+    "sensor_block",
+    "square_name",
+]
+
+ENV_ID = "sgreward/PathGrid-v0"
+"""The Gymnasium id of :class:`PathGridEnv`."""
+
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(id=ENV_ID, entry_point="sgreward.envs.path_grid:PathGridEnv")

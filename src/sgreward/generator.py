@@ -1,0 +1,369 @@
+"""The reward generator: sensors -> sensor evaluations -> integration -> reward.
+
+:class:`RewardGenerator` runs SGR for a set of sensors. A robot calls the streaming API,
+one reading per sensor at a time::
+
+    gen.begin_action()
+    for reading in readings:        # shape (n_sensors,)
+        gen.observe(reading)
+    result = gen.end_action()       # ActionEvaluation
+
+and a simulator or a log replay calls the batch API on a whole action's inputs::
+
+    result = gen.evaluate_action(block)   # block: shape (n_inputs, n_sensors)
+
+Both run the same array code (:meth:`~sgreward.sensor.SensorState.evaluate`), so they
+give identical numbers. ``result.reward`` is the evaluation for learning ``M*`` (Eq. 17
+or Eq. 14); add the external reward ``r_EX`` yourself (Eqs. 30-31) or let
+:class:`sgreward.wrappers.SGRReward` do it.
+
+Malformed input raises :class:`~sgreward.errors.SensorInputError` before any state is
+touched: every sensor is validated and evaluated first, and only then committed.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sgreward._validation import check_number, config_error
+from sgreward.errors import ActionStateError, SensorInputError
+from sgreward.indicators import NEUTRAL_EVALUATION
+from sgreward.integration import Integration, LogarithmicIntegration
+from sgreward.sensor import SensorBlock, SensorSpec, SensorState
+
+if TYPE_CHECKING:
+    from sgreward.config import SGRConfig
+
+__all__ = ["DEFAULT_GAMMA_E", "ActionEvaluation", "ActionTrace", "RewardGenerator"]
+
+FloatArray = NDArray[np.float64]
+
+#: Default discount rate of Eq. 12; see the README ("Reconstruction choices").
+DEFAULT_GAMMA_E = 0.02
+
+SensorReadings = ArrayLike | Mapping[str, ArrayLike]
+
+
+@dataclass(frozen=True)
+class ActionTrace:
+    """Per-input traces of one action; every array has shape ``(n_inputs, n_sensors)``.
+
+    Attributes:
+        mu: Running mean of the action's inputs (Eq. 2), sensor units.
+        threshold: Threshold used by Eq. 1 at each input (Eq. 3), sensor units.
+        prediction: Predicted input (Eq. 6), sensor units; NaN where none was made.
+        e_m: Magnitude indicator (Eq. 1).
+        e_p: Predictability indicator (Eq. 4).
+        e_t: No-input indicator (Eq. 7).
+        e: Sensor evaluation of each input (Eq. 9).
+        m: Number of indicators below 0.5 (Eq. 11), integers.
+        m_e: Running multi-input evaluation ``M_E`` (Eq. 12).
+    """
+
+    mu: FloatArray
+    threshold: FloatArray
+    prediction: FloatArray
+    e_m: FloatArray
+    e_p: FloatArray
+    e_t: FloatArray
+    e: FloatArray
+    m: NDArray[np.int64]
+    m_e: FloatArray
+
+    @classmethod
+    def from_blocks(cls, blocks: Sequence[Sequence[SensorBlock]]) -> ActionTrace:
+        """Stack per-sensor blocks: ``blocks[k][i]`` is sensor ``i`` in chunk ``k``."""
+
+        def stack(attr: str) -> FloatArray:
+            return np.concatenate(
+                [np.stack([getattr(b, attr) for b in chunk], axis=-1) for chunk in blocks]
+            ).astype(np.float64)
+
+        return cls(
+            mu=stack("mu"),
+            threshold=stack("threshold"),
+            prediction=stack("prediction"),
+            e_m=stack("e_m"),
+            e_p=stack("e_p"),
+            e_t=stack("e_t"),
+            e=stack("e"),
+            m=stack("m").astype(np.int64),
+            m_e=stack("m_e_trace"),
+        )
+
+
+@dataclass(frozen=True)
+class ActionEvaluation:
+    """The self-generated evaluation of one action.
+
+    Attributes:
+        reward: The evaluation for learning ``M*`` (Eq. 17 or Eq. 14); 0.0 when no sensor
+            indicated danger. Add ``r_EX`` for the paper's reward (Eqs. 30-31).
+        evaluations: ``M_E`` per sensor (Eq. 12), shape ``(n_sensors,)``, in ``[0, 1]``.
+        active: Whether each sensor indicated danger at some input, shape ``(n_sensors,)``.
+        sensor_names: Names of the sensors, in column order.
+        n_inputs: Number of inputs per sensor in the action.
+        trace: Per-input traces, when requested.
+    """
+
+    reward: float
+    evaluations: FloatArray
+    active: NDArray[np.bool_]
+    sensor_names: tuple[str, ...]
+    n_inputs: int
+    trace: ActionTrace | None = None
+
+    def as_dict(self) -> dict[str, float]:
+        """``{sensor name: M_E}``."""
+        return {n: float(v) for n, v in zip(self.sensor_names, self.evaluations, strict=True)}
+
+
+class RewardGenerator:
+    """Self-Generation of Reward for a set of sensors (sections 2-3 of the paper).
+
+    Args:
+        sensors: One spec per sensor, in the column order of the inputs; names unique.
+        integration: How sensor evaluations become one evaluation: the proposed
+            :class:`~sgreward.integration.LogarithmicIntegration` (default) or the prior
+            :class:`~sgreward.integration.WeightedAverageIntegration`.
+        gamma_e: Discount rate of Eq. 12, in (0, 1].
+
+    Raises:
+        ConfigError: If the sensors are empty or their names repeat, or gamma_e is invalid.
+    """
+
+    def __init__(
+        self,
+        sensors: Sequence[SensorSpec],
+        integration: Integration | None = None,
+        gamma_e: float = DEFAULT_GAMMA_E,
+    ):
+        specs = tuple(sensors)
+        if not specs:
+            raise config_error("RewardGenerator", "sensors", "at least one sensor is needed")
+        names = [s.name for s in specs]
+        duplicated = sorted({n for n in names if names.count(n) > 1})
+        if duplicated:
+            raise config_error(
+                "RewardGenerator", "sensors", f"sensor names must be unique, repeated: {duplicated}"
+            )
+        self.gamma_e = check_number("RewardGenerator", "gamma_e", gamma_e, gt=0, le=1)
+        self.integration: Integration = integration or LogarithmicIntegration()
+        self.specs = specs
+        self.sensor_names = tuple(names)
+        self.sensors = [SensorState(s) for s in specs]
+        self._in_action = False
+        self._carry: list[tuple[float, int, float, bool]] = []
+        self._chunks: list[list[SensorBlock]] | None = None
+
+    @classmethod
+    def from_config(cls, config: SGRConfig, integration: str | None = None) -> RewardGenerator:
+        """Build a generator from a validated config.
+
+        Args:
+            config: From :func:`sgreward.load_config` or :func:`sgreward.paper_config`.
+            integration: ``"logarithmic"`` or ``"weighted_average"`` to override the
+                config's choice (the paper compares both on the same sensors).
+        """
+        return cls(config.sensors, config.integration_method(integration), config.gamma_e)
+
+    @property
+    def n_sensors(self) -> int:
+        """Number of sensors."""
+        return len(self.sensors)
+
+    @property
+    def in_action(self) -> bool:
+        """Whether a streaming action is open (between begin_action and end_action)."""
+        return self._in_action
+
+    # ------------------------------------------------------------------ validation
+    def _as_block(self, readings: SensorReadings, single: bool) -> FloatArray:
+        """Validate readings and return a float block of shape (n_inputs, n_sensors)."""
+        what = "reading" if single else "block"
+        if isinstance(readings, Mapping):
+            unknown = [k for k in readings if k not in self.sensor_names]
+            if unknown:
+                raise SensorInputError(
+                    f"unknown sensor {unknown[0]!r}; this generator's sensors are "
+                    f"{list(self.sensor_names)}",
+                    sensor=str(unknown[0]),
+                )
+            missing = [n for n in self.sensor_names if n not in readings]
+            if missing:
+                raise SensorInputError(
+                    f"{what} has no value for sensor {missing[0]!r}", sensor=missing[0]
+                )
+            columns = [self._as_array(readings[n], n, single) for n in self.sensor_names]
+            lengths = {c.shape[0] for c in columns}
+            if len(lengths) > 1:
+                raise SensorInputError(
+                    f"{what} columns differ in length: "
+                    + ", ".join(
+                        f"{n}={c.shape[0]}" for n, c in zip(self.sensor_names, columns, strict=True)
+                    )
+                )
+            block = np.stack(columns, axis=-1)
+        else:
+            block = self._as_array(readings, None, single)
+            expected = f"({self.n_sensors},)" if single else f"(n_inputs, {self.n_sensors})"
+            if block.ndim != 2 or block.shape[1] != self.n_sensors:
+                shape = block.shape[1:] if single else block.shape
+                raise SensorInputError(
+                    f"{what} has shape {shape}, expected {expected} for sensors "
+                    f"{list(self.sensor_names)}"
+                )
+        if block.shape[0] == 0:
+            raise SensorInputError(f"{what} holds no inputs; an action needs at least one")
+        bad = ~np.isfinite(block)
+        if bad.any():
+            index, column = (int(i) for i in np.argwhere(bad)[0])
+            name = self.sensor_names[column]
+            where = "" if single else f" input {index}"
+            raise SensorInputError(
+                f"sensor {name!r}{where} is {float(block[index, column])}; readings must be finite "
+                "numbers (drop or impute missing samples before passing them)",
+                sensor=name,
+                index=None if single else index,
+            )
+        return block
+
+    def _as_array(self, values: ArrayLike, name: str | None, single: bool) -> FloatArray:
+        label = f"sensor {name!r}" if name is not None else "readings"
+        try:
+            array = np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise SensorInputError(f"{label} are not numbers: {exc}", sensor=name) from None
+        if single:
+            if name is not None:
+                if array.ndim != 0:
+                    raise SensorInputError(
+                        f"{label} must be one number, got shape {array.shape}", sensor=name
+                    )
+                return array.reshape(1)
+            return array.reshape(1, -1) if array.ndim == 1 else array.reshape((1, *array.shape))
+        if name is not None and array.ndim != 1:
+            raise SensorInputError(f"{label} must be 1-D, got shape {array.shape}", sensor=name)
+        return array
+
+    # ------------------------------------------------------------------ evaluation
+    def _evaluate(self, block: FloatArray) -> list[SensorBlock]:
+        """Evaluate every sensor on ``block`` and commit; nothing changes if any fails."""
+        results = [
+            sensor.evaluate(block[:, i], *self._carry[i][:3], self.gamma_e)
+            for i, sensor in enumerate(self.sensors)
+        ]
+        for i, (sensor, res) in enumerate(zip(self.sensors, results, strict=True)):
+            sensor.commit(res)
+            self._carry[i] = (res.total, res.count, res.m_e, self._carry[i][3] or res.active)
+        return results
+
+    def _result(self, n_inputs: int, trace: ActionTrace | None) -> ActionEvaluation:
+        evaluations = np.array([c[2] for c in self._carry])
+        active = np.array([c[3] for c in self._carry], dtype=bool)
+        reward = float(self.integration(evaluations, active))
+        return ActionEvaluation(reward, evaluations, active, self.sensor_names, n_inputs, trace)
+
+    def begin_action(self, trace: bool = False) -> None:
+        """Start an action: refit the predictors and reset ``M_E`` to 0.5 (Eq. 12).
+
+        Args:
+            trace: Keep per-input traces for :meth:`end_action` to return.
+
+        Raises:
+            ActionStateError: If an action is already open.
+        """
+        if self._in_action:
+            raise ActionStateError("begin_action() called twice; call end_action() first")
+        for sensor in self.sensors:
+            sensor.begin_action()
+        self._carry = [(0.0, 0, NEUTRAL_EVALUATION, False)] * self.n_sensors
+        self._chunks = [] if trace else None
+        self._in_action = True
+
+    def observe(self, readings: SensorReadings) -> None:
+        """Feed one input per sensor into the open action.
+
+        Args:
+            readings: Shape ``(n_sensors,)`` in sensor order, or ``{name: value}``.
+
+        Raises:
+            ActionStateError: If no action is open.
+            SensorInputError: On a NaN, inf, wrong shape or unknown sensor; the generator
+                is left exactly as it was.
+        """
+        if not self._in_action:
+            raise ActionStateError("observe() called outside an action; call begin_action() first")
+        blocks = self._evaluate(self._as_block(readings, single=True))
+        if self._chunks is not None:
+            self._chunks.append(blocks)
+
+    def end_action(self) -> ActionEvaluation:
+        """Close the action and integrate its sensor evaluations (Eqs. 13-17).
+
+        Raises:
+            ActionStateError: If no action is open.
+        """
+        if not self._in_action:
+            raise ActionStateError(
+                "end_action() called outside an action; call begin_action() first"
+            )
+        n_inputs = self._carry[0][1]
+        trace = ActionTrace.from_blocks(self._chunks) if self._chunks else None
+        result = self._result(n_inputs, trace)
+        self._in_action = False
+        self._chunks = None
+        return result
+
+    def evaluate_action(self, block: SensorReadings, trace: bool = False) -> ActionEvaluation:
+        """Evaluate one whole action's inputs at once (batch API).
+
+        Equivalent to ``begin_action()``, one ``observe`` per row, ``end_action()``.
+
+        Args:
+            block: Shape ``(n_inputs, n_sensors)``, sensor units, or ``{name: (n_inputs,)}``.
+            trace: Return per-input traces in ``result.trace``.
+
+        Raises:
+            ActionStateError: If a streaming action is open.
+            SensorInputError: On malformed input; the generator is left exactly as it was.
+        """
+        if self._in_action:
+            raise ActionStateError(
+                "evaluate_action() called inside a streaming action; call end_action() first"
+            )
+        data = self._as_block(block, single=False)
+        self.begin_action()
+        try:
+            blocks = self._evaluate(data)
+        finally:
+            self._in_action = False
+        return self._result(data.shape[0], ActionTrace.from_blocks([blocks]) if trace else None)
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget everything learned: thresholds, counters, histories, predictors."""
+        self.sensors = [SensorState(s) for s in self.specs]
+        self._in_action = False
+        self._carry = []
+        self._chunks = None
+
+    def copy(self) -> RewardGenerator:
+        """An independent deep copy (e.g. to probe evaluations without changing learning)."""
+        return copy.deepcopy(self)
+
+    def state_dict(self) -> dict[str, dict[str, object]]:
+        """A copy of every sensor's learned state, keyed by sensor name."""
+        return {s.spec.name: s.state_dict() for s in self.sensors}
+
+    def __repr__(self) -> str:
+        return (
+            f"RewardGenerator(sensors={list(self.sensor_names)}, "
+            f"integration={self.integration!r}, gamma_e={self.gamma_e})"
+        )

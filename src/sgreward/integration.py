@@ -1,0 +1,193 @@
+"""Integration of the sensor evaluations of one action into one evaluation for learning.
+
+Two methods, both callable on an array of per-sensor evaluations ``M_E`` (Eq. 12) whose
+last axis runs over sensors and whose leading axes are a batch:
+
+* :class:`WeightedAverageIntegration`: the prior method, Eqs. 13-15, as printed;
+* :class:`LogarithmicIntegration`: the proposed method, Eqs. 16-17.
+
+Only *active* sensors are integrated (section 2.3: those whose ``m != 0`` at some input of
+the action). Pass the mask explicitly; without one, entries exactly equal to 0.5 are taken
+as inactive, the paper's convention in Tables 6-7 (``M_E`` starts at 0.5 every action and
+only moves when a dangerous input arrives). With no active sensor both methods return 0.0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar, Literal, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sgreward._validation import check_number, config_error
+from sgreward.errors import SensorInputError
+from sgreward.indicators import NEUTRAL_EVALUATION
+
+__all__ = [
+    "INTEGRATIONS",
+    "Integration",
+    "LogarithmicIntegration",
+    "WeightedAverageIntegration",
+    "active_mask",
+]
+
+FloatArray = NDArray[np.float64]
+IntegrationName = Literal["logarithmic", "weighted_average"]
+
+
+def active_mask(evaluations: ArrayLike, active: ArrayLike | None = None) -> NDArray[np.bool_]:
+    """The mask of sensors to integrate.
+
+    Args:
+        evaluations: Per-sensor evaluations ``M_E``, shape ``(..., n_sensors)``.
+        active: Optional boolean mask of the same shape (or broadcastable to it).
+
+    Returns:
+        Boolean array of the shape of ``evaluations``: ``active`` if given, else
+        ``evaluations != 0.5``.
+    """
+    ev = np.asarray(evaluations, dtype=np.float64)
+    if active is None:
+        return np.asarray(ev != NEUTRAL_EVALUATION)
+    mask = np.asarray(active)
+    if mask.dtype != np.bool_:
+        raise SensorInputError(f"active mask must be boolean, got dtype {mask.dtype}")
+    try:
+        return np.broadcast_to(mask, ev.shape).copy()
+    except ValueError:
+        raise SensorInputError(
+            f"active mask of shape {mask.shape} does not match evaluations of shape {ev.shape}"
+        ) from None
+
+
+def _check_evaluations(evaluations: ArrayLike) -> FloatArray:
+    ev = np.asarray(evaluations, dtype=np.float64)
+    if ev.ndim == 0:
+        raise SensorInputError(
+            "evaluations must have a sensor axis: pass shape (n_sensors,) or (..., n_sensors)"
+        )
+    if not np.all(np.isfinite(ev)):
+        bad = np.argwhere(~np.isfinite(ev))[0]
+        raise SensorInputError(f"evaluation at index {tuple(int(i) for i in bad)} is not finite")
+    if np.any((ev < 0.0) | (ev > 1.0)):
+        bad = np.argwhere((ev < 0.0) | (ev > 1.0))[0]
+        idx = tuple(int(i) for i in bad)
+        raise SensorInputError(f"evaluation at index {idx} is {ev[idx]!r}, outside [0, 1]")
+    return ev
+
+
+@runtime_checkable
+class Integration(Protocol):
+    """An integration method: per-sensor ``M_E`` of shape (..., n_sensors) -> M* of shape (...)."""
+
+    name: ClassVar[str]
+
+    def __call__(self, evaluations: ArrayLike, active: ArrayLike | None = None) -> FloatArray:
+        """Integrate the active sensors' evaluations into the evaluation for learning."""
+        ...
+
+
+@dataclass(frozen=True)
+class LogarithmicIntegration:
+    """The proposed integration by logarithmic transformation, Eqs. 16-17.
+
+    ``M*_prop = M_prop - 1 = -ln(1 + rho * sum_active(1 - M_E))``
+
+    It falls strictly whenever an active sensor's evaluation falls or a dangerous sensor
+    is added, which is the property the weighted average lacks (section 3).
+
+    Attributes:
+        rho: Scale of the summed danger (> 0); the paper uses 1.0.
+    """
+
+    rho: float = 1.0
+    name: ClassVar[str] = "logarithmic"
+
+    def __post_init__(self) -> None:
+        check_number("LogarithmicIntegration", "rho", self.rho, gt=0)
+
+    def __call__(self, evaluations: ArrayLike, active: ArrayLike | None = None) -> FloatArray:
+        """Eqs. 16-17 over the last axis.
+
+        Args:
+            evaluations: ``M_E`` in ``[0, 1]``, shape ``(..., n_sensors)``.
+            active: Optional boolean mask, same shape; default ``evaluations != 0.5``.
+
+        Returns:
+            ``M*_prop`` in ``[-ln(1 + rho * n_sensors), 0]``, shape ``(...)``.
+        """
+        ev = _check_evaluations(evaluations)
+        mask = active_mask(ev, active)
+        danger = np.where(mask, 1.0 - ev, 0.0).sum(axis=-1)
+        return np.asarray(0.0 - np.log1p(self.rho * danger), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class WeightedAverageIntegration:
+    """The prior integration by weighted average, Eqs. 13-15, as printed in the paper.
+
+    ``M' = 2 M_E - 1`` (Eq. 13),
+    ``w(M') = exp(-x1 (M' + 1)) cos(x2 (M' + 1) + x3) / x4`` (Eq. 15),
+    ``M*_prev = sum(w M') / sum(w)`` over active sensors (Eq. 14).
+
+    With one active sensor the weight cancels and ``M*_prev = 2 M_E - 1`` (Table 6's
+    single-danger rows). The printed Eq. 15 does not reproduce Table 6's two-danger rows
+    (-0.793856 and -0.911965 here against the paper's -0.756178 and -0.824031); see the
+    README. ``x4`` cancels in Eq. 14. The cosine makes weights negative for
+    ``M_E > (pi/2 - x3) / (2 x2)`` (0.223 at the paper's values); where the weights sum to
+    exactly zero Eq. 14 is undefined and the plain mean of the active ``M'`` is returned.
+
+    Attributes:
+        x1: Decay of the weight with ``M'`` (paper: 2.0).
+        x2: Angular frequency of the weight (paper: 2.4).
+        x3: Phase of the weight (paper: 0.5).
+        x4: Normaliser of the weight, non-zero (paper: 1.1).
+    """
+
+    x1: float = 2.0
+    x2: float = 2.4
+    x3: float = 0.5
+    x4: float = 1.1
+    name: ClassVar[str] = "weighted_average"
+
+    def __post_init__(self) -> None:
+        for field in ("x1", "x2", "x3", "x4"):
+            check_number("WeightedAverageIntegration", field, getattr(self, field))
+        if self.x4 == 0:
+            raise config_error("WeightedAverageIntegration", "x4", "x4 must be non-zero, got 0")
+
+    def weight(self, m_prime: ArrayLike) -> FloatArray:
+        """Eq. 15: the weight of a range-changed evaluation ``M'`` in ``[-1, 1]``."""
+        u = np.asarray(m_prime, dtype=np.float64) + 1.0
+        w = np.exp(-self.x1 * u) * np.cos(self.x2 * u + self.x3) / self.x4
+        return np.asarray(w, dtype=np.float64)
+
+    def __call__(self, evaluations: ArrayLike, active: ArrayLike | None = None) -> FloatArray:
+        """Eqs. 13-15 over the last axis.
+
+        Args:
+            evaluations: ``M_E`` in ``[0, 1]``, shape ``(..., n_sensors)``.
+            active: Optional boolean mask, same shape; default ``evaluations != 0.5``.
+
+        Returns:
+            ``M*_prev``, shape ``(...)``; 0.0 where no sensor is active.
+        """
+        ev = _check_evaluations(evaluations)
+        mask = active_mask(ev, active)
+        m_prime = 2.0 * ev - 1.0
+        w = np.where(mask, self.weight(m_prime), 0.0)
+        num = (w * m_prime).sum(axis=-1)
+        den = w.sum(axis=-1)
+        count = mask.sum(axis=-1)
+        plain = np.where(mask, m_prime, 0.0).sum(axis=-1) / np.maximum(count, 1)
+        safe_den = np.where(den == 0.0, 1.0, den)
+        out = np.where(count == 0, 0.0, np.where(den == 0.0, plain, num / safe_den))
+        return np.asarray(out, dtype=np.float64)
+
+
+#: Integration classes by their config name.
+INTEGRATIONS: dict[str, type[LogarithmicIntegration] | type[WeightedAverageIntegration]] = {
+    "logarithmic": LogarithmicIntegration,
+    "weighted_average": WeightedAverageIntegration,
+}

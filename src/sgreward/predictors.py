@@ -1,0 +1,281 @@
+"""Input predictors for the predictability indicator (Eqs. 5-6).
+
+A predictor forecasts a sensor's next input from the ``window`` inputs before it. It is
+refit at the start of every action on the (window, next input) pairs of the sensor's last
+``history`` inputs, then predicts a batch of windows. Predictors work on range-scaled
+values (``(x - min) / (max - min)``, see :class:`~sgreward.sensor.SensorState`), so their
+hyper-parameters do not depend on a sensor's units.
+
+* :class:`SVRPredictor`: the paper's, epsilon-SVR with an RBF kernel (Eq. 6:
+  ``f = w^T phi + b``), fitted with scikit-learn's libsvm; its prediction evaluates the
+  fitted RBF expansion with numpy, row by row, so a batch and a single window give
+  bit-identical predictions.
+* :class:`LinearARPredictor`: a ridge-regularised linear autoregression, for users without
+  the compute for an SVR.
+* :class:`LastValuePredictor`: predicts the last input; needs no fit.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Literal, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from numpy.typing import NDArray
+
+from sgreward._validation import check_integer, check_number, config_error
+
+__all__ = [
+    "PREDICTORS",
+    "LastValuePredictor",
+    "LinearARPredictor",
+    "Predictor",
+    "PredictorSpec",
+    "SVRPredictor",
+    "training_pairs",
+]
+
+FloatArray = NDArray[np.float64]
+PredictorKind = Literal["svr", "linear", "last"]
+
+
+def training_pairs(stream: FloatArray, window: int) -> tuple[FloatArray, FloatArray]:
+    """The (window, next input) pairs of a 1-D stream.
+
+    Args:
+        stream: Inputs, oldest first, shape ``(n,)``.
+        window: Number ``L`` of inputs in a feature window.
+
+    Returns:
+        ``(X, y)`` of shapes ``(n - L, L)`` and ``(n - L,)``; empty when ``n <= L``.
+    """
+    if stream.shape[0] <= window:
+        return np.empty((0, window)), np.empty(0)
+    x = sliding_window_view(stream[:-1], window)
+    return np.ascontiguousarray(x), stream[window:].copy()
+
+
+@runtime_checkable
+class Predictor(Protocol):
+    """What the predictability indicator needs from a predictor."""
+
+    @property
+    def window(self) -> int:
+        """Number ``L`` of past inputs a prediction uses."""
+        ...
+
+    @property
+    def fitted(self) -> bool:
+        """Whether :meth:`predict` may be called."""
+        ...
+
+    def fit(self, stream: FloatArray) -> None:
+        """Fit on the (window, next input) pairs of ``stream`` (shape ``(n,)``, scaled).
+
+        With fewer than ``window + 1`` inputs there is nothing to learn from and the
+        predictor stays unfitted (the indicator is then neutral, ``E_P = 1``).
+        """
+        ...
+
+    def predict(self, windows: FloatArray) -> FloatArray:
+        """Predict the input following each window: ``(n, window) -> (n,)``, scaled."""
+        ...
+
+
+class SVRPredictor:
+    """The paper's predictor: epsilon-SVR with an RBF kernel (Eqs. 5-6).
+
+    Fitting calls :class:`sklearn.svm.SVR`; a fit whose training pairs equal the previous
+    fit's is skipped, since libsvm's solution is deterministic. Prediction evaluates
+    ``sum_k alpha_k exp(-gamma |x - sv_k|^2) + b`` in numpy.
+
+    Args:
+        window: Feature window ``L`` (>= 1).
+        c: Regularisation ``C`` (> 0).
+        epsilon: Width of the insensitive tube (>= 0), in range-scaled units.
+        gamma: RBF coefficient (> 0) or ``"scale"`` (scikit-learn's ``1 / (L var(X))``).
+    """
+
+    def __init__(
+        self, window: int = 5, c: float = 1.0, epsilon: float = 0.1, gamma: float | str = "scale"
+    ):
+        self._window = window
+        self.c = c
+        self.epsilon = epsilon
+        self.gamma = gamma
+        self._train: FloatArray | None = None
+        self._sv: FloatArray = np.empty((0, window))
+        self._coef: FloatArray = np.empty(0)
+        self._intercept = 0.0
+        self._gamma = 1.0
+        self._fitted = False
+
+    @property
+    def window(self) -> int:
+        """Feature window ``L``."""
+        return self._window
+
+    @property
+    def fitted(self) -> bool:
+        """Whether the predictor has been fitted."""
+        return self._fitted
+
+    def fit(self, stream: FloatArray) -> None:
+        """Fit the SVR on the (window, next) pairs of ``stream`` (see :class:`Predictor`)."""
+        x, y = training_pairs(stream, self._window)
+        if y.shape[0] == 0:
+            return
+        if self._fitted and self._train is not None and np.array_equal(stream, self._train):
+            return
+        from sklearn.svm import SVR
+
+        model = SVR(kernel="rbf", C=self.c, epsilon=self.epsilon, gamma=self.gamma)
+        model.fit(x, y)
+        self._sv = np.ascontiguousarray(model.support_vectors_, dtype=np.float64)
+        self._coef = np.ascontiguousarray(model.dual_coef_[0], dtype=np.float64)
+        self._intercept = float(model.intercept_[0])
+        self._gamma = float(model._gamma)
+        self._train = np.array(stream, dtype=np.float64)
+        self._fitted = True
+
+    def predict(self, windows: FloatArray) -> FloatArray:
+        """Evaluate Eq. 6 for each window: ``(n, L) -> (n,)``."""
+        w = np.asarray(windows, dtype=np.float64)
+        if self._coef.shape[0] == 0:
+            return np.full(w.shape[0], self._intercept)
+        diff = w[:, None, :] - self._sv[None, :, :]
+        kernel = np.exp(-self._gamma * (diff * diff).sum(axis=-1))
+        return np.asarray((kernel * self._coef).sum(axis=-1) + self._intercept, dtype=np.float64)
+
+    def __deepcopy__(self, memo: dict[int, object]) -> SVRPredictor:
+        new = copy.copy(self)
+        for name in ("_train", "_sv", "_coef"):
+            value = getattr(self, name)
+            setattr(new, name, None if value is None else value.copy())
+        return new
+
+
+class LinearARPredictor:
+    """Ridge-regularised linear autoregression ``f = a^T x + b``; cheap, closed form.
+
+    Args:
+        window: Feature window ``L`` (>= 1).
+        ridge: L2 penalty on ``a`` (>= 0), in range-scaled units.
+    """
+
+    def __init__(self, window: int = 5, ridge: float = 1e-3):
+        self._window = window
+        self.ridge = ridge
+        self._coef: FloatArray = np.zeros(window)
+        self._intercept = 0.0
+        self._fitted = False
+
+    @property
+    def window(self) -> int:
+        """Feature window ``L``."""
+        return self._window
+
+    @property
+    def fitted(self) -> bool:
+        """Whether the predictor has been fitted."""
+        return self._fitted
+
+    def fit(self, stream: FloatArray) -> None:
+        """Solve the ridge normal equations on the (window, next) pairs of ``stream``."""
+        x, y = training_pairs(stream, self._window)
+        if y.shape[0] == 0:
+            return
+        x_mean, y_mean = x.mean(axis=0), y.mean()
+        xc, yc = x - x_mean, y - y_mean
+        gram = xc.T @ xc + self.ridge * np.eye(self._window)
+        self._coef = np.linalg.solve(gram, xc.T @ yc)
+        self._intercept = float(y_mean - x_mean @ self._coef)
+        self._fitted = True
+
+    def predict(self, windows: FloatArray) -> FloatArray:
+        """Evaluate ``a^T x + b`` for each window: ``(n, L) -> (n,)``."""
+        w = np.asarray(windows, dtype=np.float64)
+        return np.asarray((w * self._coef).sum(axis=-1) + self._intercept, dtype=np.float64)
+
+
+class LastValuePredictor:
+    """Predicts that the next input equals the last one; always fitted, never trained.
+
+    Args:
+        window: Feature window ``L`` (>= 1); only the last input of a window is used.
+    """
+
+    def __init__(self, window: int = 1):
+        self._window = window
+
+    @property
+    def window(self) -> int:
+        """Feature window ``L``."""
+        return self._window
+
+    @property
+    def fitted(self) -> bool:
+        """Always true."""
+        return True
+
+    def fit(self, stream: FloatArray) -> None:
+        """Nothing to fit."""
+
+    def predict(self, windows: FloatArray) -> FloatArray:
+        """The last input of each window: ``(n, L) -> (n,)``."""
+        return np.asarray(np.asarray(windows, dtype=np.float64)[:, -1], dtype=np.float64)
+
+
+PREDICTORS: tuple[str, ...] = ("svr", "linear", "last")
+
+
+@dataclass(frozen=True)
+class PredictorSpec:
+    """Settings of a sensor's input predictor (Eqs. 5-6), validated on construction.
+
+    Attributes:
+        kind: ``"svr"`` (the paper's), ``"linear"`` or ``"last"``.
+        window: Feature window ``L``: the number of past inputs a prediction uses.
+        history: ``H``, the number of most recent inputs the predictor is refit on at the
+            start of every action; must exceed ``window``.
+        c: SVR regularisation ``C``.
+        epsilon: SVR tube width, range-scaled units.
+        gamma: SVR RBF coefficient, or ``"scale"``.
+        ridge: L2 penalty of the linear predictor.
+    """
+
+    kind: PredictorKind = "svr"
+    window: int = 5
+    history: int = 100
+    c: float = 1.0
+    epsilon: float = 0.1
+    gamma: float | str = "scale"
+    ridge: float = 1e-3
+
+    def __post_init__(self) -> None:
+        owner = "PredictorSpec"
+        if self.kind not in PREDICTORS:
+            raise config_error(
+                owner, "kind", f"kind must be one of {', '.join(PREDICTORS)}, got {self.kind!r}"
+            )
+        check_integer(owner, "window", self.window, ge=1)
+        check_integer(owner, "history", self.history, ge=1)
+        if self.history <= self.window:
+            raise config_error(
+                owner, "history", f"history must be > window ({self.window}), got {self.history}"
+            )
+        check_number(owner, "c", self.c, gt=0)
+        check_number(owner, "epsilon", self.epsilon, ge=0)
+        if self.gamma != "scale":
+            check_number(owner, "gamma", self.gamma, gt=0)
+        check_number(owner, "ridge", self.ridge, ge=0)
+
+    def build(self) -> Predictor:
+        """A fresh, unfitted predictor with these settings."""
+        if self.kind == "svr":
+            return SVRPredictor(self.window, self.c, self.epsilon, self.gamma)
+        if self.kind == "linear":
+            return LinearARPredictor(self.window, self.ridge)
+        return LastValuePredictor(self.window)

@@ -1,0 +1,251 @@
+"""One sensor: its constants and the state it carries across actions (section 2).
+
+:class:`SensorSpec` holds the constants of Eqs. 1-8 (Tables 2-3); :class:`SensorState`
+holds what a sensor learns while the robot runs: the adaptive threshold ``delta``
+(Eq. 3), the no-input counter ``d`` (Eq. 8), the recent input history and the fitted
+input predictor (Eqs. 5-6). :meth:`SensorState.evaluate` runs Eqs. 1-12 over a block of
+inputs with array operations and returns the result *without* changing the state;
+:meth:`SensorState.commit` applies it. That split is what lets a generator validate and
+evaluate every sensor before it changes any of them.
+
+Reconstruction choices (the paper leaves them open, see the README):
+
+* Eq. 1 at input ``t_n`` uses the threshold from *before* Eq. 3 updates it with that input.
+* Eq. 4 uses the prediction from the ``L`` inputs just before ``t_n`` in the sensor's
+  stream, which for the first inputs of an action reach back into the previous action.
+  Until the stream holds ``L`` inputs, or before the predictor has been fitted once, the
+  indicator is neutral (``E_P = 1``).
+* Eq. 7 at input ``t_n`` uses ``d`` after Eq. 8 has counted that input.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.signal import lfilter
+
+from sgreward._validation import check_number, config_error
+from sgreward.indicators import combine_with_count, magnitude, no_input, predictability
+from sgreward.predictors import Predictor, PredictorSpec
+
+__all__ = ["SensorBlock", "SensorSpec", "SensorState"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Constants of one sensor (Tables 2-3), validated on construction.
+
+    Attributes:
+        name: Unique sensor name (a column of a sensor log, a key in a config).
+        min: Minimum input value, sensor units (Table 2); scales the predictor's data.
+        max: Maximum input value ``max_i``, sensor units (Table 2, Eq. 1).
+        n: Steepness ``N_i`` of the magnitude sigmoid (Eq. 1), > 0.
+        delta0: Initial threshold ``delta_i`` (Eq. 3), sensor units.
+        beta: Threshold learning rate ``beta_i`` (Eq. 3), in (0, 1].
+        s: Tolerance ``S_i`` of the prediction error (Eq. 4), squared sensor units, > 0.
+        k: Time constant ``k_i`` of the no-input indicator (Eq. 7), inputs, > 0.
+        gamma_t: Attenuation ``gamma_i`` of the no-input counter (Eq. 8), in [0, 1].
+        predictor: Settings of the input predictor (Eqs. 5-6).
+    """
+
+    name: str
+    min: float
+    max: float
+    n: float = 0.08
+    delta0: float = 0.0
+    beta: float = 0.001
+    s: float = 20.0
+    k: float = 250.0
+    gamma_t: float = 0.9
+    predictor: PredictorSpec = field(default_factory=PredictorSpec)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise config_error(
+                "SensorSpec", "name", f"name must be a non-empty string, got {self.name!r}"
+            )
+        owner = f"SensorSpec {self.name!r}"
+        check_number(owner, "min", self.min)
+        check_number(owner, "max", self.max, gt=self.min)
+        check_number(owner, "n", self.n, gt=0)
+        check_number(owner, "delta0", self.delta0, lt=self.max)
+        check_number(owner, "beta", self.beta, gt=0, le=1)
+        check_number(owner, "s", self.s, gt=0)
+        check_number(owner, "k", self.k, gt=0)
+        check_number(owner, "gamma_t", self.gamma_t, ge=0, le=1)
+        if not isinstance(self.predictor, PredictorSpec):
+            raise config_error(owner, "predictor", "predictor must be a PredictorSpec")
+
+    @property
+    def span(self) -> float:
+        """``max - min``, the range that scales the predictor's data."""
+        return self.max - self.min
+
+
+@dataclass(frozen=True)
+class SensorBlock:
+    """The evaluation of one sensor over a block of inputs, and the state it leads to.
+
+    Trace arrays have shape ``(n_inputs,)``.
+
+    Attributes:
+        m_e: ``M_E`` after the block (Eq. 12).
+        active: Whether any input of the block had ``m != 0`` (Eq. 11).
+        total: Sum of the action's inputs so far (Eq. 2).
+        count: Number of the action's inputs so far (Eq. 2).
+        delta: Threshold after the block (Eq. 3).
+        d: No-input counter after the block (Eq. 8).
+        history: The sensor's most recent inputs after the block, oldest first.
+        mu, threshold, prediction, e_m, e_p, e_t, e, m, m_e_trace: Per-input traces of
+            Eqs. 2, 3 (threshold used by Eq. 1), 6 (NaN where none), 1, 4, 7, 9, 11, 12.
+    """
+
+    m_e: float
+    active: bool
+    total: float
+    count: int
+    delta: float
+    d: float
+    history: FloatArray
+    mu: FloatArray
+    threshold: FloatArray
+    prediction: FloatArray
+    e_m: FloatArray
+    e_p: FloatArray
+    e_t: FloatArray
+    e: FloatArray
+    m: NDArray[np.int64]
+    m_e_trace: FloatArray
+
+
+def _no_input_counter(x: FloatArray, d0: float, gamma_t: float) -> FloatArray:
+    """Eq. 8 over a block: ``d <- gamma_t d`` for a non-zero input, ``d <- d + 1`` for zero.
+
+    Runs of equal kind are evaluated with one cumulative product or sum each, which
+    performs the same floating-point operations, in the same order, as the per-input loop.
+    """
+    out = np.empty(x.shape[0])
+    zero = x == 0.0
+    edges = np.flatnonzero(np.diff(zero)) + 1
+    d = d0
+    start = 0
+    for stop in (*edges.tolist(), x.shape[0]):
+        length = stop - start
+        if zero[start]:
+            run = np.cumsum(np.concatenate(([d], np.ones(length))))[1:]
+        else:
+            run = np.cumprod(np.concatenate(([d], np.full(length, gamma_t))))[1:]
+        out[start:stop] = run
+        d = float(run[-1])
+        start = stop
+    return out
+
+
+class SensorState:
+    """What one sensor carries across actions: threshold, counter, history, predictor.
+
+    Args:
+        spec: The sensor's constants.
+    """
+
+    def __init__(self, spec: SensorSpec):
+        self.spec = spec
+        self.delta = float(spec.delta0)
+        self.d = 0.0
+        self.history: FloatArray = np.empty(0)
+        self.predictor: Predictor = spec.predictor.build()
+
+    def begin_action(self) -> None:
+        """Refit the predictor on the last ``H`` inputs (start of every action)."""
+        self.predictor.fit((self.history - self.spec.min) / self.spec.span)
+
+    def evaluate(
+        self, x: FloatArray, total: float, count: int, m_e: float, gamma_e: float
+    ) -> SensorBlock:
+        """Eqs. 1-12 over a block of this sensor's inputs; the state is not changed.
+
+        Args:
+            x: Finite inputs, sensor units, shape ``(n,)`` with ``n >= 1``.
+            total: Sum of the inputs of the current action before this block (Eq. 2).
+            count: Number of inputs of the current action before this block (Eq. 2).
+            m_e: ``M_E`` before this block (0.5 at the start of an action, Eq. 12).
+            gamma_e: Discount rate of Eq. 12, in (0, 1].
+
+        Returns:
+            The block's evaluation and the state it leads to; pass it to :meth:`commit`.
+        """
+        spec = self.spec
+        n_in = x.shape[0]
+        sums = np.cumsum(np.concatenate(([total], x)))[1:]  # same order as input by input
+        counts = count + np.arange(1, n_in + 1, dtype=np.float64)
+        mu = sums / counts  # Eq. 2
+        after, _ = lfilter(
+            [spec.beta], [1.0, spec.beta - 1.0], mu, zi=[(1.0 - spec.beta) * self.delta]
+        )
+        threshold = np.concatenate(([self.delta], after[:-1]))  # Eq. 3, before each input
+        e_m = magnitude(mu, threshold, spec.max, spec.n)  # Eq. 1
+
+        prediction = np.full(n_in, np.nan)
+        window = self.predictor.window
+        if self.predictor.fitted:
+            past = self.history[-window:]
+            stream = np.concatenate((past, x))
+            first = max(0, window - past.shape[0])  # first input with a full window
+            if first < n_in:
+                # Window i is stream[i : i + L], the L inputs before x[first + i].
+                windows = np.lib.stride_tricks.sliding_window_view(stream[:-1], window)
+                scaled = (windows - spec.min) / spec.span
+                prediction[first:] = spec.min + spec.span * self.predictor.predict(scaled)
+        e_p = np.where(np.isnan(prediction), 1.0, predictability(np.abs(x - prediction), spec.s))
+
+        d_trace = _no_input_counter(x, self.d, spec.gamma_t)  # Eq. 8
+        e_t = no_input(d_trace, spec.k)  # Eq. 7
+        e, m = combine_with_count(e_m, e_p, e_t)  # Eqs. 9-11
+        m_e_trace, _ = lfilter(
+            [gamma_e], [1.0, gamma_e - 1.0], e, zi=[(1.0 - gamma_e) * m_e]
+        )  # Eq. 12
+        history = np.concatenate((self.history, x))[-spec.predictor.history :]
+        return SensorBlock(
+            m_e=float(m_e_trace[-1]),
+            active=bool(np.any(m > 0)),
+            total=float(sums[-1]),
+            count=count + n_in,
+            delta=float(after[-1]),
+            d=float(d_trace[-1]),
+            history=history,
+            mu=mu,
+            threshold=threshold,
+            prediction=prediction,
+            e_m=e_m,
+            e_p=np.asarray(e_p, dtype=np.float64),
+            e_t=e_t,
+            e=e,
+            m=m,
+            m_e_trace=np.asarray(m_e_trace, dtype=np.float64),
+        )
+
+    def commit(self, block: SensorBlock) -> None:
+        """Apply the state a block led to (threshold, counter, history)."""
+        self.delta = block.delta
+        self.d = block.d
+        self.history = block.history
+
+    def state_dict(self) -> dict[str, object]:
+        """A copy of the learned state, for comparison, checkpointing or probing."""
+        return {
+            "delta": self.delta,
+            "d": self.d,
+            "history": self.history.copy(),
+            "predictor": copy.deepcopy(self.predictor),
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"SensorState({self.spec.name!r}, delta={self.delta:.6g}, d={self.d:.6g}, "
+            f"history={self.history.shape[0]})"
+        )

@@ -1,0 +1,56 @@
+"""Shared helpers for the test suite."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+import sgreward
+
+
+def assert_state_equal(a: Any, b: Any, path: str = "state") -> None:
+    """Deep equality of nested dicts, arrays and plain objects (predictors)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict), path
+        assert a.keys() == b.keys(), path
+        for key in a:
+            assert_state_equal(a[key], b[key], f"{path}.{key}")
+    elif isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray), path
+        assert a.shape == b.shape, path
+        assert np.array_equal(a, b, equal_nan=True), path
+    elif hasattr(a, "__dict__") and not isinstance(a, type):
+        assert type(a) is type(b), path
+        assert_state_equal(vars(a), vars(b), path)
+    else:
+        assert a == b, f"{path}: {a!r} != {b!r}"
+
+
+def random_blocks(
+    rng: np.random.Generator, n_actions: int, n_inputs: int = 100
+) -> list[np.ndarray]:
+    """Blocks like the paper's: two halves of piecewise levels, noise, occasional zeros."""
+    blocks = []
+    for _ in range(n_actions):
+        half = n_inputs // 2
+        vib = np.concatenate(
+            [rng.choice([2.0, 8.0]) + 0.5 * rng.uniform(-1, 1, half),
+             rng.choice([2.0, 8.0]) + 0.5 * rng.uniform(-1, 1, n_inputs - half)]
+        )
+        temp = np.concatenate(
+            [np.full(half, rng.choice([20.0, 70.0])), np.full(n_inputs - half, rng.choice([20.0, 70.0]))]
+        )
+        coll = np.zeros(n_inputs)
+        if rng.random() < 0.3:
+            coll[half:] = 1.0
+        if rng.random() < 0.2:  # a dropped-out vibration sensor reads 0
+            vib[rng.integers(0, n_inputs) :] = 0.0
+        blocks.append(np.column_stack([vib, temp, coll]))
+    return blocks
+
+
+@pytest.fixture
+def paper_config() -> sgreward.SGRConfig:
+    return sgreward.paper_config()
