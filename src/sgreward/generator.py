@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sgreward._kernels import TRACE_FIELDS
 from sgreward._validation import check_number, config_error
 from sgreward.errors import ActionStateError, SensorInputError
 from sgreward.indicators import NEUTRAL_EVALUATION
@@ -78,24 +79,17 @@ class ActionTrace:
 
     @classmethod
     def from_blocks(cls, blocks: Sequence[Sequence[SensorBlock]]) -> ActionTrace:
-        """Stack per-sensor blocks: ``blocks[k][i]`` is sensor ``i`` in chunk ``k``."""
-
-        def stack(attr: str) -> FloatArray:
-            return np.concatenate(
-                [np.stack([getattr(b, attr) for b in chunk], axis=-1) for chunk in blocks]
-            ).astype(np.float64)
-
-        return cls(
-            mu=stack("mu"),
-            threshold=stack("threshold"),
-            prediction=stack("prediction"),
-            e_m=stack("e_m"),
-            e_p=stack("e_p"),
-            e_t=stack("e_t"),
-            e=stack("e"),
-            m=stack("m").astype(np.int64),
-            m_e=stack("m_e_trace"),
-        )
+        """Stack per-sensor traces: ``blocks[k][i]`` is sensor ``i`` in chunk ``k``."""
+        chunks = []
+        for chunk in blocks:
+            traces = [b.trace for b in chunk]
+            if any(t is None for t in traces):
+                raise ValueError("ActionTrace.from_blocks needs blocks evaluated with trace=True")
+            chunks.append(np.stack([t for t in traces if t is not None], axis=-1))
+        rows = np.concatenate(chunks, axis=1)  # (9, n_inputs, n_sensors)
+        fields = dict(zip(TRACE_FIELDS, rows, strict=True))
+        m = fields.pop("m").astype(np.int64)
+        return cls(m=m, **fields)
 
 
 @dataclass(frozen=True)
@@ -253,10 +247,11 @@ class RewardGenerator:
         return array
 
     # ------------------------------------------------------------------ evaluation
-    def _evaluate(self, block: FloatArray) -> list[SensorBlock]:
+    def _evaluate(self, block: FloatArray, trace: bool) -> list[SensorBlock]:
         """Evaluate every sensor on ``block`` and commit; nothing changes if any fails."""
+        columns = np.ascontiguousarray(block.T)
         results = [
-            sensor.evaluate(block[:, i], *self._carry[i][:3], self.gamma_e)
+            sensor.evaluate(columns[i], *self._carry[i][:3], self.gamma_e, trace)
             for i, sensor in enumerate(self.sensors)
         ]
         for i, (sensor, res) in enumerate(zip(self.sensors, results, strict=True)):
@@ -300,7 +295,7 @@ class RewardGenerator:
         """
         if not self._in_action:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
-        blocks = self._evaluate(self._as_block(readings, single=True))
+        blocks = self._evaluate(self._as_block(readings, single=True), self._chunks is not None)
         if self._chunks is not None:
             self._chunks.append(blocks)
 
@@ -341,7 +336,7 @@ class RewardGenerator:
         data = self._as_block(block, single=False)
         self.begin_action()
         try:
-            blocks = self._evaluate(data)
+            blocks = self._evaluate(data, trace)
         finally:
             self._in_action = False
         return self._result(data.shape[0], ActionTrace.from_blocks([blocks]) if trace else None)

@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
+from sgreward._kernels import rbf_predict
+from sgreward._svr import fit_rbf_svr
 from sgreward._validation import check_integer, check_number, config_error
 
 __all__ = [
@@ -34,11 +36,27 @@ __all__ = [
     "Predictor",
     "PredictorSpec",
     "SVRPredictor",
+    "sliding_windows",
     "training_pairs",
 ]
 
 FloatArray = NDArray[np.float64]
 PredictorKind = Literal["svr", "linear", "last"]
+
+
+@lru_cache(maxsize=64)
+def _window_index(n_windows: int, window: int) -> NDArray[np.intp]:
+    index = np.arange(n_windows)[:, None] + np.arange(window)[None, :]
+    index.setflags(write=False)
+    return index
+
+
+def sliding_windows(stream: FloatArray, window: int) -> FloatArray:
+    """All windows of ``window`` consecutive inputs: ``(n,) -> (n - L + 1, L)``, a copy."""
+    n_windows = stream.shape[0] - window + 1
+    if n_windows <= 0:
+        return np.empty((0, window))
+    return stream[_window_index(n_windows, window)]
 
 
 def training_pairs(stream: FloatArray, window: int) -> tuple[FloatArray, FloatArray]:
@@ -53,8 +71,7 @@ def training_pairs(stream: FloatArray, window: int) -> tuple[FloatArray, FloatAr
     """
     if stream.shape[0] <= window:
         return np.empty((0, window)), np.empty(0)
-    x = sliding_window_view(stream[:-1], window)
-    return np.ascontiguousarray(x), stream[window:].copy()
+    return sliding_windows(stream[:-1], window), stream[window:].copy()
 
 
 @runtime_checkable
@@ -87,9 +104,10 @@ class Predictor(Protocol):
 class SVRPredictor:
     """The paper's predictor: epsilon-SVR with an RBF kernel (Eqs. 5-6).
 
-    Fitting calls :class:`sklearn.svm.SVR`; a fit whose training pairs equal the previous
-    fit's is skipped, since libsvm's solution is deterministic. Prediction evaluates
-    ``sum_k alpha_k exp(-gamma |x - sv_k|^2) + b`` in numpy.
+    Fitting runs scikit-learn's libsvm with ``SVR``'s arguments (:mod:`sgreward._svr`); a
+    fit whose training pairs equal the previous fit's is skipped, since libsvm's solution
+    is deterministic. Prediction evaluates ``sum_k alpha_k exp(-gamma |x - sv_k|^2) + b``
+    in compiled code, row by row.
 
     Args:
         window: Feature window ``L`` (>= 1).
@@ -129,25 +147,16 @@ class SVRPredictor:
             return
         if self._fitted and self._train is not None and np.array_equal(stream, self._train):
             return
-        from sklearn.svm import SVR
-
-        model = SVR(kernel="rbf", C=self.c, epsilon=self.epsilon, gamma=self.gamma)
-        model.fit(x, y)
-        self._sv = np.ascontiguousarray(model.support_vectors_, dtype=np.float64)
-        self._coef = np.ascontiguousarray(model.dual_coef_[0], dtype=np.float64)
-        self._intercept = float(model.intercept_[0])
-        self._gamma = float(model._gamma)
+        self._sv, self._coef, self._intercept, self._gamma = fit_rbf_svr(
+            x, y, self.c, self.epsilon, self.gamma
+        )
         self._train = np.array(stream, dtype=np.float64)
         self._fitted = True
 
     def predict(self, windows: FloatArray) -> FloatArray:
         """Evaluate Eq. 6 for each window: ``(n, L) -> (n,)``."""
-        w = np.asarray(windows, dtype=np.float64)
-        if self._coef.shape[0] == 0:
-            return np.full(w.shape[0], self._intercept)
-        diff = w[:, None, :] - self._sv[None, :, :]
-        kernel = np.exp(-self._gamma * (diff * diff).sum(axis=-1))
-        return np.asarray((kernel * self._coef).sum(axis=-1) + self._intercept, dtype=np.float64)
+        w = np.ascontiguousarray(windows, dtype=np.float64)
+        return rbf_predict(w, self._sv, self._coef, self._intercept, self._gamma)
 
     def __deepcopy__(self, memo: dict[int, object]) -> SVRPredictor:
         new = copy.copy(self)

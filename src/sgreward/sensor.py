@@ -4,8 +4,8 @@
 holds what a sensor learns while the robot runs: the adaptive threshold ``delta``
 (Eq. 3), the no-input counter ``d`` (Eq. 8), the recent input history and the fitted
 input predictor (Eqs. 5-6). :meth:`SensorState.evaluate` runs Eqs. 1-12 over a block of
-inputs with array operations and returns the result *without* changing the state;
-:meth:`SensorState.commit` applies it. That split is what lets a generator validate and
+inputs in one compiled pass (:mod:`sgreward._kernels`) and returns the result *without*
+changing the state; :meth:`SensorState.commit` applies it. That split is what lets a generator validate and
 evaluate every sensor before it changes any of them.
 
 Reconstruction choices (the paper leaves them open, see the README):
@@ -25,11 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import lfilter
 
+from sgreward._kernels import TRACE_FIELDS, sensor_pass
 from sgreward._validation import check_number, config_error
-from sgreward.indicators import combine_with_count, magnitude, no_input, predictability
-from sgreward.predictors import Predictor, PredictorSpec
+from sgreward.predictors import Predictor, PredictorSpec, sliding_windows
 
 __all__ = ["SensorBlock", "SensorSpec", "SensorState"]
 
@@ -91,8 +90,6 @@ class SensorSpec:
 class SensorBlock:
     """The evaluation of one sensor over a block of inputs, and the state it leads to.
 
-    Trace arrays have shape ``(n_inputs,)``.
-
     Attributes:
         m_e: ``M_E`` after the block (Eq. 12).
         active: Whether any input of the block had ``m != 0`` (Eq. 11).
@@ -101,8 +98,9 @@ class SensorBlock:
         delta: Threshold after the block (Eq. 3).
         d: No-input counter after the block (Eq. 8).
         history: The sensor's most recent inputs after the block, oldest first.
-        mu, threshold, prediction, e_m, e_p, e_t, e, m, m_e_trace: Per-input traces of
-            Eqs. 2, 3 (threshold used by Eq. 1), 6 (NaN where none), 1, 4, 7, 9, 11, 12.
+        trace: Per-input traces, shape ``(9, n_inputs)``, rows
+            :data:`sgreward._kernels.TRACE_FIELDS` (Eqs. 2, 3, 6, 1, 4, 7, 9, 11, 12),
+            or None when not requested.
     """
 
     m_e: float
@@ -112,38 +110,7 @@ class SensorBlock:
     delta: float
     d: float
     history: FloatArray
-    mu: FloatArray
-    threshold: FloatArray
-    prediction: FloatArray
-    e_m: FloatArray
-    e_p: FloatArray
-    e_t: FloatArray
-    e: FloatArray
-    m: NDArray[np.int64]
-    m_e_trace: FloatArray
-
-
-def _no_input_counter(x: FloatArray, d0: float, gamma_t: float) -> FloatArray:
-    """Eq. 8 over a block: ``d <- gamma_t d`` for a non-zero input, ``d <- d + 1`` for zero.
-
-    Runs of equal kind are evaluated with one cumulative product or sum each, which
-    performs the same floating-point operations, in the same order, as the per-input loop.
-    """
-    out = np.empty(x.shape[0])
-    zero = x == 0.0
-    edges = np.flatnonzero(np.diff(zero)) + 1
-    d = d0
-    start = 0
-    for stop in (*edges.tolist(), x.shape[0]):
-        length = stop - start
-        if zero[start]:
-            run = np.cumsum(np.concatenate(([d], np.ones(length))))[1:]
-        else:
-            run = np.cumprod(np.concatenate(([d], np.full(length, gamma_t))))[1:]
-        out[start:stop] = run
-        d = float(run[-1])
-        start = stop
-    return out
+    trace: FloatArray | None
 
 
 class SensorState:
@@ -164,8 +131,37 @@ class SensorState:
         """Refit the predictor on the last ``H`` inputs (start of every action)."""
         self.predictor.fit((self.history - self.spec.min) / self.spec.span)
 
+    def predictions(self, x: FloatArray) -> FloatArray:
+        """Eq. 6's prediction of each input of ``x`` from the ``L`` inputs before it.
+
+        Returns:
+            Shape ``(n,)``, sensor units; NaN where the stream before an input is shorter
+            than ``L`` or the predictor has not been fitted yet.
+        """
+        spec = self.spec
+        n_in = x.shape[0]
+        prediction = np.full(n_in, np.nan)
+        window = self.predictor.window
+        if not self.predictor.fitted:
+            return prediction
+        past = self.history[-window:]
+        first = window - past.shape[0]  # first input with a full window before it
+        if first >= n_in:
+            return prediction
+        stream = np.concatenate((past, x[:-1]))
+        # Window i is stream[i : i + L], the L inputs before x[first + i].
+        scaled = (sliding_windows(stream, window) - spec.min) / spec.span
+        prediction[first:] = spec.min + spec.span * self.predictor.predict(scaled)
+        return prediction
+
     def evaluate(
-        self, x: FloatArray, total: float, count: int, m_e: float, gamma_e: float
+        self,
+        x: FloatArray,
+        total: float,
+        count: int,
+        m_e: float,
+        gamma_e: float,
+        trace: bool = False,
     ) -> SensorBlock:
         """Eqs. 1-12 over a block of this sensor's inputs; the state is not changed.
 
@@ -175,59 +171,32 @@ class SensorState:
             count: Number of inputs of the current action before this block (Eq. 2).
             m_e: ``M_E`` before this block (0.5 at the start of an action, Eq. 12).
             gamma_e: Discount rate of Eq. 12, in (0, 1].
+            trace: Also return the per-input traces.
 
         Returns:
             The block's evaluation and the state it leads to; pass it to :meth:`commit`.
         """
         spec = self.spec
-        n_in = x.shape[0]
-        sums = np.cumsum(np.concatenate(([total], x)))[1:]  # same order as input by input
-        counts = count + np.arange(1, n_in + 1, dtype=np.float64)
-        mu = sums / counts  # Eq. 2
-        after, _ = lfilter(
-            [spec.beta], [1.0, spec.beta - 1.0], mu, zi=[(1.0 - spec.beta) * self.delta]
+        out = np.empty((len(TRACE_FIELDS), x.shape[0] if trace else 0))
+        total, count, m_e, delta, d, active = sensor_pass(
+            x,
+            self.predictions(x),
+            total,
+            count,
+            m_e,
+            self.delta,
+            self.d,
+            spec.max,
+            spec.n,
+            spec.beta,
+            spec.s,
+            spec.k,
+            spec.gamma_t,
+            gamma_e,
+            out,
         )
-        threshold = np.concatenate(([self.delta], after[:-1]))  # Eq. 3, before each input
-        e_m = magnitude(mu, threshold, spec.max, spec.n)  # Eq. 1
-
-        prediction = np.full(n_in, np.nan)
-        window = self.predictor.window
-        if self.predictor.fitted:
-            past = self.history[-window:]
-            stream = np.concatenate((past, x))
-            first = max(0, window - past.shape[0])  # first input with a full window
-            if first < n_in:
-                # Window i is stream[i : i + L], the L inputs before x[first + i].
-                windows = np.lib.stride_tricks.sliding_window_view(stream[:-1], window)
-                scaled = (windows - spec.min) / spec.span
-                prediction[first:] = spec.min + spec.span * self.predictor.predict(scaled)
-        e_p = np.where(np.isnan(prediction), 1.0, predictability(np.abs(x - prediction), spec.s))
-
-        d_trace = _no_input_counter(x, self.d, spec.gamma_t)  # Eq. 8
-        e_t = no_input(d_trace, spec.k)  # Eq. 7
-        e, m = combine_with_count(e_m, e_p, e_t)  # Eqs. 9-11
-        m_e_trace, _ = lfilter(
-            [gamma_e], [1.0, gamma_e - 1.0], e, zi=[(1.0 - gamma_e) * m_e]
-        )  # Eq. 12
         history = np.concatenate((self.history, x))[-spec.predictor.history :]
-        return SensorBlock(
-            m_e=float(m_e_trace[-1]),
-            active=bool(np.any(m > 0)),
-            total=float(sums[-1]),
-            count=count + n_in,
-            delta=float(after[-1]),
-            d=float(d_trace[-1]),
-            history=history,
-            mu=mu,
-            threshold=threshold,
-            prediction=prediction,
-            e_m=e_m,
-            e_p=np.asarray(e_p, dtype=np.float64),
-            e_t=e_t,
-            e=e,
-            m=m,
-            m_e_trace=np.asarray(m_e_trace, dtype=np.float64),
-        )
+        return SensorBlock(m_e, active, total, count, delta, d, history, out if trace else None)
 
     def commit(self, block: SensorBlock) -> None:
         """Apply the state a block led to (threshold, counter, history)."""

@@ -1,0 +1,151 @@
+"""Compiled inner loops of the fast engine (numba).
+
+One pass over a block of one sensor's inputs runs the recurrences of Eqs. 2, 3, 8 and 12
+and the indicators of Eqs. 1, 4, 7, 9-11 input by input, in the order of the paper's
+per-input definition, so a block of ``n`` inputs and ``n`` blocks of one input give
+bit-identical results. Predictions (Eq. 6) are computed beforehand, since they depend
+only on the inputs; :func:`rbf_predict` evaluates the SVR's RBF expansion row by row.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+__all__ = ["TRACE_FIELDS", "rbf_predict", "sensor_pass"]
+
+#: Rows of the trace array filled by :func:`sensor_pass`.
+TRACE_FIELDS = ("mu", "threshold", "prediction", "e_m", "e_p", "e_t", "e", "m", "m_e")
+
+
+@njit(cache=True, nogil=True)
+def sensor_pass(
+    x: NDArray[np.float64],
+    prediction: NDArray[np.float64],
+    total: float,
+    count: int,
+    m_e: float,
+    delta: float,
+    d: float,
+    vmax: float,
+    n: float,
+    beta: float,
+    s: float,
+    k: float,
+    gamma_t: float,
+    gamma_e: float,
+    trace: NDArray[np.float64],
+) -> tuple[float, int, float, float, float, bool]:
+    """Eqs. 1-12 over one sensor's block, input by input.
+
+    Args:
+        x: Inputs, shape ``(n_inputs,)``, sensor units, finite.
+        prediction: Eq. 6's prediction of each input, NaN where none (then ``E_P = 1``).
+        total: Sum of the action's inputs before the block (Eq. 2).
+        count: Number of the action's inputs before the block (Eq. 2).
+        m_e: ``M_E`` before the block (Eq. 12).
+        delta: Threshold before the block (Eq. 3).
+        d: No-input counter before the block (Eq. 8).
+        vmax: ``max_i`` (Eq. 1).
+        n: ``N_i`` (Eq. 1).
+        beta: ``beta_i`` (Eq. 3).
+        s: ``S_i`` (Eq. 4).
+        k: ``k_i`` (Eq. 7).
+        gamma_t: Attenuation ``gamma_i`` (Eq. 8).
+        gamma_e: Discount rate of Eq. 12.
+        trace: Output, shape ``(9, n_inputs)`` (rows :data:`TRACE_FIELDS`) or ``(9, 0)``.
+
+    Returns:
+        ``(total, count, m_e, delta, d, active)`` after the block.
+    """
+    active = False
+    keep = trace.shape[1] > 0
+    for j in range(x.shape[0]):
+        xj = x[j]
+        total += xj  # Eq. 2
+        count += 1
+        mu = total / count
+        num = mu - (vmax + delta) / 2.0  # Eq. 1, stable sigmoid
+        den = n * (vmax - delta)
+        if den != 0.0:
+            z = num / den
+        elif num > 0.0:
+            z = math.inf
+        elif num < 0.0:
+            z = -math.inf
+        else:
+            z = 0.0
+        if z >= 0.0:
+            ez = math.exp(-z)
+            e_m = ez / (1.0 + ez)
+        else:
+            e_m = 1.0 / (1.0 + math.exp(z))
+        threshold = delta
+        delta = delta + beta * (mu - delta)  # Eq. 3
+        p = prediction[j]
+        if math.isnan(p):
+            e_p = 1.0
+        else:
+            err = xj - p
+            e_p = math.exp(-(err * err) / s)  # Eqs. 4-5
+        d = d + 1.0 if xj == 0.0 else gamma_t * d  # Eq. 8
+        e_t = math.exp(-d / k)  # Eq. 7
+        m = 0  # Eqs. 9-11
+        log_sum = 0.0
+        for v in (e_m, e_p, e_t):
+            if v < 0.5:
+                m += 1
+                log_sum += math.log(v) if v > 0.0 else -math.inf
+        if m > 0:
+            e = math.exp(log_sum / m)
+            active = True
+        else:
+            e = 0.5
+        m_e = m_e + gamma_e * (e - m_e)  # Eq. 12
+        if keep:
+            trace[0, j] = mu
+            trace[1, j] = threshold
+            trace[2, j] = p
+            trace[3, j] = e_m
+            trace[4, j] = e_p
+            trace[5, j] = e_t
+            trace[6, j] = e
+            trace[7, j] = m
+            trace[8, j] = m_e
+    return total, count, m_e, delta, d, active
+
+
+@njit(cache=True, nogil=True)
+def rbf_predict(
+    windows: NDArray[np.float64],
+    sv: NDArray[np.float64],
+    coef: NDArray[np.float64],
+    intercept: float,
+    gamma: float,
+) -> NDArray[np.float64]:
+    """Eq. 6 with an RBF kernel: ``sum_k coef_k exp(-gamma |w - sv_k|^2) + b`` per row.
+
+    Args:
+        windows: Shape ``(n, L)``.
+        sv: Support vectors, shape ``(n_sv, L)``.
+        coef: Dual coefficients, shape ``(n_sv,)``.
+        intercept: ``b``.
+        gamma: The RBF coefficient.
+
+    Returns:
+        Predictions, shape ``(n,)``; each row is computed independently of the others.
+    """
+    out = np.empty(windows.shape[0])
+    for i in range(windows.shape[0]):
+        acc = 0.0
+        for q in range(sv.shape[0]):
+            dist = 0.0
+            for col in range(sv.shape[1]):
+                t = windows[i, col] - sv[q, col]
+                dist += t * t
+            acc += coef[q] * math.exp(-gamma * dist)
+        out[i] = acc + intercept
+    return out

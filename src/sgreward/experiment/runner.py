@@ -1,0 +1,236 @@
+"""One run of the path-learning experiment: a reward design, a seed, 1000 trials.
+
+The four designs all wrap :class:`~sgreward.envs.PathGridEnv`: Manual1 and Manual2 with
+:class:`~sgreward.manual.ManualReward`, PrevSGR and PropSGR with
+:class:`~sgreward.wrappers.SGRReward` around a :class:`~sgreward.RewardGenerator` using the
+weighted average (Eq. 30) or the logarithmic integration (Eq. 31). The SGR state persists
+across trials, as a robot's would.
+
+After learning, the greedy path is read off the Q-table, and the branch actions of
+Tables 4-7 are probed from copies of the design's final state (so measuring never changes
+learning): each probe starts from a fresh copy, runs the action that leads to the branch
+point on the ideal path (so the predictor has the context it has on the path), then
+evaluates the branch action with fresh sensor noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sgreward.agents.qlearning import QLearningAgent, epsilon_schedule
+from sgreward.config import SGRConfig
+from sgreward.envs.maps import ACTION_NAMES, MOVES, GridMap, Position, parse_square, square_name
+from sgreward.envs.path_grid import PathGridEnv, sensor_block
+from sgreward.errors import ConfigError
+from sgreward.experiment.settings import ExperimentSettings
+from sgreward.generator import RewardGenerator
+from sgreward.manual import ManualReward, manual_reward
+from sgreward.wrappers import SGRReward
+
+__all__ = ["BranchProbe", "RunResult", "branch_transition", "greedy_path", "make_env", "run_one"]
+
+
+@dataclass(frozen=True)
+class BranchProbe:
+    """Probes of one branch action: rewards ``(probes,)`` and evaluations ``(probes, n)``."""
+
+    label: str
+    rewards: NDArray[np.float64]
+    evaluations: NDArray[np.float64] | None
+    active: NDArray[np.bool_] | None
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What one (method, seed) run measured.
+
+    Attributes:
+        method: The reward design.
+        seed: The seed.
+        actions: Actions per trial, shape ``(trials,)`` (Fig. 3).
+        returns: Sum of the design's rewards per trial, shape ``(trials,)``.
+        greedy_path: Squares of the greedy path after learning (Fig. 4), e.g. ``"4a"``.
+        reached_goal: Whether the greedy path reaches the goal.
+        ideal: Whether the greedy path is the map's ideal path.
+        probes: Branch probes by label (Tables 4-7).
+        sensor_names: Column names of the probe evaluations.
+    """
+
+    method: str
+    seed: int
+    actions: NDArray[np.int64]
+    returns: NDArray[np.float64]
+    greedy_path: list[str]
+    reached_goal: bool
+    ideal: bool
+    probes: dict[str, BranchProbe]
+    sensor_names: tuple[str, ...]
+
+
+def make_env(method: str, grid: GridMap, config: SGRConfig, max_steps: int, seed: int) -> Any:
+    """The PathGrid env wrapped with the reward design ``method``."""
+    env = PathGridEnv(grid, max_steps=max_steps)
+    if method == "Manual1":
+        return ManualReward(env, "constant", seed=seed)
+    if method == "Manual2":
+        return ManualReward(env, "linear", seed=seed)
+    integration = {"PrevSGR": "weighted_average", "PropSGR": "logarithmic"}.get(method)
+    if integration is None:
+        raise ConfigError(f"unknown method {method!r}", field="methods")
+    return SGRReward(env, RewardGenerator.from_config(config, integration), mode="add")
+
+
+def branch_transition(grid: GridMap, label: str) -> tuple[Position, Position, int] | None:
+    """``(origin, entered, action)`` of a label like ``"((3,b),up)"``; None if off the map."""
+    inner = label.strip("()").replace("(", "").replace(")", "")
+    square, move = (p.strip() for p in inner.rsplit(",", 1))
+    entered = parse_square(square.replace(",", ""))
+    action = ACTION_NAMES.index(move)
+    dr, dc = MOVES[action]
+    origin = (entered[0] - dr, entered[1] - dc)
+    for pos in (origin, entered):
+        if not grid.in_bounds(pos) or grid.is_wall(pos):
+            return None
+    return origin, entered, action
+
+
+def greedy_path(
+    agent: QLearningAgent, grid: GridMap, max_steps: int
+) -> tuple[list[Position], bool]:
+    """The greedy path from the start (Fig. 4) and whether it reaches the goal.
+
+    Follows the greedy policy (ties: lowest action) and stops at the goal, after
+    ``max_steps`` moves, or when a square repeats.
+    """
+    policy = agent.greedy_policy()
+    pos = grid.start
+    path = [pos]
+    seen = {pos}
+    for _ in range(max_steps):
+        nxt, _ = grid.transition(pos, int(policy[pos[0] * grid.n_cols + pos[1]]))
+        path.append(nxt)
+        if nxt == grid.goal:
+            return path, True
+        if nxt in seen:
+            return path, False
+        seen.add(nxt)
+        pos = nxt
+    return path, False
+
+
+def _context(grid: GridMap, origin: Position) -> tuple[Position, Position] | None:
+    """The move into ``origin`` along the ideal path, if origin is on it and not the start."""
+    ideal = grid.ideal_path()
+    if origin in ideal and ideal.index(origin) > 0:
+        return ideal[ideal.index(origin) - 1], origin
+    return None
+
+
+def probe_branches(
+    method: str, wrapped: Any, grid: GridMap, settings: ExperimentSettings, rng: np.random.Generator
+) -> dict[str, BranchProbe]:
+    """Probe each branch action ``settings.probes`` times from copies of the final state."""
+    env: PathGridEnv = wrapped.unwrapped
+    out: dict[str, BranchProbe] = {}
+    for label in settings.branches:
+        transition = branch_transition(grid, label)
+        if transition is None:
+            continue
+        origin, entered, _ = transition
+        context = _context(grid, origin)
+        rewards = np.empty(settings.probes)
+        evaluations = []
+        actives = []
+        for k in range(settings.probes):
+            block = sensor_block(grid, origin, entered, False, rng, env.inputs_per_action)
+            if isinstance(wrapped, SGRReward):
+                gen = wrapped.generator.copy()
+                if context is not None:
+                    gen.evaluate_action(
+                        sensor_block(grid, *context, False, rng, env.inputs_per_action)
+                    )
+                res = gen.evaluate_action(block)
+                rewards[k] = env.step_reward + res.reward
+                evaluations.append(res.evaluations)
+                actives.append(res.active)
+            else:
+                info = {"terrain_to": grid.terrain(entered), "collision": False, "sensors": block}
+                rewards[k] = manual_reward(
+                    wrapped.variant, env.step_reward, info, rng, wrapped.weights
+                )
+        out[label] = BranchProbe(
+            label,
+            rewards,
+            np.array(evaluations) if evaluations else None,
+            np.array(actives) if actives else None,
+        )
+    return out
+
+
+def run_one(
+    method: str, seed: int, settings: ExperimentSettings, config: SGRConfig, grid: GridMap
+) -> RunResult:
+    """Train one Q-learning agent with one reward design (Eqs. 18-19, Table 1) and measure.
+
+    Randomness: ``SeedSequence(seed)`` is split into the env's noise, the agent's
+    exploration, the design's own draws (Manual2) and the probes, the same for every design.
+    """
+    env_ss, agent_ss, design_ss, probe_ss = np.random.SeedSequence(seed).spawn(4)
+    wrapped = make_env(
+        method, grid, config, settings.max_steps, int(design_ss.generate_state(1)[0])
+    )
+    agent = QLearningAgent(
+        grid.n_rows * grid.n_cols,
+        len(ACTION_NAMES),
+        np.random.default_rng(agent_ss),
+        settings.alpha,
+        settings.gamma,
+        settings.q_init,
+    )
+    n_cols = grid.n_cols
+    actions = np.zeros(settings.trials, dtype=np.int64)
+    returns = np.zeros(settings.trials)
+    obs, _ = wrapped.reset(seed=int(env_ss.generate_state(1)[0]))
+    for trial in range(settings.trials):
+        if trial:
+            obs, _ = wrapped.reset()
+        eps = epsilon_schedule(trial, settings.epsilon0, settings.epsilon_decay)
+        state = int(obs[0]) * n_cols + int(obs[1])
+        total = 0.0
+        steps = 0
+        while True:
+            action = agent.act(state, eps)
+            obs, reward, terminated, truncated, _ = wrapped.step(action)
+            nxt = int(obs[0]) * n_cols + int(obs[1])
+            agent.update(state, action, float(reward), nxt, terminated)
+            total += float(reward)
+            steps += 1
+            state = nxt
+            if terminated or truncated:
+                break
+        actions[trial] = steps
+        returns[trial] = total
+    path, reached = greedy_path(agent, grid, settings.max_steps)
+    probes = probe_branches(method, wrapped, grid, settings, np.random.default_rng(probe_ss))
+    names = (
+        wrapped.generator.sensor_names
+        if isinstance(wrapped, SGRReward)
+        else tuple(
+            wrapped.unwrapped.sensor_names if hasattr(wrapped.unwrapped, "sensor_names") else ()
+        )
+    )
+    return RunResult(
+        method=method,
+        seed=seed,
+        actions=actions,
+        returns=returns,
+        greedy_path=[square_name(p) for p in path],
+        reached_goal=reached,
+        ideal=reached and path == grid.ideal_path(),
+        probes=probes,
+        sensor_names=names,
+    )
