@@ -5,8 +5,8 @@ holds what a sensor learns while the robot runs: the adaptive threshold ``delta`
 (Eq. 3), the no-input counter ``d`` (Eq. 8), the recent input history and the fitted
 input predictor (Eqs. 5-6). :meth:`SensorState.evaluate` runs Eqs. 1-12 over a block of
 inputs in one compiled pass (:mod:`sgreward._kernels`) and returns the result *without*
-changing the state; :meth:`SensorState.commit` applies it. That split is what lets a generator validate and
-evaluate every sensor before it changes any of them.
+changing the state; :meth:`SensorState.commit` applies it. That split is what lets a
+generator validate and evaluate every sensor before it changes any of them.
 
 Reconstruction choices (the paper leaves them open, see the README):
 

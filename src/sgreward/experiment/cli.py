@@ -1,0 +1,112 @@
+"""``sgreward reproduce``: the paper's path-learning experiment from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from sgreward.config import load_config, paper_config
+from sgreward.envs.maps import default_map, load_map
+from sgreward.experiment.report import check_writable, write_results
+from sgreward.experiment.run import default_jobs, run_experiment
+from sgreward.experiment.settings import METHODS, ExperimentSettings
+
+__all__ = ["add_reproduce_parser", "reproduce"]
+
+DESCRIPTION = """\
+Reproduce section 4 of the paper: Q-learning on the 7x9 grid (Table 1) with four reward
+designs (Manual1, Manual2, PrevSGR, PropSGR), each over several seeds. Writes into DIR:
+summary.json, tables.md (Tables 4-7, ours beside the paper's), actions_per_trial.png
+(Fig. 3), paths.png (Fig. 4), actions_per_trial.csv, probes.csv, config.toml (the resolved
+SGR config), map.txt and run.json (wall time). Nothing is written until the run is
+complete; the same seeds give a byte-identical summary.json whatever --jobs is.
+"""
+
+
+def add_reproduce_parser(sub: Any) -> None:
+    """Register ``reproduce`` on an ``argparse`` sub-parser collection."""
+    p = sub.add_parser(
+        "reproduce",
+        help="run the paper's path-learning experiment and write its tables and figures",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--trials", type=int, default=1000, help="trials per run (Table 1: 1000)")
+    p.add_argument("--seeds", type=int, default=10, help="number of seeds, 0..K-1 (default 10)")
+    p.add_argument("--seed-start", type=int, default=0, help="first seed (default 0)")
+    p.add_argument(
+        "--jobs", type=int, default=None, help="worker processes (default: one per core)"
+    )
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        default=list(METHODS),
+        choices=METHODS,
+        metavar="NAME",
+        help=f"reward designs to run (default: all of {' '.join(METHODS)})",
+    )
+    p.add_argument(
+        "--config", type=Path, default=None, help="SGR config TOML (default: configs/paper.toml)"
+    )
+    p.add_argument(
+        "--map",
+        type=Path,
+        default=None,
+        help="map file (default: the paper's Fig. 2 reconstruction)",
+    )
+    p.add_argument(
+        "--probes", type=int, default=20, help="probes per branch action and seed (default 20)"
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("results"), help="output folder (default: results/)"
+    )
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=reproduce)
+
+
+def reproduce(args: argparse.Namespace) -> int:
+    """Run the experiment described by parsed arguments; returns the exit status."""
+    settings = ExperimentSettings(
+        trials=args.trials,
+        seeds=tuple(range(args.seed_start, args.seed_start + args.seeds)),
+        methods=tuple(dict.fromkeys(args.methods)),
+        probes=args.probes,
+    )
+    config = paper_config() if args.config is None else load_config(args.config)
+    grid = default_map() if args.map is None else load_map(args.map)
+    check_writable(args.out)  # before any work
+    jobs = default_jobs() if args.jobs is None else max(1, args.jobs)
+    start = time.perf_counter()
+    result = run_experiment(
+        settings, config, grid, jobs=jobs, progress=not args.no_progress and None
+    )
+    wall = time.perf_counter() - start
+    peak_mb = _peak_rss_mb()
+    extra = {"wall_time_s": round(wall, 2), "jobs": jobs, "peak_rss_mb": round(peak_mb, 1)}
+    summary = write_results(result, args.out, extra)
+    _print_overview(summary, args.out, wall)
+    return 0
+
+
+def _peak_rss_mb() -> float:
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return max(own, children) / 1024.0
+
+
+def _print_overview(summary: dict[str, Any], out: Path, wall: float) -> None:
+    lines = [f"wrote {out}/ in {wall:.1f} s:"]
+    for name, s in summary["methods"].items():
+        ranks = ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in s["rankings"].items())
+        lines.append(
+            f"  {name:8s} ideal path {s['ideal_path_fraction']:.0%} of seeds, goal "
+            f"{s['reached_goal_fraction']:.0%}, last-100 mean "
+            f"{s['final_actions_mean']:.1f} actions; {ranks}"
+        )
+    lines.append(f"  see {out / 'tables.md'} and the figures beside it")
+    print("\n".join(lines))
+    sys.stdout.flush()

@@ -1,0 +1,243 @@
+"""Write a reproduction's results: summary.json, tables.md, CSVs, figures, resolved config.
+
+Everything is first written into a temporary folder inside the output folder and moved
+into place only when complete, ``summary.json`` last, so an interrupted run leaves no
+partial result behind. ``summary.json`` holds no timing, so the same seeds give a
+byte-identical file.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sgreward.config import dump_config
+from sgreward.envs.maps import parse_square
+from sgreward.errors import SGRError
+from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS, manual2_noise_free
+from sgreward.experiment.run import ExperimentResult
+
+__all__ = ["check_writable", "summarize", "write_results"]
+
+SGR_METHODS = ("PrevSGR", "PropSGR")
+RANKINGS = (("((5,b),down)", "((3,b),up)"), ("((3,f),up)", "((5,f),down)"))
+
+
+def _r(x: float | np.floating[Any]) -> float:
+    return round(float(x), 8)
+
+
+def check_writable(out: Path) -> None:
+    """Fail before any work if ``out`` cannot be created or written.
+
+    Raises:
+        SGRError: Naming the folder and the reason.
+    """
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise SGRError(f"cannot write results to {out}: {exc.strerror or exc}") from None
+
+
+def _method_summary(result: ExperimentResult, method: str) -> dict[str, Any]:
+    runs = result.by_method(method)
+    grid = result.grid
+    branch: dict[str, Any] = {}
+    evaluations: dict[str, Any] = {}
+    for label in result.settings.branches:
+        probes = [r.probes[label] for r in runs if label in r.probes]
+        if not probes:
+            continue
+        rewards = np.concatenate([p.rewards for p in probes])
+        branch[label] = {"mean": _r(rewards.mean()), "std": _r(rewards.std())}
+        if method in SGR_METHODS:
+            ev = np.concatenate([p.evaluations for p in probes if p.evaluations is not None])
+            evaluations[label] = {
+                name: _r(v) for name, v in zip(runs[0].sensor_names, ev.mean(axis=0), strict=True)
+            }
+    actions = np.stack([r.actions for r in runs]).astype(float)
+    final = float(actions[:, -min(100, actions.shape[1]) :].mean())
+    lengths = [len(r.greedy_path) - 1 for r in runs if r.reached_goal]
+    path_len = float(np.mean(lengths)) if lengths else math.nan
+    rankings = {
+        f"{a} over {b}": bool(branch[a]["mean"] > branch[b]["mean"])
+        for a, b in RANKINGS
+        if a in branch and b in branch
+    }
+    out: dict[str, Any] = {
+        "branch_rewards": branch,
+        "rankings": rankings,
+        "ideal_path_fraction": _r(np.mean([r.ideal for r in runs])),
+        "reached_goal_fraction": _r(np.mean([r.reached_goal for r in runs])),
+        "greedy_paths": {str(r.seed): r.greedy_path for r in runs},
+        "greedy_path_length_mean": None if math.isnan(path_len) else _r(path_len),
+        "final_actions_mean": _r(final),
+        "converged": bool(lengths) and abs(final - path_len) <= 0.1 * path_len,
+        "actions_per_trial_mean": [_r(v) for v in actions.mean(axis=0)],
+    }
+    if method in SGR_METHODS:
+        out["sensor_evaluations"] = evaluations
+    if method == "Manual2":
+        out["noise_free_branch_rewards"] = {
+            label: _r(manual2_noise_free(**_terrain(grid, label))) for label in branch
+        }
+    return out
+
+
+def _terrain(grid: Any, label: str) -> dict[str, bool]:
+    square = label.strip("()").split("),")[0].replace("(", "").replace(",", "")
+    t = grid.terrain(parse_square(square))
+    return {"uneven": bool(t["uneven"]), "hot": bool(t["hot"])}
+
+
+def summarize(result: ExperimentResult) -> dict[str, Any]:
+    """The content of ``summary.json``."""
+    cfg = result.config
+    settings = result.settings.as_dict()
+    settings["map"] = result.grid.name
+    settings["sgr"] = {
+        "gamma_e": cfg.gamma_e,
+        "rho": cfg.logarithmic.rho,
+        "x": [
+            cfg.weighted_average.x1,
+            cfg.weighted_average.x2,
+            cfg.weighted_average.x3,
+            cfg.weighted_average.x4,
+        ],
+        "predictors": {s.name: vars(s.predictor) for s in cfg.sensors},
+    }
+    return {
+        "settings": settings,
+        "seeds": list(result.settings.seeds),
+        "methods": {m: _method_summary(result, m) for m in result.settings.methods},
+        "paper": {"rewards": PAPER_REWARDS, "evaluations": PAPER_EVALUATIONS},
+    }
+
+
+def _fmt(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.6f}"
+
+
+def tables_markdown(summary: dict[str, Any]) -> str:
+    """Tables 4-7 with our values (mean ± std over seeds and probes) beside the paper's."""
+    methods = summary["methods"]
+    lines = ["# Reproduction of Tables 4-7", ""]
+    seeds = summary["seeds"]
+    lines.append(
+        f"{len(seeds)} seeds, {summary['settings']['trials']} trials, "
+        f"{summary['settings']['probes']} probes per branch action and seed."
+    )
+    for title, group in (
+        ("Table 4 (manual rewards)", ("Manual1", "Manual2")),
+        ("Table 5 (SGR rewards)", SGR_METHODS),
+    ):
+        present = [m for m in group if m in methods]
+        if not present:
+            continue
+        lines += [
+            "",
+            f"## {title}",
+            "",
+            "| (coordinate, action) | "
+            + " | ".join(f"{m} ours | {m} paper" for m in present)
+            + " |",
+        ]
+        lines.append("|---" * (1 + 2 * len(present)) + "|")
+        for label in summary["settings"]["branches"]:
+            cells = []
+            for m in present:
+                b = methods[m]["branch_rewards"].get(label)
+                cells.append("n/a" if b is None else f"{b['mean']:.6f} ± {b['std']:.6f}")
+                cells.append(_fmt(PAPER_REWARDS[m].get(label)))
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    for number, m in (("6", "PrevSGR"), ("7", "PropSGR")):
+        if m not in methods:
+            continue
+        lines += ["", f"## Table {number} ({m} sensor evaluations M_E, ours / paper)", ""]
+        lines.append("| (coordinate, action) | vib. | temp. | coll. |")
+        lines.append("|---|---|---|---|")
+        for label, ev in methods[m]["sensor_evaluations"].items():
+            paper = PAPER_EVALUATIONS[m].get(label, (None, None, None))
+            ours = list(ev.values())
+            cells = [f"{o:.6f} / {_fmt(p)}" for o, p in zip(ours, paper, strict=False)]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", "## Learned paths and convergence (Figs. 3-4)", ""]
+    lines.append(
+        "| design | ideal path | reached goal | greedy length | "
+        "mean actions, last 100 trials | converged | rankings |"
+    )
+    lines.append("|---|---|---|---|---|---|---|")
+    for m, s in methods.items():
+        rank = ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in s["rankings"].items())
+        length = s["greedy_path_length_mean"]
+        lines.append(
+            f"| {m} | {s['ideal_path_fraction']:.0%} | {s['reached_goal_fraction']:.0%} | "
+            f"{'n/a' if length is None else f'{length:.1f}'} | {s['final_actions_mean']:.1f} | "
+            f"{'yes' if s['converged'] else 'no'} | {rank} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _write_csvs(result: ExperimentResult, folder: Path) -> None:
+    with (folder / "actions_per_trial.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["method", "seed", "trial", "actions", "return"])
+        for run in result.runs:
+            for t, (a, g) in enumerate(zip(run.actions, run.returns, strict=True)):
+                w.writerow([run.method, run.seed, t, int(a), f"{g:.8f}"])
+    with (folder / "probes.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        names = next((r.sensor_names for r in result.runs if r.method in SGR_METHODS), ())
+        w.writerow(["method", "seed", "label", "probe", "reward", *(f"M_E_{n}" for n in names)])
+        for run in result.runs:
+            for label, probe in run.probes.items():
+                for k, reward in enumerate(probe.rewards):
+                    ev = (
+                        []
+                        if probe.evaluations is None
+                        else [f"{v:.8f}" for v in probe.evaluations[k]]
+                    )
+                    w.writerow([run.method, run.seed, label, k, f"{reward:.8f}", *ev])
+
+
+def write_results(
+    result: ExperimentResult, out: Path, extra: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Write every result file into ``out`` atomically; returns the summary.
+
+    Args:
+        result: The experiment.
+        out: The output folder (created if needed).
+        extra: Run facts that vary between runs (wall time, jobs), written to ``run.json``.
+    """
+    from sgreward.experiment.plots import plot_actions, plot_paths
+
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(result)
+    tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=out))
+    try:
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=False) + "\n")
+        (tmp / "tables.md").write_text(tables_markdown(summary))
+        (tmp / "config.toml").write_text(dump_config(result.config))
+        (tmp / "map.txt").write_text(result.grid.render() + "\n")
+        (tmp / "run.json").write_text(json.dumps(extra or {}, indent=1) + "\n")
+        _write_csvs(result, tmp)
+        plot_actions(summary, result, tmp / "actions_per_trial.png")
+        plot_paths(summary, result, tmp / "paths.png")
+        names = sorted(p.name for p in tmp.iterdir())
+        names.remove("summary.json")
+        for name in [*names, "summary.json"]:
+            os.replace(tmp / name, out / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return summary

@@ -1,0 +1,171 @@
+"""The reproduction: designs, probes, determinism, atomic output, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import sgreward
+from sgreward import LogarithmicIntegration
+from sgreward.cli import main
+from sgreward.envs import default_map
+from sgreward.experiment import ExperimentSettings, run_experiment, run_one
+from sgreward.experiment.paper import PAPER_REWARDS, manual2_noise_free
+from sgreward.experiment.report import write_results
+from sgreward.experiment.runner import branch_transition
+
+GRID = default_map()
+CONFIG = sgreward.paper_config()
+
+
+def test_branch_transitions_match_the_papers_labels():
+    # ((3,b),up): the robot at (4,b) moves up into (3,b).
+    assert branch_transition(GRID, "((3,b),up)") == ((3, 1), (2, 1), 0)
+    assert branch_transition(GRID, "((5,f),down)") == ((3, 5), (4, 5), 1)
+    assert branch_transition(GRID, "((1,a),up)") is None  # off the map / wall
+
+
+def test_manual1_branch_rewards_equal_table4_exactly():
+    run = run_one("Manual1", 0, ExperimentSettings(trials=5, probes=3), CONFIG, GRID)
+    for label, paper in PAPER_REWARDS["Manual1"].items():
+        np.testing.assert_allclose(run.probes[label].rewards, paper, rtol=0, atol=1e-12)
+
+
+def test_manual2_means_are_near_the_noise_free_values():
+    run = run_one("Manual2", 1, ExperimentSettings(trials=5, probes=200), CONFIG, GRID)
+    terrain = {
+        "((3,b),up)": (True, True),
+        "((5,b),down)": (True, False),
+        "((3,f),up)": (False, True),
+        "((5,f),down)": (True, True),
+    }
+    for label, (uneven, hot) in terrain.items():
+        mean = run.probes[label].rewards.mean()
+        assert abs(mean - manual2_noise_free(uneven, hot)) < 0.02, label
+        # ... and the paper's Manual2 column lies within the same band.
+        assert abs(PAPER_REWARDS["Manual2"][label] - manual2_noise_free(uneven, hot)) < 0.02
+
+
+def test_propsgr_rewards_follow_eq16_from_its_own_evaluations():
+    run = run_one("PropSGR", 0, ExperimentSettings(trials=8, probes=4), CONFIG, GRID)
+    integ = LogarithmicIntegration(rho=CONFIG.logarithmic.rho)
+    for probe in run.probes.values():
+        assert probe.evaluations is not None
+        assert probe.active is not None
+        expected = -0.05 + integ(probe.evaluations, probe.active)
+        np.testing.assert_allclose(probe.rewards, expected, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["Manual1", "Manual2"])
+def test_manual_designs_learn_the_ideal_path(method):
+    settings = ExperimentSettings(trials=1000, probes=1, seeds=(0, 1, 2), methods=(method,))
+    result = run_experiment(settings, CONFIG, GRID, jobs=1, progress=False)
+    ideal = len(GRID.ideal_path()) - 1
+    for run in result.runs:
+        assert run.ideal, (run.seed, run.greedy_path)
+        assert abs(run.actions[-100:].mean() - ideal) <= 0.1 * ideal
+
+
+def test_same_seed_same_bytes_and_jobs_do_not_matter(tmp_path):
+    settings = ExperimentSettings(trials=12, probes=2, seeds=(3, 4))
+    one = run_experiment(settings, CONFIG, GRID, jobs=1, progress=False)
+    two = run_experiment(settings, CONFIG, GRID, jobs=2, progress=False)
+    write_results(one, tmp_path / "a")
+    write_results(two, tmp_path / "b")
+    a = (tmp_path / "a" / "summary.json").read_bytes()
+    assert a == (tmp_path / "b" / "summary.json").read_bytes()
+    assert (tmp_path / "a" / "actions_per_trial.csv").read_bytes() == (
+        tmp_path / "b" / "actions_per_trial.csv"
+    ).read_bytes()
+    summary = json.loads(a)
+    assert set(summary) == {"settings", "seeds", "methods", "paper"}
+    assert summary["seeds"] == [3, 4]
+    for name in ("Manual1", "Manual2", "PrevSGR", "PropSGR"):
+        entry = summary["methods"][name]
+        assert set(entry["branch_rewards"]) == {
+            "((3,b),up)",
+            "((5,b),down)",
+            "((3,f),up)",
+            "((5,f),down)",
+        }
+        assert set(entry["greedy_paths"]) == {"3", "4"}
+        assert entry["greedy_paths"]["3"][0] == "4a"
+        assert len(entry["actions_per_trial_mean"]) == 12
+        assert 0.0 <= entry["ideal_path_fraction"] <= 1.0
+    assert set(summary["methods"]["PropSGR"]["sensor_evaluations"]["((3,b),up)"]) == {
+        "vibration",
+        "temperature",
+        "collision",
+    }
+
+
+def test_interrupted_write_leaves_no_partial_summary(tmp_path, monkeypatch):
+    settings = ExperimentSettings(trials=3, probes=1, seeds=(0,), methods=("Manual1",))
+    result = run_experiment(settings, CONFIG, GRID, progress=False)
+
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("sgreward.experiment.plots.plot_paths", boom)
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        write_results(result, out)
+    assert list(out.iterdir()) == []  # neither a summary nor a leftover temporary folder
+
+
+def test_cli_smoke(tmp_path, capsys):
+    out = tmp_path / "results"
+    status = main(
+        ["reproduce", "--trials", "30", "--seeds", "2", "--out", str(out), "--no-progress"]
+    )
+    assert status == 0
+    for name in (
+        "summary.json",
+        "tables.md",
+        "actions_per_trial.png",
+        "paths.png",
+        "actions_per_trial.csv",
+        "probes.csv",
+        "config.toml",
+        "run.json",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    assert sgreward.load_config(out / "config.toml") == CONFIG
+    text = (out / "tables.md").read_text()
+    assert "Table 7" in text
+    assert "-1.017360" in text  # the paper's value beside ours
+    assert "PropSGR" in capsys.readouterr().out
+
+
+def test_cli_unwritable_out_fails_before_work(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    status = main(
+        ["reproduce", "--trials", "100000", "--out", str(blocker / "sub"), "--no-progress"]
+    )
+    assert status == 2
+    assert "cannot write results" in capsys.readouterr().err
+
+
+def test_cli_bad_map_names_file_line_and_column(tmp_path, capsys):
+    bad = tmp_path / "bad.txt"
+    bad.write_text("S . Q G\n")
+    status = main(["reproduce", "--trials", "1", "--map", str(bad), "--out", str(tmp_path / "o")])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:1:5" in err
+
+
+def test_cli_help_explains():
+    with pytest.raises(SystemExit) as info:
+        main(["reproduce", "--help"])
+    assert info.value.code == 0
+
+
+def test_settings_validation():
+    with pytest.raises(sgreward.ConfigError, match="trials must be >= 1"):
+        ExperimentSettings(trials=0)
+    with pytest.raises(sgreward.ConfigError, match="unknown method 'Manual3'"):
+        ExperimentSettings(methods=("Manual3",))
