@@ -46,7 +46,8 @@ def test_streaming_batch_and_reference_agree(paper_config, integration):
     for block in blocks:
         b = batch.evaluate_action(block)
         s = run_streaming(stream, block)
-        r_reward, r_ev, r_active = ref.evaluate_action(block)
+        r = ref.evaluate_action(block)
+        r_reward, r_ev, r_active = r.reward, r.evaluations, r.active.tolist()
         # Streaming and batch run the same array code: identical numbers.
         assert b.reward == s.reward
         np.testing.assert_array_equal(b.evaluations, s.evaluations)
@@ -106,14 +107,19 @@ def test_paper_like_action_evaluation_is_dangerous_where_it_should_be(paper_conf
 def test_evaluations_in_range_and_streaming_equals_batch(seed, n_inputs, kind):
     specs = [
         SensorSpec("a", 0.0, 10.0, delta0=5.0, predictor=PredictorSpec(kind, window=3, history=20)),
-        SensorSpec("b", -1.0, 1.0, delta0=0.0, k=5.0, predictor=PredictorSpec(kind, window=2, history=10)),
+        SensorSpec(
+            "b", -1.0, 1.0, delta0=0.0, k=5.0, predictor=PredictorSpec(kind, window=2, history=10)
+        ),
     ]
     rng = np.random.default_rng(seed)
     x = RewardGenerator(specs)
     y = RewardGenerator(specs)
     for _ in range(3):
         block = np.column_stack(
-            [rng.uniform(0, 10, n_inputs) * (rng.random(n_inputs) < 0.8), rng.uniform(-1, 1, n_inputs)]
+            [
+                rng.uniform(0, 10, n_inputs) * (rng.random(n_inputs) < 0.8),
+                rng.uniform(-1, 1, n_inputs),
+            ]
         )
         r1 = x.evaluate_action(block)
         r2 = run_streaming(y, block)
@@ -190,7 +196,10 @@ def test_bad_block_raises_and_leaves_state_untouched(paper_config, corrupt, mess
         (np.zeros((0, 3)), "no inputs"),
         ([["a", "b", "c"]], "not numbers"),
         ({"vibration": np.zeros(3), "temperature": np.zeros(3)}, "no value for sensor 'collision'"),
-        ({"vibration": [1.0], "temperature": [1.0], "collision": [0.0], "sonar": [1.0]}, "unknown sensor 'sonar'"),
+        (
+            {"vibration": [1.0], "temperature": [1.0], "collision": [0.0], "sonar": [1.0]},
+            "unknown sensor 'sonar'",
+        ),
         ({"vibration": [1.0, 2.0], "temperature": [1.0], "collision": [0.0]}, "differ in length"),
     ],
 )
@@ -208,7 +217,10 @@ def test_malformed_blocks(paper_config, block, message):
         ([1.0, np.nan, 0.0], "sensor 'temperature' is nan"),
         ([1.0, 2.0], r"shape \(2,\), expected \(3,\)"),
         ([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]], "shape"),
-        ({"vibration": 1.0, "temperature": 20.0, "collision": 0.0, "gps": 3.0}, "unknown sensor 'gps'"),
+        (
+            {"vibration": 1.0, "temperature": 20.0, "collision": 0.0, "gps": 3.0},
+            "unknown sensor 'gps'",
+        ),
         ({"vibration": [1.0, 2.0], "temperature": 20.0, "collision": 0.0}, "must be one number"),
     ],
 )

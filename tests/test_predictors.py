@@ -14,7 +14,9 @@ from sgreward.predictors import training_pairs
 
 def _stream(seed: int = 0, n: int = 100) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    return np.concatenate([0.2 + 0.05 * rng.uniform(-1, 1, n // 2), 0.8 + 0.05 * rng.uniform(-1, 1, n - n // 2)])
+    return np.concatenate(
+        [0.2 + 0.05 * rng.uniform(-1, 1, n // 2), 0.8 + 0.05 * rng.uniform(-1, 1, n - n // 2)]
+    )
 
 
 def test_training_pairs():
@@ -87,9 +89,23 @@ def test_last_value():
 
 
 @pytest.mark.parametrize(
-    ("kind", "cls"), [("svr", SVRPredictor), ("linear", LinearARPredictor), ("last", LastValuePredictor)]
+    ("kind", "cls"),
+    [("svr", SVRPredictor), ("linear", LinearARPredictor), ("last", LastValuePredictor)],
 )
 def test_spec_builds(kind, cls):
     built = PredictorSpec(kind=kind, window=3, history=10).build()
     assert isinstance(built, cls)
     assert built.window == 3
+
+
+def test_compiled_stream_path_equals_window_path():
+    from sgreward.predictors import sliding_windows
+
+    pred = SVRPredictor()
+    pred.fit(_stream())
+    stream = np.random.default_rng(5).uniform(0, 10, 40)
+    out = np.full(45, np.nan)
+    pred.predict_stream(stream, 0.0, 10.0, out, 5)
+    generic = 0.0 + 10.0 * pred.predict((sliding_windows(stream, 5) - 0.0) / 10.0)
+    np.testing.assert_array_equal(out[5:41], generic)
+    assert np.isnan(out[:5]).all()

@@ -9,6 +9,7 @@ Eqs. 1-11) -> sensor evaluation (:mod:`sgreward.sensor`, Eqs. 2-12) -> integrati
 (:mod:`sgreward.integration`, Eqs. 13-17) -> reward (:mod:`sgreward.generator`).
 """
 
+from sgreward import envs
 from sgreward.config import SGRConfig, dump_config, load_config, paper_config
 from sgreward.errors import (
     ActionStateError,
@@ -17,7 +18,15 @@ from sgreward.errors import (
     SensorInputError,
     SGRError,
 )
-from sgreward.generator import DEFAULT_GAMMA_E, ActionEvaluation, ActionTrace, RewardGenerator
+from sgreward.generator import (
+    DEFAULT_GAMMA_E,
+    ENGINES,
+    ActionEvaluation,
+    ActionTrace,
+    RewardGenerator,
+    SGRGenerator,
+    make_generator,
+)
 from sgreward.indicators import combine, magnitude, no_input, predictability
 from sgreward.integration import Integration, LogarithmicIntegration, WeightedAverageIntegration
 from sgreward.predictors import (
@@ -33,6 +42,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "DEFAULT_GAMMA_E",
+    "ENGINES",
     "ActionEvaluation",
     "ActionStateError",
     "ActionTrace",
@@ -47,6 +57,7 @@ __all__ = [
     "RewardGenerator",
     "SGRConfig",
     "SGRError",
+    "SGRGenerator",
     "SVRPredictor",
     "SensorInputError",
     "SensorSpec",
@@ -55,8 +66,10 @@ __all__ = [
     "__version__",
     "combine",
     "dump_config",
+    "envs",
     "load_config",
     "magnitude",
+    "make_generator",
     "no_input",
     "paper_config",
     "predictability",

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["TRACE_FIELDS", "rbf_predict", "sensor_pass"]
+__all__ = ["TRACE_FIELDS", "rbf_predict", "rbf_predict_stream", "sensor_pass"]
 
 #: Rows of the trace array filled by :func:`sensor_pass`.
 TRACE_FIELDS = ("mu", "threshold", "prediction", "e_m", "e_p", "e_t", "e", "m", "m_e")
@@ -149,3 +149,44 @@ def rbf_predict(
             acc += coef[q] * math.exp(-gamma * dist)
         out[i] = acc + intercept
     return out
+
+
+@njit(cache=True, nogil=True)
+def rbf_predict_stream(
+    stream: NDArray[np.float64],
+    window: int,
+    lo: float,
+    span: float,
+    sv: NDArray[np.float64],
+    coef: NDArray[np.float64],
+    intercept: float,
+    gamma: float,
+    out: NDArray[np.float64],
+    first: int,
+) -> None:
+    """:func:`rbf_predict` over every window of a raw stream, scaling on the fly.
+
+    Writes ``out[first + i] = lo + span * f((stream[i : i + L] - lo) / span)``: the same
+    operations, in the same order, as scaling the windows and calling :func:`rbf_predict`.
+
+    Args:
+        stream: Raw inputs, shape ``(n,)``; window ``i`` is ``stream[i : i + L]``.
+        window: ``L``.
+        lo: The sensor's minimum (scaling offset).
+        span: The sensor's range (scaling factor).
+        sv: Support vectors, shape ``(n_sv, L)``, scaled units.
+        coef: Dual coefficients, shape ``(n_sv,)``.
+        intercept: ``b``.
+        gamma: The RBF coefficient.
+        out: Predictions, raw units, written from index ``first``.
+        first: Index in ``out`` of window 0.
+    """
+    for i in range(stream.shape[0] - window + 1):
+        acc = 0.0
+        for q in range(sv.shape[0]):
+            dist = 0.0
+            for col in range(window):
+                t = (stream[i + col] - lo) / span - sv[q, col]
+                dist += t * t
+            acc += coef[q] * math.exp(-gamma * dist)
+        out[first + i] = lo + span * (acc + intercept)

@@ -53,6 +53,8 @@ def active_mask(evaluations: ArrayLike, active: ArrayLike | None = None) -> NDAr
     mask = np.asarray(active)
     if mask.dtype != np.bool_:
         raise SensorInputError(f"active mask must be boolean, got dtype {mask.dtype}")
+    if mask.shape == ev.shape:
+        return mask
     try:
         return np.broadcast_to(mask, ev.shape).copy()
     except ValueError:
@@ -67,13 +69,12 @@ def _check_evaluations(evaluations: ArrayLike) -> FloatArray:
         raise SensorInputError(
             "evaluations must have a sensor axis: pass shape (n_sensors,) or (..., n_sensors)"
         )
-    if not np.all(np.isfinite(ev)):
-        bad = np.argwhere(~np.isfinite(ev))[0]
-        raise SensorInputError(f"evaluation at index {tuple(int(i) for i in bad)} is not finite")
-    if np.any((ev < 0.0) | (ev > 1.0)):
-        bad = np.argwhere((ev < 0.0) | (ev > 1.0))[0]
-        idx = tuple(int(i) for i in bad)
-        raise SensorInputError(f"evaluation at index {idx} is {ev[idx]!r}, outside [0, 1]")
+    if not ((ev >= 0.0) & (ev <= 1.0)).all():  # also false for NaN: then say which
+        bad = ~((ev >= 0.0) & (ev <= 1.0))
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        value = float(ev[idx])
+        reason = "is not finite" if not np.isfinite(value) else f"is {value!r}, outside [0, 1]"
+        raise SensorInputError(f"evaluation at index {idx} {reason}")
     return ev
 
 

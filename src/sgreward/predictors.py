@@ -25,7 +25,7 @@ from typing import Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from sgreward._kernels import rbf_predict
+from sgreward._kernels import rbf_predict, rbf_predict_stream
 from sgreward._svr import fit_rbf_svr
 from sgreward._validation import check_integer, check_number, config_error
 
@@ -157,6 +157,27 @@ class SVRPredictor:
         """Evaluate Eq. 6 for each window: ``(n, L) -> (n,)``."""
         w = np.ascontiguousarray(windows, dtype=np.float64)
         return rbf_predict(w, self._sv, self._coef, self._intercept, self._gamma)
+
+    def predict_stream(
+        self, stream: FloatArray, lo: float, span: float, out: FloatArray, first: int
+    ) -> None:
+        """Predict every window of a raw stream into ``out[first:]`` (raw units).
+
+        Equivalent, bit for bit, to scaling ``sliding_windows(stream, L)`` by ``(lo, span)``,
+        calling :meth:`predict` and unscaling; used by the sensor's hot path.
+        """
+        rbf_predict_stream(
+            stream,
+            self._window,
+            lo,
+            span,
+            self._sv,
+            self._coef,
+            self._intercept,
+            self._gamma,
+            out,
+            first,
+        )
 
     def __deepcopy__(self, memo: dict[int, object]) -> SVRPredictor:
         new = copy.copy(self)

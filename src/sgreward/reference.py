@@ -10,14 +10,21 @@ documented in :mod:`sgreward.sensor` are followed.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sgreward.errors import SensorInputError
+from sgreward.generator import ActionEvaluation
 from sgreward.sensor import SensorSpec
+
+if TYPE_CHECKING:
+    from sgreward.config import SGRConfig
 
 __all__ = ["ReferenceGenerator", "reference_logarithmic", "reference_weighted_average"]
 
@@ -146,20 +153,68 @@ class ReferenceGenerator:
             s.history.append(x)
             del s.history[: -spec.predictor.history]
 
-    def end_action(self) -> tuple[float, list[float], list[bool]]:
-        """``(M*, [M_E], [active])`` of the action (Eqs. 13-17)."""
+    def end_action(self) -> ActionEvaluation:
+        """The action's ``M*``, ``M_E`` and active mask (Eqs. 13-17)."""
         evaluations = [s.m_e for s in self.sensors]
         active = [s.active for s in self.sensors]
         if self.integration == "logarithmic":
             reward = reference_logarithmic(evaluations, active, self.rho)
         else:
             reward = reference_weighted_average(evaluations, active, *self.x)
-        return reward, evaluations, active
+        return ActionEvaluation(
+            reward=reward,
+            evaluations=np.array(evaluations),
+            active=np.array(active, dtype=bool),
+            sensor_names=self.sensor_names,
+            n_inputs=self.sensors[0].count,
+        )
 
-    def evaluate_action(self, block: ArrayLike) -> tuple[float, list[float], list[bool]]:
-        """One action's block of shape (n_inputs, n_sensors), input by input."""
+    def evaluate_action(self, block: ArrayLike) -> ActionEvaluation:
+        """One action's block of shape (n_inputs, n_sensors), input by input.
+
+        Raises:
+            SensorInputError: If the block is not finite or has the wrong shape (checked
+                before anything changes, as in the fast engine).
+        """
         data: NDArray[np.float64] = np.asarray(block, dtype=np.float64)
+        if data.ndim != 2 or data.shape[1] != len(self.sensors) or data.shape[0] == 0:
+            raise SensorInputError(
+                f"block has shape {data.shape}, expected (n_inputs, {len(self.sensors)})"
+            )
+        if not np.isfinite(data).all():
+            index, column = (int(i) for i in np.argwhere(~np.isfinite(data))[0])
+            name = self.sensor_names[column]
+            raise SensorInputError(
+                f"sensor {name!r} input {index} is {data[index, column]}", sensor=name, index=index
+            )
         self.begin_action()
         for row in data:
             self.observe(row.tolist())
         return self.end_action()
+
+    @property
+    def sensor_names(self) -> tuple[str, ...]:
+        """Names of the sensors, in column order."""
+        return tuple(s.spec.name for s in self.sensors)
+
+    def copy(self) -> ReferenceGenerator:
+        """An independent deep copy."""
+        return copy.deepcopy(self)
+
+    def reset(self) -> None:
+        """Forget everything learned."""
+        self.sensors = [_Sensor(s.spec, float(s.spec.delta0)) for s in self.sensors]
+
+    @classmethod
+    def from_config(cls, config: SGRConfig, integration: str | None = None) -> ReferenceGenerator:
+        """The reference generator for a config (same arguments as ``RewardGenerator``)."""
+        name = config.integration if integration is None else integration
+        config.integration_method(name)  # validates the name
+        wa = config.weighted_average
+        return cls(
+            config.sensors,
+            name,
+            config.gamma_e,
+            rho=config.logarithmic.rho,
+            x=(wa.x1, wa.x2, wa.x3, wa.x4),
+        )

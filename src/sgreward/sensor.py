@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from sgreward._kernels import TRACE_FIELDS, sensor_pass
 from sgreward._validation import check_number, config_error
-from sgreward.predictors import Predictor, PredictorSpec, sliding_windows
+from sgreward.predictors import Predictor, PredictorSpec, SVRPredictor, sliding_windows
 
 __all__ = ["SensorBlock", "SensorSpec", "SensorState"]
 
@@ -150,6 +150,9 @@ class SensorState:
             return prediction
         stream = np.concatenate((past, x[:-1]))
         # Window i is stream[i : i + L], the L inputs before x[first + i].
+        if isinstance(self.predictor, SVRPredictor):  # compiled path, same numbers
+            self.predictor.predict_stream(stream, spec.min, spec.span, prediction, first)
+            return prediction
         scaled = (sliding_windows(stream, window) - spec.min) / spec.span
         prediction[first:] = spec.min + spec.span * self.predictor.predict(scaled)
         return prediction

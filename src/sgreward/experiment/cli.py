@@ -75,6 +75,7 @@ def reproduce(args: argparse.Namespace) -> int:
         seeds=tuple(range(args.seed_start, args.seed_start + args.seeds)),
         methods=tuple(dict.fromkeys(args.methods)),
         probes=args.probes,
+        engine=args.engine,
     )
     config = paper_config() if args.config is None else load_config(args.config)
     grid = default_map() if args.map is None else load_map(args.map)
@@ -86,7 +87,12 @@ def reproduce(args: argparse.Namespace) -> int:
     )
     wall = time.perf_counter() - start
     peak_mb = _peak_rss_mb()
-    extra = {"wall_time_s": round(wall, 2), "jobs": jobs, "peak_rss_mb": round(peak_mb, 1)}
+    extra = {
+        "wall_time_s": round(wall, 2),
+        "jobs": jobs,
+        "engine": args.engine,
+        "peak_rss_mb": round(peak_mb, 1),
+    }
     summary = write_results(result, args.out, extra)
     _print_overview(summary, args.out, wall)
     return 0

@@ -27,7 +27,7 @@ from sgreward.envs.maps import ACTION_NAMES, MOVES, GridMap, Position, parse_squ
 from sgreward.envs.path_grid import PathGridEnv, sensor_block
 from sgreward.errors import ConfigError
 from sgreward.experiment.settings import ExperimentSettings
-from sgreward.generator import RewardGenerator
+from sgreward.generator import make_generator
 from sgreward.manual import ManualReward, manual_reward
 from sgreward.wrappers import SGRReward
 
@@ -71,7 +71,9 @@ class RunResult:
     sensor_names: tuple[str, ...]
 
 
-def make_env(method: str, grid: GridMap, config: SGRConfig, max_steps: int, seed: int) -> Any:
+def make_env(
+    method: str, grid: GridMap, config: SGRConfig, max_steps: int, seed: int, engine: str = "fast"
+) -> Any:
     """The PathGrid env wrapped with the reward design ``method``."""
     env = PathGridEnv(grid, max_steps=max_steps)
     if method == "Manual1":
@@ -81,7 +83,7 @@ def make_env(method: str, grid: GridMap, config: SGRConfig, max_steps: int, seed
     integration = {"PrevSGR": "weighted_average", "PropSGR": "logarithmic"}.get(method)
     if integration is None:
         raise ConfigError(f"unknown method {method!r}", field="methods")
-    return SGRReward(env, RewardGenerator.from_config(config, integration), mode="add")
+    return SGRReward(env, make_generator(config, integration, engine), mode="add")
 
 
 def branch_transition(grid: GridMap, label: str) -> tuple[Position, Position, int] | None:

@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from sgreward._validation import check_integer, check_number, config_error
+from sgreward.generator import ENGINES
 
 __all__ = ["METHODS", "PAPER_BRANCHES", "ExperimentSettings"]
 
@@ -32,6 +33,7 @@ class ExperimentSettings:
         seeds: The seeds, one independent run per method and seed.
         methods: The reward designs to run (subset of :data:`METHODS`).
         branches: Branch labels to probe, e.g. ``"((3,b),up)"``.
+        engine: ``"fast"`` or ``"reference"`` (see :func:`sgreward.make_generator`).
     """
 
     trials: int = 1000
@@ -45,6 +47,7 @@ class ExperimentSettings:
     seeds: tuple[int, ...] = tuple(range(10))
     methods: tuple[str, ...] = METHODS
     branches: tuple[str, ...] = field(default=PAPER_BRANCHES)
+    engine: str = "fast"
 
     def __post_init__(self) -> None:
         owner = "ExperimentSettings"
@@ -69,6 +72,11 @@ class ExperimentSettings:
                 raise config_error(
                     owner, "methods", f"unknown method {method!r}; choose from {', '.join(METHODS)}"
                 )
+
+        if self.engine not in ENGINES:
+            raise config_error(
+                owner, "engine", f"engine must be one of {ENGINES}, got {self.engine!r}"
+            )
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready settings."""

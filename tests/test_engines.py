@@ -1,0 +1,73 @@
+"""The fast engine against the plain reference: same inputs, same numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sgreward
+from conftest import random_blocks
+from sgreward import ConfigError, make_generator
+from sgreward._svr import _public_fit, fit_rbf_svr, rbf_gamma
+from sgreward.envs import default_map
+from sgreward.experiment import ExperimentSettings, run_one
+from sgreward.predictors import training_pairs
+from sgreward.reference import ReferenceGenerator
+
+CONFIG = sgreward.paper_config()
+
+
+def test_direct_libsvm_fit_equals_public_svr():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        stream = np.repeat(rng.uniform(0, 1, 2), 50) + 0.05 * rng.uniform(-1, 1, 100)
+        x, y = training_pairs(stream, 5)
+        fast = fit_rbf_svr(x, y, 1.0, 0.1, "scale")
+        public = _public_fit(x, y, 1.0, 0.1, rbf_gamma(x, "scale"))
+        np.testing.assert_array_equal(fast[0], public[0])
+        np.testing.assert_array_equal(fast[1], public[1])
+        assert fast[2:] == public[2:]
+
+
+@pytest.mark.parametrize("integration", ["logarithmic", "weighted_average"])
+def test_engines_agree_on_random_streams(integration):
+    fast = make_generator(CONFIG, integration, "fast")
+    ref = make_generator(CONFIG, integration, "reference")
+    assert isinstance(ref, ReferenceGenerator)
+    for block in random_blocks(np.random.default_rng(21), 15):
+        a, b = fast.evaluate_action(block), ref.evaluate_action(block)
+        assert a.reward == pytest.approx(b.reward, abs=1e-9)
+        np.testing.assert_allclose(a.evaluations, b.evaluations, atol=1e-9, rtol=0)
+        np.testing.assert_array_equal(a.active, b.active)
+
+
+def test_reproduction_is_the_same_on_both_engines():
+    grid = default_map()
+    fast = ExperimentSettings(trials=6, probes=3, seeds=(0,))
+    ref = ExperimentSettings(trials=6, probes=3, seeds=(0,), engine="reference")
+    for method in ("PrevSGR", "PropSGR"):
+        a = run_one(method, 0, fast, CONFIG, grid)
+        b = run_one(method, 0, ref, CONFIG, grid)
+        assert a.actions.tolist() == b.actions.tolist(), method
+        np.testing.assert_allclose(a.returns, b.returns, atol=1e-7, rtol=0)
+        assert a.greedy_path == b.greedy_path
+        for label in a.probes:
+            np.testing.assert_allclose(
+                a.probes[label].rewards, b.probes[label].rewards, atol=1e-9, rtol=0
+            )
+
+
+def test_reference_rejects_bad_blocks_before_changing_state():
+    ref = make_generator(CONFIG, engine="reference")
+    block = random_blocks(np.random.default_rng(2), 1)[0]
+    ref.evaluate_action(block)
+    before = ref.copy()
+    block[4, 1] = np.nan
+    with pytest.raises(sgreward.SensorInputError, match="sensor 'temperature' input 4"):
+        ref.evaluate_action(block)
+    assert [s.history for s in ref.sensors] == [s.history for s in before.sensors]  # type: ignore[attr-defined]
+
+
+def test_unknown_engine():
+    with pytest.raises(ConfigError, match="engine must be one of"):
+        make_generator(CONFIG, engine="gpu")
