@@ -176,8 +176,9 @@ def main() -> None:
         print(f"    fast {method:8s} {seconds:8.2f} s  ({b['fast_actions'][method]:,} actions)")  # type: ignore[index]
     print(f"    fast total       {b['fast_total_s']:8.2f} s")
     print(
-        f"    reference total  {b['reference_total_s_extrapolated']:8.1f} s  (extrapolated: per-action "
-        f"time measured on the first {b['reference_measured_trials']} trials of PrevSGR and PropSGR)"
+        f"    reference total  {b['reference_total_s_extrapolated']:8.1f} s  (extrapolated: "
+        f"per-action time measured on the first {b['reference_measured_trials']} trials "
+        "of PrevSGR and PropSGR)"
     )
     print(f"    reference/fast per SGR action: {b['reference_over_fast_per_action']}")
 
