@@ -59,6 +59,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--trials", type=int, default=1000)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--methods", nargs="+", default=["PrevSGR", "PropSGR"])
     parser.add_argument("--out", type=Path, default=Path("results/sensitivity.md"))
     args = parser.parse_args()
     base = sgreward.paper_config()
@@ -76,9 +77,12 @@ def main() -> None:
         "(5,b)>(3,b) and (3,f)>(5,f): whether the mean probed branch rewards rank as the paper's",
         "ideal path needs; mean actions over the last 100 trials.",
         "",
-        "| variant | PrevSGR ideal / goal | PrevSGR (5,b)>(3,b), (3,f)>(5,f) | PrevSGR last-100 | "
-        "PropSGR ideal / goal | PropSGR (5,b)>(3,b), (3,f)>(5,f) | PropSGR last-100 |",
-        "|---|---|---|---|---|---|---|",
+        "| variant | "
+        + " | ".join(
+            f"{m} ideal / goal | {m} (5,b)>(3,b), (3,f)>(5,f) | {m} last-100" for m in args.methods
+        )
+        + " |",
+        "|---" * (1 + 3 * len(args.methods)) + "|",
     ]
     start = time.perf_counter()
     for name, change in VARIANTS:
@@ -87,7 +91,7 @@ def main() -> None:
         )
         methods = summarize(result)["methods"]
         cells = []
-        for m in ("PrevSGR", "PropSGR"):
+        for m in args.methods:
             s = methods[m]
             ranks = ", ".join("yes" if v else "no" for v in s["rankings"].values())
             cells += [

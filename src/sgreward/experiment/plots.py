@@ -103,6 +103,20 @@ def plot_paths(summary: dict[str, Any], result: ExperimentResult, path: Path) ->
                 marker="o",
                 ms=2.5,
             )
+            if squares[-1] != squares[0] and pts[-1] == result.grid.goal:
+                continue
+            end = pts[-1]  # the greedy path stops short of the goal: mark where and how often
+            ax.plot(
+                end[1] + 0.5, end[0] + 0.5, marker="X", ms=12, color=COLORS.get(method), mec="black"
+            )
+            ax.annotate(
+                f"stuck at {squares[-1]} ({n}/{len(runs)} seeds)",
+                (end[1] + 0.5, end[0] + 0.5),
+                xytext=(6, -14 - 12 * k),
+                textcoords="offset points",
+                fontsize=8,
+                color="black",
+            )
         s = summary["methods"][method]
         ax.set_title(
             f"{method}: ideal {s['ideal_path_fraction']:.0%}, "

@@ -59,7 +59,11 @@ def _method_summary(result: ExperimentResult, method: str) -> dict[str, Any]:
         if not probes:
             continue
         rewards = np.concatenate([p.rewards for p in probes])
-        branch[label] = {"mean": _r(rewards.mean()), "std": _r(rewards.std())}
+        branch[label] = {
+            "mean": _r(rewards.mean()),
+            "std": _r(rewards.std()),
+            "median": _r(np.median(rewards)),
+        }
         if method in SGR_METHODS:
             ev = np.concatenate([p.evaluations for p in probes if p.evaluations is not None])
             evaluations[label] = {
@@ -135,7 +139,8 @@ def tables_markdown(summary: dict[str, Any]) -> str:
     seeds = summary["seeds"]
     lines.append(
         f"{len(seeds)} seeds, {summary['settings']['trials']} trials, "
-        f"{summary['settings']['probes']} probes per branch action and seed."
+        f"{summary['settings']['probes']} probes per branch action and seed. "
+        "Ours: mean ± std (median) over all probes."
     )
     for title, group in (
         ("Table 4 (manual rewards)", ("Manual1", "Manual2")),
@@ -157,7 +162,11 @@ def tables_markdown(summary: dict[str, Any]) -> str:
             cells = []
             for m in present:
                 b = methods[m]["branch_rewards"].get(label)
-                cells.append("n/a" if b is None else f"{b['mean']:.6f} ± {b['std']:.6f}")
+                cells.append(
+                    "n/a"
+                    if b is None
+                    else f"{b['mean']:.6f} ± {b['std']:.6f} (median {b['median']:.6f})"
+                )
                 cells.append(_fmt(PAPER_REWARDS[m].get(label)))
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
     for number, m in (("6", "PrevSGR"), ("7", "PropSGR")):
