@@ -36,11 +36,16 @@ def random_blocks(
     for _ in range(n_actions):
         half = n_inputs // 2
         vib = np.concatenate(
-            [rng.choice([2.0, 8.0]) + 0.5 * rng.uniform(-1, 1, half),
-             rng.choice([2.0, 8.0]) + 0.5 * rng.uniform(-1, 1, n_inputs - half)]
+            [
+                rng.choice([2.0, 8.0]) + 0.5 * rng.uniform(-1, 1, half),
+                rng.choice([2.0, 8.0]) + 0.5 * rng.uniform(-1, 1, n_inputs - half),
+            ]
         )
         temp = np.concatenate(
-            [np.full(half, rng.choice([20.0, 70.0])), np.full(n_inputs - half, rng.choice([20.0, 70.0]))]
+            [
+                np.full(half, rng.choice([20.0, 70.0])),
+                np.full(n_inputs - half, rng.choice([20.0, 70.0])),
+            ]
         )
         coll = np.zeros(n_inputs)
         if rng.random() < 0.3:

@@ -75,8 +75,14 @@ max = 10.0
         ("gamma_t = 2", "sensor 'vibration': gamma_t must be <= 1, got 2"),
         ("delta0 = 11.0", "sensor 'vibration': delta0 must be < 10, got 11.0"),
         ("colour = 3", "sensor 'vibration': unknown field 'colour'"),
-        ("[sensor.predictor]\nwindow = 0", r"sensor 'vibration'.predictor: window must be >= 1, got 0"),
-        ("[sensor.predictor]\nwindow = 2.5", r"sensor 'vibration'.predictor: window must be an integer"),
+        (
+            "[sensor.predictor]\nwindow = 0",
+            r"sensor 'vibration'.predictor: window must be >= 1, got 0",
+        ),
+        (
+            "[sensor.predictor]\nwindow = 2.5",
+            r"sensor 'vibration'.predictor: window must be an integer",
+        ),
         ("[sensor.predictor]\nhistory = 5", r"history must be > window \(5\), got 5"),
         ('[sensor.predictor]\nkind = "lstm"', "kind must be one of svr, linear, last, got 'lstm'"),
         ("[sensor.predictor]\nc = -1", "c must be > 0, got -1"),
@@ -105,13 +111,28 @@ def test_max_below_min(tmp_path):
         ("gamma_e = 0\n" + SENSOR.format(extra=""), "top level: gamma_e must be > 0, got 0"),
         ("gamma_e = 1.5\n" + SENSOR.format(extra=""), "gamma_e must be <= 1, got 1.5"),
         ("colour = 1\n" + SENSOR.format(extra=""), "top level: unknown field 'colour'"),
-        ("[integration]\nmethod = 'median'\n" + SENSOR.format(extra=""), "integration: method must be one of"),
-        ("[integration.logarithmic]\nrho = -1\n" + SENSOR.format(extra=""), "integration.logarithmic: rho must be > 0"),
-        ("[integration.weighted_average]\nx4 = 0.0\n" + SENSOR.format(extra=""), "x4 must be non-zero"),
-        ("[integration.weighted_average]\nx9 = 0.0\n" + SENSOR.format(extra=""), "unknown field 'x9'"),
-        ("[predictor]\nwindow = -1\n" + SENSOR.format(extra=""), "predictor: window must be >= 1, got -1"),
+        (
+            "[integration]\nmethod = 'median'\n" + SENSOR.format(extra=""),
+            "integration: method must be one of",
+        ),
+        (
+            "[integration.logarithmic]\nrho = -1\n" + SENSOR.format(extra=""),
+            "integration.logarithmic: rho must be > 0",
+        ),
+        (
+            "[integration.weighted_average]\nx4 = 0.0\n" + SENSOR.format(extra=""),
+            "x4 must be non-zero",
+        ),
+        (
+            "[integration.weighted_average]\nx9 = 0.0\n" + SENSOR.format(extra=""),
+            "unknown field 'x9'",
+        ),
+        (
+            "[predictor]\nwindow = -1\n" + SENSOR.format(extra=""),
+            "predictor: window must be >= 1, got -1",
+        ),
         ("gamma_e = 0.1\n", "no sensors"),
-        ('[[sensor]]\nmin = 0\nmax = 1\n', "sensor #1: name is missing"),
+        ("[[sensor]]\nmin = 0\nmax = 1\n", "sensor #1: name is missing"),
         ('[[sensor]]\nname = "a"\nmax = 1\n', "sensor 'a': min is missing"),
         (SENSOR.format(extra="") * 2, "sensor name 'vibration' appears twice"),
         ("this is = not toml [", "not valid TOML"),
@@ -128,7 +149,9 @@ def test_missing_file(tmp_path):
 
 
 def test_predictor_inherits_defaults(tmp_path):
-    text = "[predictor]\nkind = 'linear'\nwindow = 3\n" + SENSOR.format(extra="[sensor.predictor]\nwindow = 4")
+    text = "[predictor]\nkind = 'linear'\nwindow = 3\n" + SENSOR.format(
+        extra="[sensor.predictor]\nwindow = 4"
+    )
     cfg = load_config(_write(tmp_path, text))
     assert cfg.sensors[0].predictor.kind == "linear"
     assert cfg.sensors[0].predictor.window == 4
