@@ -14,6 +14,7 @@ from sgreward.envs.maps import default_map, load_map
 from sgreward.experiment.report import check_writable, write_results
 from sgreward.experiment.run import default_jobs, run_experiment
 from sgreward.experiment.settings import METHODS, ExperimentSettings
+from sgreward.generator import ENGINES
 
 __all__ = ["add_reproduce_parser", "reproduce"]
 
@@ -63,6 +64,12 @@ def add_reproduce_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--out", type=Path, default=Path("results"), help="output folder (default: results/)"
+    )
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="fast",
+        help="SGR evaluator: fast (compiled, default) or reference (plain per-input loop)",
     )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=reproduce)
