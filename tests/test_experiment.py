@@ -169,3 +169,28 @@ def test_settings_validation():
         ExperimentSettings(trials=0)
     with pytest.raises(sgreward.ConfigError, match="unknown method 'Manual3'"):
         ExperimentSettings(methods=("Manual3",))
+
+
+@pytest.mark.parametrize("gamma_e", [0.02, 0.005])
+def test_known_gap_staying_beats_the_ideal_path_under_propsgr(gamma_e):
+    """Why PropSGR does not learn the path here (README, "What does not, and why").
+
+    A wall bump is never rated dangerous, so staying at the start is worth
+    -0.05 / (1 - 0.99) = -5, while walking the ideal path, even after ten traversals have
+    taught the thresholds and predictors what it feels like, is worth less.
+    """
+    from sgreward.envs import sensor_block
+
+    gen = sgreward.RewardGenerator.from_config(CONFIG.replace(gamma_e=gamma_e))
+    rng = np.random.default_rng(0)
+    path = GRID.ideal_path()
+    for _ in range(10):
+        rewards = [
+            -0.05 + gen.evaluate_action(sensor_block(GRID, a, b, False, rng)).reward
+            for a, b in zip(path[:-1], path[1:], strict=True)
+        ]
+    value_path = sum(0.99**t * r for t, r in enumerate(rewards)) + 0.99 ** (len(rewards) - 1) * 1.0
+    bump = gen.evaluate_action(sensor_block(GRID, GRID.start, GRID.start, True, rng))
+    assert bump.reward == 0.0  # a collision is not danger under Table 3's parameters
+    value_stay = -0.05 / (1 - 0.99)
+    assert value_path < value_stay
