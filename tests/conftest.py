@@ -17,6 +17,11 @@ def assert_state_equal(a: Any, b: Any, path: str = "state") -> None:
         assert a.keys() == b.keys(), path
         for key in a:
             assert_state_equal(a[key], b[key], f"{path}.{key}")
+    elif isinstance(a, tuple | list):
+        assert type(a) is type(b), path
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert_state_equal(x, y, f"{path}[{i}]")
     elif isinstance(a, np.ndarray):
         assert isinstance(b, np.ndarray), path
         assert a.shape == b.shape, path

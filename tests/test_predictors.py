@@ -48,18 +48,22 @@ def test_svr_batch_equals_single_rows():
     np.testing.assert_array_equal(batch, singles)
 
 
-def test_svr_needs_data_and_skips_identical_refits():
-    pred = SVRPredictor(window=5)
+def test_svr_needs_data_and_reuses_cached_fits():
+    pred = SVRPredictor(window=5, cache_size=2)
     pred.fit(np.arange(5.0))
     assert not pred.fitted
-    stream = _stream()
-    pred.fit(stream)
+    a, b, c = _stream(), _stream(seed=3), _stream(seed=4)
+    pred.fit(a)
     assert pred.fitted
-    sv = pred._sv
-    pred.fit(stream.copy())  # same training data: the fit is deterministic, kept as is
-    assert pred._sv is sv
-    pred.fit(_stream(seed=3))
-    assert pred._sv is not sv
+    sv_a = pred._sv
+    pred.fit(b)
+    sv_b = pred._sv
+    pred.fit(a.copy())  # same training data: the deterministic fit is reused
+    assert pred._sv is sv_a
+    pred.fit(c)  # evicts the least recently used, b
+    pred.fit(b)
+    assert pred._sv is not sv_b
+    np.testing.assert_array_equal(pred._sv, sv_b)  # refit: the same numbers
 
 
 def test_svr_deepcopy_is_independent():

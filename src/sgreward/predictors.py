@@ -18,6 +18,7 @@ hyper-parameters do not depend on a sensor's units.
 from __future__ import annotations
 
 import copy
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Literal, Protocol, runtime_checkable
@@ -26,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sgreward._kernels import rbf_predict, rbf_predict_stream
-from sgreward._svr import fit_rbf_svr
+from sgreward._svr import SVRModel, fit_rbf_svr
 from sgreward._validation import check_integer, check_number, config_error
 
 __all__ = [
@@ -105,8 +106,9 @@ class SVRPredictor:
     """The paper's predictor: epsilon-SVR with an RBF kernel (Eqs. 5-6).
 
     Fitting runs scikit-learn's libsvm with ``SVR``'s arguments (:mod:`sgreward._svr`); a
-    fit whose training pairs equal the previous fit's is skipped, since libsvm's solution
-    is deterministic. Prediction evaluates ``sum_k alpha_k exp(-gamma |x - sv_k|^2) + b``
+    fit whose training data equal one of the last ``cache_size`` fits' reuses that model,
+    since libsvm's solution is deterministic (a sensor whose inputs repeat, like the
+    paper's temperature and collision sensors, rarely needs a new fit). Prediction evaluates ``sum_k alpha_k exp(-gamma |x - sv_k|^2) + b``
     in compiled code, row by row.
 
     Args:
@@ -114,16 +116,23 @@ class SVRPredictor:
         c: Regularisation ``C`` (> 0).
         epsilon: Width of the insensitive tube (>= 0), in range-scaled units.
         gamma: RBF coefficient (> 0) or ``"scale"`` (scikit-learn's ``1 / (L var(X))``).
+        cache_size: Number of recent fits kept for reuse (>= 0).
     """
 
     def __init__(
-        self, window: int = 5, c: float = 1.0, epsilon: float = 0.1, gamma: float | str = "scale"
+        self,
+        window: int = 5,
+        c: float = 1.0,
+        epsilon: float = 0.1,
+        gamma: float | str = "scale",
+        cache_size: int = 8,
     ):
         self._window = window
         self.c = c
         self.epsilon = epsilon
         self.gamma = gamma
-        self._train: FloatArray | None = None
+        self.cache_size = cache_size
+        self._cache: OrderedDict[bytes, SVRModel] = OrderedDict()
         self._sv: FloatArray = np.empty((0, window))
         self._coef: FloatArray = np.empty(0)
         self._intercept = 0.0
@@ -145,12 +154,17 @@ class SVRPredictor:
         x, y = training_pairs(stream, self._window)
         if y.shape[0] == 0:
             return
-        if self._fitted and self._train is not None and np.array_equal(stream, self._train):
-            return
-        self._sv, self._coef, self._intercept, self._gamma = fit_rbf_svr(
-            x, y, self.c, self.epsilon, self.gamma
-        )
-        self._train = np.array(stream, dtype=np.float64)
+        key = np.ascontiguousarray(stream, dtype=np.float64).tobytes()
+        model = self._cache.get(key)
+        if model is None:
+            model = fit_rbf_svr(x, y, self.c, self.epsilon, self.gamma)
+            if self.cache_size > 0:
+                self._cache[key] = model
+                if len(self._cache) > self.cache_size:
+                    self._cache.popitem(last=False)
+        else:
+            self._cache.move_to_end(key)
+        self._sv, self._coef, self._intercept, self._gamma = model
         self._fitted = True
 
     def predict(self, windows: FloatArray) -> FloatArray:
@@ -180,10 +194,9 @@ class SVRPredictor:
         )
 
     def __deepcopy__(self, memo: dict[int, object]) -> SVRPredictor:
+        # Fitted models are never modified in place, so copies may share them.
         new = copy.copy(self)
-        for name in ("_train", "_sv", "_coef"):
-            value = getattr(self, name)
-            setattr(new, name, None if value is None else value.copy())
+        new._cache = OrderedDict(self._cache)
         return new
 
 
