@@ -18,7 +18,8 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(PIP) install -e '.[test]'
+	$(PIP) install torch==2.13.0
+	$(PIP) install -e '.[test,sb3]'
 	touch $@
 
 install: $(VENV)/.installed  ## create .venv and install sgreward

@@ -108,8 +108,8 @@ class SVRPredictor:
     Fitting runs scikit-learn's libsvm with ``SVR``'s arguments (:mod:`sgreward._svr`); a
     fit whose training data equal one of the last ``cache_size`` fits' reuses that model,
     since libsvm's solution is deterministic (a sensor whose inputs repeat, like the
-    paper's temperature and collision sensors, rarely needs a new fit). Prediction evaluates ``sum_k alpha_k exp(-gamma |x - sv_k|^2) + b``
-    in compiled code, row by row.
+    paper's temperature and collision sensors, rarely needs a new fit). Prediction
+    evaluates ``sum_k alpha_k exp(-gamma |x - sv_k|^2) + b`` in compiled code, row by row.
 
     Args:
         window: Feature window ``L`` (>= 1).
