@@ -73,14 +73,15 @@ def _method_summary(result: ExperimentResult, method: str) -> dict[str, Any]:
     final = float(actions[:, -min(100, actions.shape[1]) :].mean())
     lengths = [len(r.greedy_path) - 1 for r in runs if r.reached_goal]
     path_len = float(np.mean(lengths)) if lengths else math.nan
-    rankings = {
-        f"{a} over {b}": bool(branch[a]["mean"] > branch[b]["mean"])
-        for a, b in RANKINGS
-        if a in branch and b in branch
+    pairs = [(a, b) for a, b in RANKINGS if a in branch and b in branch]
+    rankings = {f"{a} over {b}": bool(branch[a]["mean"] > branch[b]["mean"]) for a, b in pairs}
+    rankings_median = {
+        f"{a} over {b}": bool(branch[a]["median"] > branch[b]["median"]) for a, b in pairs
     }
     out: dict[str, Any] = {
         "branch_rewards": branch,
         "rankings": rankings,
+        "rankings_by_median": rankings_median,
         "ideal_path_fraction": _r(np.mean([r.ideal for r in runs])),
         "reached_goal_fraction": _r(np.mean([r.reached_goal for r in runs])),
         "greedy_paths": {str(r.seed): r.greedy_path for r in runs},
