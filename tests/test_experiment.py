@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -187,7 +188,7 @@ def test_known_gap_staying_beats_the_ideal_path_under_propsgr(gamma_e):
     for _ in range(10):
         rewards = [
             -0.05 + gen.evaluate_action(sensor_block(GRID, a, b, False, rng)).reward
-            for a, b in zip(path[:-1], path[1:], strict=True)
+            for a, b in itertools.pairwise(path)
         ]
     value_path = sum(0.99**t * r for t, r in enumerate(rewards)) + 0.99 ** (len(rewards) - 1) * 1.0
     bump = gen.evaluate_action(sensor_block(GRID, GRID.start, GRID.start, True, rng))

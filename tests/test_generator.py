@@ -7,11 +7,11 @@ import math
 
 import numpy as np
 import pytest
-from conftest import assert_state_equal, random_blocks
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import sgreward
+from conftest import assert_state_equal, random_blocks
 from sgreward import (
     ActionStateError,
     ConfigError,

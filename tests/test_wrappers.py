@@ -1,0 +1,202 @@
+"""SGRReward: check_env, rewards equal the generator's, errors, state, pickling."""
+
+from __future__ import annotations
+
+import pickle
+import re
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sgreward.envs
+from sgreward import ConfigError, RewardGenerator, SensorInputError, paper_config
+from sgreward.wrappers import SGRReward, make_sgr_env, sgr_info
+
+ENV_ID = sgreward.envs.ENV_ID
+SGR_KEYS = {"reward", "evaluations", "active", "env_reward", "n_inputs"}
+
+
+def paper_generator(integration: str | None = None) -> RewardGenerator:
+    return RewardGenerator.from_config(paper_config(), integration)
+
+
+def run_actions(env: gym.Env[Any, Any], actions: list[int], seed: int) -> list[tuple[Any, ...]]:
+    """Step through ``actions``, resetting (unseeded) after every episode end."""
+    env.reset(seed=seed)
+    out = []
+    for a in actions:
+        step = env.step(a)
+        out.append(step)
+        if step[2] or step[3]:
+            env.reset()
+    return out
+
+
+@pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version")
+def test_check_env_without_wrapper() -> None:
+    check_env(gym.make(ENV_ID).unwrapped)
+    check_env(gym.make(ENV_ID))
+
+
+@pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version")
+@pytest.mark.parametrize("reset_generator", [True, False])
+@pytest.mark.parametrize("mode", ["add", "replace"])
+def test_check_env_with_wrapper(mode: str, reset_generator: bool) -> None:
+    env = SGRReward(gym.make(ENV_ID), paper_generator(), mode=mode, reset_generator=reset_generator)  # type: ignore[arg-type]
+    check_env(env)
+
+
+def test_rewards_equal_generator_on_same_blocks() -> None:
+    rng = np.random.default_rng(3)
+    actions = [int(a) for a in rng.integers(0, 4, size=60)]
+    for integration in ("logarithmic", "weighted_average"):
+        wrapped = SGRReward(gym.make(ENV_ID, max_steps=25), paper_generator(integration))
+        reference = paper_generator(integration)
+        plain = gym.make(ENV_ID, max_steps=25)
+        steps_w = run_actions(wrapped, actions, seed=11)
+        steps_p = run_actions(plain, actions, seed=11)
+        dangerous = 0
+        for (obs_w, r_w, term_w, trunc_w, info_w), (obs_p, r_p, term_p, trunc_p, info_p) in zip(
+            steps_w, steps_p, strict=True
+        ):
+            np.testing.assert_array_equal(obs_w, obs_p)
+            assert (term_w, trunc_w) == (term_p, trunc_p)
+            np.testing.assert_array_equal(info_w["sensors"], info_p["sensors"])
+            expected = reference.evaluate_action(info_p["sensors"])
+            sgr = info_w["sgr"]
+            assert set(sgr) == SGR_KEYS
+            assert sgr == sgr_info(expected, r_p)
+            assert isinstance(r_w, float)
+            assert r_w == r_p + expected.reward  # Eqs. 30-31: r = r_EX + M*
+            dangerous += expected.reward < 0
+        assert dangerous > 5, "the trajectory should cross dangerous squares"
+
+
+def test_replace_mode_returns_m_star_alone() -> None:
+    env = SGRReward(gym.make(ENV_ID), paper_generator(), mode="replace")
+    for _, reward, _, _, info in run_actions(env, [1, 3, 3, 0, 0, 1, 1], seed=0):
+        assert reward == info["sgr"]["reward"]
+        assert info["sgr"]["env_reward"] == pytest.approx(-0.05)
+
+
+def test_sensors_callable_and_mapping_blocks() -> None:
+    names = paper_config().sensor_names
+
+    def as_mapping(obs: Any, info: dict[str, Any]) -> dict[str, np.ndarray]:
+        return {n: info["sensors"][:, j] for j, n in enumerate(names)}
+
+    a = SGRReward(gym.make(ENV_ID), paper_generator(), sensors=as_mapping)
+    b = SGRReward(gym.make(ENV_ID), paper_generator())
+    actions = [3, 1, 1, 3, 3, 0, 2, 2]
+    for sa, sb in zip(run_actions(a, actions, 5), run_actions(b, actions, 5), strict=True):
+        assert sa[1] == sb[1]
+        assert sa[4]["sgr"] == sb[4]["sgr"]
+
+
+class NoSensors(gym.Wrapper[Any, Any, Any, Any]):
+    def step(self, action: Any) -> Any:
+        obs, r, term, trunc, info = self.env.step(action)
+        info = dict(info)
+        if info.get("steps") == 3:
+            del info["sensors"]
+        return obs, r, term, trunc, info
+
+
+def test_missing_block_names_env_and_step() -> None:
+    env = SGRReward(NoSensors(gym.make(ENV_ID)), paper_generator())
+    env.reset(seed=0)
+    env.step(1)
+    env.step(1)
+    before = env.generator.state_dict()
+    with pytest.raises(SensorInputError, match=r"PathGrid-v0 \(PathGridEnv\): step 3 of episode 1"):
+        env.step(1)
+    assert repr(env.generator.state_dict().keys()) == repr(before.keys())
+
+
+@pytest.mark.parametrize(
+    ("block", "pattern"),
+    [
+        (np.zeros((100, 2)), r"shape \(100, 2\)"),
+        (np.full((10, 3), np.nan), r"sensor 'vibration' input 0 is nan"),
+        (np.zeros((0, 3)), "no inputs"),
+        (None, r"returned None"),
+    ],
+)
+def test_malformed_block_names_env_and_step(block: Any, pattern: str) -> None:
+    env = SGRReward(gym.make(ENV_ID), paper_generator(), sensors=lambda obs, info: block)
+    env.reset(seed=0)
+    with pytest.raises(SensorInputError) as err:
+        env.step(1)
+    message = str(err.value)
+    assert "SGRReward on sgreward/PathGrid-v0 (PathGridEnv): step 1 of episode 1" in message
+    assert re.search(pattern, message), message
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ConfigError, match="mode must be 'add'"):
+        SGRReward(gym.make(ENV_ID), paper_generator(), mode="multiply")  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"or make_generator\(config\)"):
+        SGRReward(gym.make(ENV_ID), paper_config())  # type: ignore[arg-type]
+
+
+def test_generator_state_persists_unless_reset() -> None:
+    kept = SGRReward(gym.make(ENV_ID), paper_generator())
+    fresh = SGRReward(gym.make(ENV_ID), paper_generator(), reset_generator=True)
+    for env in (kept, fresh):
+        env.reset(seed=1)
+        for a in (1, 1, 3):
+            env.step(a)
+        env.reset(seed=1)
+    assert kept.generator.sensors[0].history.shape[0] == 100  # kept the 3 actions' last H
+    assert fresh.generator.sensors[0].history.shape[0] == 0
+    # With reset_generator, equal seeds give identical episodes, rewards included.
+    first = run_actions(fresh, [1, 1, 3, 3, 0], seed=4)
+    second = run_actions(fresh, [1, 1, 3, 3, 0], seed=4)
+    assert [s[1] for s in first] == [s[1] for s in second]
+
+
+def test_pickle_round_trip_continues_identically() -> None:
+    env = make_sgr_env(ENV_ID, max_steps=30)
+    env.reset(seed=2)
+    for a in (1, 1, 3):
+        env.step(a)
+    clone = pickle.loads(pickle.dumps(env))
+    for a in (3, 3, 0, 0, 3):
+        s1, s2 = env.step(a), clone.step(a)
+        assert s1[1] == s2[1]
+        assert s1[4]["sgr"] == s2[4]["sgr"]
+
+
+def test_make_sgr_env_config_sources(tmp_path: Any) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text(sgreward.dump_config(paper_config()), encoding="utf-8")
+    env = make_sgr_env(ENV_ID, path, integration="weighted_average")
+    assert env.generator.integration.name == "weighted_average"
+    with pytest.raises(TypeError, match="config must be"):
+        make_sgr_env(ENV_ID, 3)  # type: ignore[arg-type]
+
+
+def test_spec_remakes_wrapper_with_its_own_generator() -> None:
+    env = SGRReward(gym.make(ENV_ID), paper_generator())
+    env.reset(seed=0)
+    env.step(1)
+    spec = env.spec
+    assert spec is not None
+    assert spec.additional_wrappers[-1].name == "SGRReward"
+    remade = gym.make(spec)
+    assert isinstance(remade, SGRReward)
+    assert remade.generator is not env.generator
+    assert remade.generator.sensors[0].history.shape[0] == 0  # as built, not as learned
+    assert gym.make(env.spec).generator is not remade.generator  # each access copies
+
+
+def test_reference_engine_gives_the_same_rewards() -> None:
+    from sgreward import make_generator
+
+    fast = SGRReward(gym.make(ENV_ID), make_generator(paper_config(), engine="fast"))
+    ref = SGRReward(gym.make(ENV_ID), make_generator(paper_config(), engine="reference"))
+    for a, b in zip(run_actions(fast, [1, 1, 3], 0), run_actions(ref, [1, 1, 3], 0), strict=True):
+        assert a[1] == pytest.approx(b[1], abs=1e-9)
