@@ -30,14 +30,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"sgreward {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     from sgreward.experiment.cli import add_reproduce_parser
+    from sgreward.replay import add_evaluate_parser
 
     add_reproduce_parser(sub)
-    try:
-        from sgreward.replay import add_evaluate_parser
-    except ImportError:  # the replay module is optional while it is being written
-        pass
-    else:
-        add_evaluate_parser(sub)
+    add_evaluate_parser(sub)
     return parser
 
 
