@@ -1,4 +1,4 @@
-"""The examples (tiny budgets) and every snippet of docs/usage_snippets.md."""
+"""The examples (tiny budgets) and every snippet of the README's "Using SGR" section."""
 
 from __future__ import annotations
 
@@ -20,7 +20,8 @@ from sgreward.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
-SNIPPETS = ROOT / "docs" / "usage_snippets.md"
+SNIPPETS = ROOT / "README.md"
+SECTION = "## Using SGR in your own work"
 
 
 def load_example(name: str) -> ModuleType:
@@ -109,7 +110,9 @@ def test_sb3_trains_on_sgr_reward(algo: str, steps: int) -> None:
 
 def snippet_blocks() -> list[tuple[str, str]]:
     text = SNIPPETS.read_text(encoding="utf-8")
-    return re.findall(r"```(\w+)\n(.*?)```", text, re.S)
+    start = text.index(SECTION)
+    end = text.find("\n## ", start + len(SECTION))
+    return re.findall(r"```(\w+)\n(.*?)```", text[start : end if end > 0 else None], re.S)
 
 
 def test_usage_snippets_run(
