@@ -13,7 +13,8 @@ import pytest
 from conftest import random_blocks
 from sgreward import ConfigError, RewardGenerator, SensorInputError, dump_config, paper_config
 from sgreward.cli import main
-from sgreward.replay import LogReplay, _Downsampler, evaluate_log
+from sgreward.replay import LogReplay, evaluate_log
+from sgreward.replay_cli import _Downsampler
 
 NAMES = ("vibration", "temperature", "collision")
 

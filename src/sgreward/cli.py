@@ -3,7 +3,7 @@
 Sub-commands register themselves from their own modules:
 
 * ``sgreward reproduce``: the paper's path-learning experiment (:mod:`sgreward.experiment.cli`);
-* ``sgreward evaluate``: replay of a recorded sensor log (:mod:`sgreward.replay`).
+* ``sgreward evaluate``: replay of a recorded sensor log (:mod:`sgreward.replay_cli`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"sgreward {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     from sgreward.experiment.cli import add_reproduce_parser
-    from sgreward.replay import add_evaluate_parser
+    from sgreward.replay_cli import add_evaluate_parser
 
     add_reproduce_parser(sub)
     add_evaluate_parser(sub)

@@ -1,0 +1,368 @@
+"""``sgreward evaluate``: write the replay of a sensor log as files and a plot.
+
+The command line (:func:`add_evaluate_parser`) writes ``actions.csv`` (one row per action),
+``evaluations.png`` (every sensor's ``M_E`` and the reward over the log), ``config.toml``
+(the resolved config) and ``summary.json`` into ``--out``; every file is written to a
+temporary file in the same directory and renamed into place only when the whole log has
+been evaluated, so an error leaves no partial result. The reading itself is
+:mod:`sgreward.replay`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sgreward.config import SGRConfig, dump_config, load_config
+from sgreward.errors import ConfigError, SensorInputError
+from sgreward.generator import ENGINES, SGRGenerator, make_generator
+from sgreward.replay import LogReplay, evaluate_log
+
+__all__ = ["add_evaluate_parser", "run_evaluate", "write_results"]
+
+FloatArray = NDArray[np.float64]
+
+#: Most points a plot series keeps; longer logs are averaged into buckets.
+PLOT_POINTS = 2000
+
+
+# ---------------------------------------------------------------------- results
+class _Downsampler:
+    """Constant-memory series for plotting: bucket means, minima and maxima.
+
+    Buckets hold ``width`` consecutive points; when ``capacity`` buckets are full,
+    neighbours are merged pairwise and ``width`` doubles, so at most ``capacity``
+    buckets are ever kept whatever the number of points.
+    """
+
+    def __init__(self, n_series: int, capacity: int = PLOT_POINTS):
+        self.capacity = capacity + capacity % 2
+        self.width = 1
+        self.full = 0
+        self.points = 0
+        shape = (self.capacity, n_series)
+        self.count = np.zeros(self.capacity, dtype=np.int64)
+        self.x = np.zeros(self.capacity)
+        self.sum = np.zeros(shape)
+        self.lo = np.full(shape, np.inf)
+        self.hi = np.full(shape, -np.inf)
+
+    def add(self, x: float, values: FloatArray) -> None:
+        b = self.full
+        self.count[b] += 1
+        self.x[b] += x
+        self.sum[b] += values
+        np.minimum(self.lo[b], values, out=self.lo[b])
+        np.maximum(self.hi[b], values, out=self.hi[b])
+        self.points += 1
+        if self.count[b] == self.width:
+            self.full += 1
+            if self.full == self.capacity:
+                self._halve()
+
+    def _halve(self) -> None:
+        half = self.capacity // 2
+        self.count[:half] = self.count[0::2] + self.count[1::2]
+        self.x[:half] = self.x[0::2] + self.x[1::2]
+        self.sum[:half] = self.sum[0::2] + self.sum[1::2]
+        self.lo[:half] = np.minimum(self.lo[0::2], self.lo[1::2])
+        self.hi[:half] = np.maximum(self.hi[0::2], self.hi[1::2])
+        self.count[half:] = 0
+        self.x[half:] = 0.0
+        self.sum[half:] = 0.0
+        self.lo[half:] = np.inf
+        self.hi[half:] = -np.inf
+        self.full = half
+        self.width *= 2
+
+    def series(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(x, mean, min, max)``: x of shape (k,), the others (k, n_series)."""
+        k = self.full + (1 if self.count[self.full] else 0)
+        c = self.count[:k].astype(np.float64)
+        return self.x[:k] / c, self.sum[:k] / c[:, None], self.lo[:k], self.hi[:k]
+
+
+def _plot(
+    path: Path,
+    samples: _Downsampler,
+    names: Sequence[str],
+    title: str,
+    xlabel: str,
+) -> None:
+    """Draw the reward and every sensor's ``M_E`` (Agg canvas, no global backend change)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    x, mean, lo, hi = samples.series()
+    n = len(names) + 1
+    fig = Figure(figsize=(11, 1.3 + 1.9 * n), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    labels = ["reward M*", *(f"M_E {name}" for name in names)]
+    colors = ["C3", *(f"C{k}" for k in range(10) if k != 3)]
+    for j, ax in enumerate(axes):
+        color = colors[j % len(colors)]
+        if samples.width > 1:
+            ax.fill_between(x, lo[:, j], hi[:, j], color=color, alpha=0.25, linewidth=0)
+        ax.plot(x, mean[:, j], color=color, linewidth=0.9)
+        ax.set_ylabel(labels[j])
+        ax.grid(True, alpha=0.3)
+        if j == 0:
+            ax.axhline(0.0, color="0.4", linewidth=0.7, linestyle="--")
+        else:
+            ax.axhline(0.5, color="0.4", linewidth=0.7, linestyle="--")
+            ax.set_ylim(-0.03, 1.03)
+    axes[-1].set_xlabel(xlabel)
+    note = (
+        f" (each point: mean of {samples.width} actions; band: min to max)"
+        if samples.width > 1
+        else ""
+    )
+    axes[0].set_title(title + note, fontsize=10)
+    fig.savefig(path, format="png", dpi=100)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+class _TempFiles:
+    """Files written under temporary names in their final directory, renamed on commit."""
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.pending: list[tuple[Path, Path]] = []
+
+    def new(self, name: str) -> tuple[Path, IO[str]]:
+        fd, tmp = tempfile.mkstemp(dir=self.out, prefix=f".{name}.", suffix=".tmp")
+        self.pending.append((Path(tmp), self.out / name))
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results are ordinary files
+        return Path(tmp), os.fdopen(fd, "w", newline="", encoding="utf-8")
+
+    def commit(self) -> None:
+        for tmp, final in self.pending:
+            os.replace(tmp, final)
+        self.pending = []
+
+    def discard(self) -> None:
+        for tmp, _ in self.pending:
+            tmp.unlink(missing_ok=True)
+        self.pending = []
+
+
+def _integration_name(generator: SGRGenerator) -> str | None:
+    integration = getattr(generator, "integration", None)
+    name = getattr(integration, "name", integration)
+    return name if isinstance(name, str) else None
+
+
+def _check_out(out: Path) -> None:
+    """Create ``out`` and prove it writable, before any reading."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".write-test.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(
+            f"--out {out}: cannot write results there: {exc.strerror or exc}", field="out"
+        ) from None
+
+
+def write_results(
+    replay: LogReplay,
+    out: str | os.PathLike[str],
+    config: SGRConfig,
+    plot: bool = True,
+    progress: bool | None = None,
+) -> dict[str, Any]:
+    """Run a replay to the end and write its results atomically into ``out``.
+
+    Writes ``actions.csv`` (``index, first_line, last_line, n_inputs`` [, ``action``]
+    [, ``t_start, t_end``], ``reward``, ``M_E_<sensor>``..., ``active_<sensor>``... as 0/1),
+    ``evaluations.png`` (unless ``plot`` is false), ``config.toml`` and ``summary.json``.
+    Nothing is renamed into place unless the whole log was evaluated.
+
+    Args:
+        replay: From :func:`evaluate_log`, not yet iterated.
+        out: The output directory (created if needed).
+        config: The resolved config, written as ``config.toml``.
+        plot: Draw ``evaluations.png``.
+        progress: Show a tqdm bar of rows on stderr (``None``: only on a terminal).
+
+    Returns:
+        The summary (also ``summary.json``): rows, actions, skipped rows, seconds, rows/s.
+
+    Raises:
+        ConfigError: If ``out`` cannot be written.
+        SensorInputError: As :func:`evaluate_log`; no result file is left behind.
+    """
+    from tqdm import tqdm
+
+    out_dir = Path(out)
+    _check_out(out_dir)
+    names = replay.generator.sensor_names
+    files = _TempFiles(out_dir)
+    samples = _Downsampler(len(names) + 1)
+    start = time.perf_counter()
+    bar = tqdm(
+        desc=f"evaluate {replay.path.name}",
+        unit=" rows",
+        unit_scale=True,
+        disable=None if progress is None else not progress,
+        file=sys.stderr,
+        mininterval=0.5,
+    )
+    try:
+        _, f = files.new("actions.csv")
+        with f:
+            writer = csv.writer(f, lineterminator="\n")
+            head = ["index", "first_line", "last_line", "n_inputs"]
+            if replay.action_column is not None:
+                head.append("action")
+            if replay.time_column is not None:
+                head += ["t_start", "t_end"]
+            head += ["reward", *(f"M_E_{n}" for n in names), *(f"active_{n}" for n in names)]
+            writer.writerow(head)
+            seen = 0
+            for rec in replay:
+                res = rec.result
+                row: list[object] = [rec.index, rec.first_line, rec.last_line, rec.n_inputs]
+                if replay.action_column is not None:
+                    row.append(rec.label)
+                if replay.time_column is not None:
+                    row += [rec.t_start, rec.t_end]
+                row.append(repr(float(res.reward)))
+                row += [repr(float(v)) for v in res.evaluations]
+                row += [int(bool(a)) for a in res.active]
+                writer.writerow(row)
+                x = float(rec.index if rec.t_start is None else rec.t_start)
+                samples.add(x, np.concatenate(([res.reward], res.evaluations)))
+                bar.update(replay.rows - seen)
+                seen = replay.rows
+        bar.close()
+        if replay.actions == 0:
+            detail = f" ({replay.skipped} bad rows skipped)" if replay.skipped else ""
+            raise SensorInputError(f"{replay.path}: no data rows to evaluate{detail}")
+        seconds = time.perf_counter() - start
+        if plot:
+            tmp, f = files.new("evaluations.png")
+            f.close()
+            title = (
+                f"SGR evaluation of {replay.path.name}: {replay.actions} actions, "
+                f"{replay.rows} rows"
+            )
+            xlabel = "action" if replay.time_column is None else f"{replay.time_column} (start)"
+            _plot(tmp, samples, names, title, xlabel)
+        _, f = files.new("config.toml")
+        with f:
+            f.write(dump_config(config))
+        summary: dict[str, Any] = {
+            "log": str(replay.path),
+            "rows": replay.rows,
+            "actions": replay.actions,
+            "skipped": replay.skipped,
+            "skipped_examples": replay.skipped_examples,
+            "integration": _integration_name(replay.generator),
+            "sensors": list(names),
+            "seconds": round(seconds, 3),
+            "rows_per_second": round(replay.rows / seconds, 1) if seconds > 0 else None,
+        }
+        _, f = files.new("summary.json")
+        with f:
+            json.dump(summary, f, indent=2)
+            f.write("\n")
+        files.commit()
+    except BaseException:
+        bar.close()
+        replay.close()
+        files.discard()
+        raise
+    return summary
+
+
+# ---------------------------------------------------------------------- command line
+def add_evaluate_parser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+) -> argparse.ArgumentParser:
+    """Register ``sgreward evaluate`` (its ``func`` is :func:`run_evaluate`)."""
+    p = subparsers.add_parser(
+        "evaluate",
+        help="replay a recorded sensor log (CSV) through SGR",
+        description=(
+            "Evaluate every action of a recorded sensor log with SGR. The CSV has a header "
+            "row and a column per sensor named as in the config (other columns are ignored). "
+            "Writes actions.csv, evaluations.png, config.toml and summary.json into --out."
+        ),
+    )
+    p.add_argument("log", metavar="LOG.csv", help="the sensor log")
+    p.add_argument("--config", required=True, metavar="FILE", help="the SGR config (TOML)")
+    group = p.add_mutually_exclusive_group(required=True)
+    group.add_argument(
+        "--inputs-per-action", type=int, metavar="N", help="a fixed number of rows per action"
+    )
+    group.add_argument(
+        "--action-column",
+        metavar="NAME",
+        help="a column labelling the action; a new action starts where the label changes",
+    )
+    p.add_argument("--time-column", metavar="NAME", help="a column of times, reported per action")
+    p.add_argument(
+        "--integration",
+        choices=("logarithmic", "weighted_average"),
+        help="override the config's integration method (Eq. 16 or Eq. 15)",
+    )
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="fast",
+        help="evaluation engine (default: fast; reference: the literal per-input loop)",
+    )
+    p.add_argument("--out", metavar="DIR", help="output directory (default: ./<log name>-sgr)")
+    p.add_argument("--skip-bad", action="store_true", help="skip malformed rows and count them")
+    p.add_argument("--no-plot", action="store_true", help="do not draw evaluations.png")
+    p.set_defaults(func=run_evaluate)
+    return p
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    """``sgreward evaluate``: returns 0; raises :class:`~sgreward.SGRError` on bad input."""
+    log = Path(args.log)
+    out = Path(args.out) if args.out else Path.cwd() / f"{log.stem}-sgr"
+    config = load_config(args.config)
+    _check_out(out)
+    generator = make_generator(config, args.integration, args.engine)
+    replay = evaluate_log(
+        log,
+        generator,
+        inputs_per_action=args.inputs_per_action,
+        action_column=args.action_column,
+        skip_bad=args.skip_bad,
+        time_column=args.time_column,
+    )
+    summary = write_results(replay, out, config, plot=not args.no_plot)
+    if summary["skipped"]:
+        print(
+            f"sgreward evaluate: skipped {summary['skipped']} bad rows; first: "
+            + "; ".join(summary["skipped_examples"][:3]),
+            file=sys.stderr,
+        )
+    print(
+        f"evaluated {summary['actions']} actions from {summary['rows']} rows "
+        f"({summary['skipped']} skipped) in {summary['seconds']:.2f} s "
+        f"({summary['rows_per_second']} rows/s) -> {out}"
+    )
+    return 0
