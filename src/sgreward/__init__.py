@@ -11,6 +11,7 @@ Eqs. 1-11) -> sensor evaluation (:mod:`sgreward.sensor`, Eqs. 2-12) -> integrati
 
 from sgreward import envs
 from sgreward.config import SGRConfig, dump_config, load_config, paper_config
+from sgreward.engines import ENGINES, SGRGenerator, make_generator
 from sgreward.errors import (
     ActionStateError,
     ConfigError,
@@ -18,15 +19,7 @@ from sgreward.errors import (
     SensorInputError,
     SGRError,
 )
-from sgreward.generator import (
-    DEFAULT_GAMMA_E,
-    ENGINES,
-    ActionEvaluation,
-    ActionTrace,
-    RewardGenerator,
-    SGRGenerator,
-    make_generator,
-)
+from sgreward.generator import DEFAULT_GAMMA_E, ActionEvaluation, ActionTrace, RewardGenerator
 from sgreward.indicators import combine, magnitude, no_input, predictability
 from sgreward.integration import Integration, LogarithmicIntegration, WeightedAverageIntegration
 from sgreward.predictors import (

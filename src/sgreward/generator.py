@@ -26,7 +26,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,15 +41,7 @@ from sgreward.sensor import SensorBlock, SensorSpec, SensorState
 if TYPE_CHECKING:
     from sgreward.config import SGRConfig
 
-__all__ = [
-    "DEFAULT_GAMMA_E",
-    "ENGINES",
-    "ActionEvaluation",
-    "ActionTrace",
-    "RewardGenerator",
-    "SGRGenerator",
-    "make_generator",
-]
+__all__ = ["DEFAULT_GAMMA_E", "ActionEvaluation", "ActionTrace", "RewardGenerator"]
 
 FloatArray = NDArray[np.float64]
 
@@ -370,67 +362,3 @@ class RewardGenerator:
             f"RewardGenerator(sensors={list(self.sensor_names)}, "
             f"integration={self.integration!r}, gamma_e={self.gamma_e})"
         )
-
-
-#: Evaluation engines: the compiled, vectorized library and the plain reference loop.
-ENGINES = ("fast", "reference")
-
-
-class SGRGenerator(Protocol):
-    """What both engines offer: the batch and streaming APIs, copies and resets."""
-
-    @property
-    def sensor_names(self) -> tuple[str, ...]:
-        """Names of the sensors, in column order."""
-        ...
-
-    def begin_action(self) -> None:
-        """Start an action."""
-        ...
-
-    def observe(self, readings: Any) -> None:
-        """Feed one input per sensor."""
-        ...
-
-    def end_action(self) -> ActionEvaluation:
-        """Close the action and integrate."""
-        ...
-
-    def evaluate_action(self, block: Any) -> ActionEvaluation:
-        """Evaluate a whole action's block (n_inputs, n_sensors)."""
-        ...
-
-    def copy(self) -> SGRGenerator:
-        """An independent deep copy."""
-        ...
-
-    def reset(self) -> None:
-        """Forget everything learned."""
-        ...
-
-
-def make_generator(
-    config: SGRConfig, integration: str | None = None, engine: str = "fast"
-) -> SGRGenerator:
-    """A generator for ``config`` on the chosen engine.
-
-    Args:
-        config: A validated config.
-        integration: Override of the config's integration method.
-        engine: ``"fast"`` (:class:`RewardGenerator`, compiled per-sensor passes) or
-            ``"reference"`` (:class:`sgreward.reference.ReferenceGenerator`, the literal
-            per-input loop with one scikit-learn call per prediction); same API, same
-            numbers to 1e-9.
-
-    Raises:
-        ConfigError: On an unknown engine or integration.
-    """
-    if engine == "fast":
-        return RewardGenerator.from_config(config, integration)
-    if engine == "reference":
-        from sgreward.reference import ReferenceGenerator
-
-        return ReferenceGenerator.from_config(config, integration)
-    raise config_error(
-        "make_generator", "engine", f"engine must be one of {ENGINES}, got {engine!r}"
-    )

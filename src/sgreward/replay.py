@@ -39,8 +39,9 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
+from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.generator import ActionEvaluation, SGRGenerator
+from sgreward.generator import ActionEvaluation
 
 __all__ = [
     "ActionRecord",

@@ -25,8 +25,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sgreward.config import SGRConfig, dump_config, load_config
+from sgreward.engines import ENGINES, SGRGenerator, make_generator
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.generator import ENGINES, SGRGenerator, make_generator
 from sgreward.replay import LogReplay, evaluate_log
 
 __all__ = ["add_evaluate_parser", "run_evaluate", "write_results"]

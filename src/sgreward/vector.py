@@ -38,8 +38,9 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from numpy.typing import NDArray
 
+from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.generator import ActionEvaluation, SGRGenerator
+from sgreward.generator import ActionEvaluation
 from sgreward.wrappers import Mode, check_generator, check_mode, combine_reward, env_name
 
 __all__ = ["GeneratorSource", "SGRVectorReward", "batch_sgr_info"]

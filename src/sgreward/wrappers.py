@@ -32,8 +32,9 @@ import gymnasium as gym
 from gymnasium.envs.registration import EnvSpec
 
 from sgreward.config import SGRConfig, load_config, paper_config
+from sgreward.engines import SGRGenerator, make_generator
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.generator import ActionEvaluation, SGRGenerator, make_generator
+from sgreward.generator import ActionEvaluation
 
 __all__ = ["MODES", "Mode", "SGRReward", "SensorFn", "env_name", "make_sgr_env", "sgr_info"]
 

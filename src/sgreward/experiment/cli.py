@@ -10,11 +10,11 @@ from pathlib import Path
 from typing import Any
 
 from sgreward.config import load_config, paper_config
+from sgreward.engines import ENGINES
 from sgreward.envs.maps import default_map, load_map
 from sgreward.experiment.report import check_writable, write_results
 from sgreward.experiment.run import default_jobs, run_experiment
 from sgreward.experiment.settings import METHODS, ExperimentSettings
-from sgreward.generator import ENGINES
 
 __all__ = ["add_reproduce_parser", "reproduce"]
 

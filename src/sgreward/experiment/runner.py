@@ -23,11 +23,11 @@ from numpy.typing import NDArray
 
 from sgreward.agents.qlearning import QLearningAgent, epsilon_schedule
 from sgreward.config import SGRConfig
+from sgreward.engines import make_generator
 from sgreward.envs.maps import ACTION_NAMES, MOVES, GridMap, Position, parse_square, square_name
 from sgreward.envs.path_grid import PathGridEnv, sensor_block
 from sgreward.errors import ConfigError
 from sgreward.experiment.settings import ExperimentSettings
-from sgreward.generator import make_generator
 from sgreward.manual import ManualReward, manual_reward
 from sgreward.wrappers import SGRReward
 

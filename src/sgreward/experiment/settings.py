@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from sgreward._validation import check_integer, check_number, config_error
-from sgreward.generator import ENGINES
+from sgreward.engines import ENGINES
 
 __all__ = ["METHODS", "PAPER_BRANCHES", "ExperimentSettings"]
 

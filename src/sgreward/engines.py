@@ -1,0 +1,86 @@
+"""Evaluation engines: one API, two implementations.
+
+* ``"fast"``: :class:`~sgreward.RewardGenerator`, compiled per-sensor passes
+  (:mod:`sgreward._kernels`) and direct libsvm fits;
+* ``"reference"``: :class:`~sgreward.reference.ReferenceGenerator`, the literal per-input
+  loop with one scikit-learn call per prediction.
+
+Both satisfy :class:`SGRGenerator`, which is what the wrappers, the replay and the
+experiment accept.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Protocol
+
+from sgreward._validation import config_error
+from sgreward.generator import ActionEvaluation, RewardGenerator
+
+if TYPE_CHECKING:
+    from sgreward.config import SGRConfig
+
+__all__ = ["ENGINES", "SGRGenerator", "make_generator"]
+
+
+#: Evaluation engines: the compiled, vectorized library and the plain reference loop.
+ENGINES = ("fast", "reference")
+
+
+class SGRGenerator(Protocol):
+    """What both engines offer: the batch and streaming APIs, copies and resets."""
+
+    @property
+    def sensor_names(self) -> tuple[str, ...]:
+        """Names of the sensors, in column order."""
+        ...
+
+    def begin_action(self) -> None:
+        """Start an action."""
+        ...
+
+    def observe(self, readings: Any) -> None:
+        """Feed one input per sensor."""
+        ...
+
+    def end_action(self) -> ActionEvaluation:
+        """Close the action and integrate."""
+        ...
+
+    def evaluate_action(self, block: Any) -> ActionEvaluation:
+        """Evaluate a whole action's block (n_inputs, n_sensors)."""
+        ...
+
+    def copy(self) -> SGRGenerator:
+        """An independent deep copy."""
+        ...
+
+    def reset(self) -> None:
+        """Forget everything learned."""
+        ...
+
+
+def make_generator(
+    config: SGRConfig, integration: str | None = None, engine: str = "fast"
+) -> SGRGenerator:
+    """A generator for ``config`` on the chosen engine.
+
+    Args:
+        config: A validated config.
+        integration: Override of the config's integration method.
+        engine: ``"fast"`` (:class:`RewardGenerator`, compiled per-sensor passes) or
+            ``"reference"`` (:class:`sgreward.reference.ReferenceGenerator`, the literal
+            per-input loop with one scikit-learn call per prediction); same API, same
+            numbers to 1e-9.
+
+    Raises:
+        ConfigError: On an unknown engine or integration.
+    """
+    if engine == "fast":
+        return RewardGenerator.from_config(config, integration)
+    if engine == "reference":
+        from sgreward.reference import ReferenceGenerator
+
+        return ReferenceGenerator.from_config(config, integration)
+    raise config_error(
+        "make_generator", "engine", f"engine must be one of {ENGINES}, got {engine!r}"
+    )
