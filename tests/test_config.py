@@ -155,3 +155,9 @@ def test_predictor_inherits_defaults(tmp_path):
     cfg = load_config(_write(tmp_path, text))
     assert cfg.sensors[0].predictor.kind == "linear"
     assert cfg.sensors[0].predictor.window == 4
+
+
+def test_rho_variant_differs_from_the_paper_only_in_rho():
+    variant = load_config(PAPER.parent / "rho0.1.toml")
+    assert variant.logarithmic.rho == 0.1
+    assert variant.replace(logarithmic=sgreward.LogarithmicIntegration(1.0)) == sgreward.paper_config()
