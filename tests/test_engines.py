@@ -41,10 +41,18 @@ def test_engines_agree_on_random_streams(integration):
         np.testing.assert_array_equal(a.active, b.active)
 
 
-def test_reproduction_is_the_same_on_both_engines():
+def test_reproduction_is_the_same_on_both_engines(monkeypatch):
+    calls = []
+    original = ReferenceGenerator.evaluate_action
+
+    def counted(self, block):
+        calls.append(1)
+        return original(self, block)
+
+    monkeypatch.setattr(ReferenceGenerator, "evaluate_action", counted)
     grid = default_map()
-    fast = ExperimentSettings(trials=6, probes=3, seeds=(0,))
-    ref = ExperimentSettings(trials=6, probes=3, seeds=(0,), engine="reference")
+    fast = ExperimentSettings(trials=4, max_steps=30, probes=3, seeds=(0,))
+    ref = ExperimentSettings(trials=4, max_steps=30, probes=3, seeds=(0,), engine="reference")
     for method in ("PrevSGR", "PropSGR"):
         a = run_one(method, 0, fast, CONFIG, grid)
         b = run_one(method, 0, ref, CONFIG, grid)
@@ -55,6 +63,7 @@ def test_reproduction_is_the_same_on_both_engines():
             np.testing.assert_allclose(
                 a.probes[label].rewards, b.probes[label].rewards, atol=1e-9, rtol=0
             )
+    assert len(calls) > 50  # the reference runs really ran on the reference engine
 
 
 def test_reference_rejects_bad_blocks_before_changing_state():

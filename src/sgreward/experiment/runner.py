@@ -182,9 +182,8 @@ def run_one(
     exploration, the design's own draws (Manual2) and the probes, the same for every design.
     """
     env_ss, agent_ss, design_ss, probe_ss = np.random.SeedSequence(seed).spawn(4)
-    wrapped = make_env(
-        method, grid, config, settings.max_steps, int(design_ss.generate_state(1)[0])
-    )
+    design_seed = int(design_ss.generate_state(1)[0])
+    wrapped = make_env(method, grid, config, settings.max_steps, design_seed, settings.engine)
     agent = QLearningAgent(
         grid.n_rows * grid.n_cols,
         len(ACTION_NAMES),
