@@ -160,4 +160,6 @@ def test_predictor_inherits_defaults(tmp_path):
 def test_rho_variant_differs_from_the_paper_only_in_rho():
     variant = load_config(PAPER.parent / "rho0.1.toml")
     assert variant.logarithmic.rho == 0.1
-    assert variant.replace(logarithmic=sgreward.LogarithmicIntegration(1.0)) == sgreward.paper_config()
+    assert (
+        variant.replace(logarithmic=sgreward.LogarithmicIntegration(1.0)) == sgreward.paper_config()
+    )
