@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import data_equivalence
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 
 import sgreward.envs
+from conftest import assert_state_equal
 from sgreward import ConfigError, RewardGenerator, SensorInputError, paper_config
 from sgreward.vector import SGRVectorReward
 from sgreward.wrappers import SGRReward, make_sgr_env
@@ -209,3 +210,19 @@ def test_wrapper_pickles_for_async() -> None:
 
     env = SGRReward(plain_env(), generator())
     assert isinstance(pickle.loads(pickle.dumps(env)), SGRReward)
+
+
+def test_a_bad_block_leaves_every_sub_generator_unchanged():
+    envs = gym.make_vec("sgreward/PathGrid-v0", num_envs=3, vectorization_mode="sync")
+    wrapped = SGRVectorReward(envs, lambda: RewardGenerator.from_config(paper_config()))
+    wrapped.reset(seed=0)
+    wrapped.step(np.array([1, 1, 1]))
+    before = [g.state_dict() for g in wrapped.generators]
+    good = np.column_stack([np.full(100, 2.0), np.full(100, 20.0), np.zeros(100)])
+    bad = good.copy()
+    bad[7, 0] = np.nan
+    with pytest.raises(SensorInputError, match="input 7"):
+        wrapped._evaluate_batch([good, good, bad])
+    for g, b in zip(wrapped.generators, before, strict=True):
+        assert_state_equal(b, g.state_dict())
+    envs.close()

@@ -46,6 +46,10 @@ class SGRGenerator(Protocol):
         """Close the action and integrate."""
         ...
 
+    def check_block(self, block: Any) -> Any:
+        """Validate a block (n_inputs, n_sensors) without changing anything."""
+        ...
+
     def evaluate_action(self, block: Any) -> ActionEvaluation:
         """Evaluate a whole action's block (n_inputs, n_sensors)."""
         ...

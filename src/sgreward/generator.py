@@ -316,6 +316,20 @@ class RewardGenerator:
         self._chunks = None
         return result
 
+    def check_block(self, block: SensorReadings) -> FloatArray:
+        """Validate one action's inputs without changing anything.
+
+        Args:
+            block: Shape ``(n_inputs, n_sensors)``, or ``{name: (n_inputs,)}``.
+
+        Returns:
+            The block as float64, shape ``(n_inputs, n_sensors)`` in sensor order.
+
+        Raises:
+            SensorInputError: On a NaN, inf, wrong shape or unknown or missing sensor.
+        """
+        return self._as_block(block, single=False)
+
     def evaluate_action(self, block: SensorReadings, trace: bool = False) -> ActionEvaluation:
         """Evaluate one whole action's inputs at once (batch API).
 

@@ -169,12 +169,11 @@ class ReferenceGenerator:
             n_inputs=self.sensors[0].count,
         )
 
-    def evaluate_action(self, block: ArrayLike) -> ActionEvaluation:
-        """One action's block of shape (n_inputs, n_sensors), input by input.
+    def check_block(self, block: ArrayLike) -> NDArray[np.float64]:
+        """Validate a block of shape (n_inputs, n_sensors) without changing anything.
 
         Raises:
-            SensorInputError: If the block is not finite or has the wrong shape (checked
-                before anything changes, as in the fast engine).
+            SensorInputError: If the block is not finite or has the wrong shape.
         """
         data: NDArray[np.float64] = np.asarray(block, dtype=np.float64)
         if data.ndim != 2 or data.shape[1] != len(self.sensors) or data.shape[0] == 0:
@@ -187,6 +186,16 @@ class ReferenceGenerator:
             raise SensorInputError(
                 f"sensor {name!r} input {index} is {data[index, column]}", sensor=name, index=index
             )
+        return data
+
+    def evaluate_action(self, block: ArrayLike) -> ActionEvaluation:
+        """One action's block of shape (n_inputs, n_sensors), input by input.
+
+        Raises:
+            SensorInputError: If the block is not finite or has the wrong shape (checked
+                before anything changes, as in the fast engine).
+        """
+        data = self.check_block(block)
         self.begin_action()
         for row in data:
             self.observe(row.tolist())

@@ -256,8 +256,8 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
         """Run every sub-environment's generator on its block (the batched call).
 
         This is the one place that evaluates blocks, so that a batched engine can replace
-        the loop. A generator that rejects its block is left unchanged, but those before
-        it in the loop have already committed theirs.
+        the loop. Every block is validated before any generator is touched, so a malformed
+        block leaves all of them unchanged.
 
         Args:
             blocks: One entry per sub-environment: its step's block, shape
@@ -273,17 +273,21 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
         """
         rewards = np.zeros(len(blocks), dtype=np.float64)
         results: list[ActionEvaluation | None] = [None] * len(blocks)
+        checked: list[Any | None] = [None] * len(blocks)
         for i, block in enumerate(blocks):
             if block is None:
                 continue
             try:
-                res = self.generators[i].evaluate_action(block)
+                checked[i] = self.generators[i].check_block(block)
             except SensorInputError as exc:
                 raise SensorInputError(
                     f"{self._where(i)}: {exc}", sensor=exc.sensor, index=exc.index
                 ) from exc
-            rewards[i] = res.reward
-            results[i] = res
+        for i, block in enumerate(checked):
+            if block is not None:
+                res = self.generators[i].evaluate_action(block)
+                rewards[i] = res.reward
+                results[i] = res
         return rewards, results
 
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:

@@ -70,7 +70,15 @@ def check_generator(owner: str, generator: object) -> SGRGenerator:
     Raises:
         TypeError: Otherwise, saying how to build one.
     """
-    needed = ("evaluate_action", "begin_action", "observe", "end_action", "copy", "reset")
+    needed = (
+        "check_block",
+        "evaluate_action",
+        "begin_action",
+        "observe",
+        "end_action",
+        "copy",
+        "reset",
+    )
     if not all(callable(getattr(generator, m, None)) for m in needed) or not isinstance(
         getattr(generator, "sensor_names", None), tuple
     ):
