@@ -133,9 +133,16 @@ def _context(grid: GridMap, origin: Position) -> tuple[Position, Position] | Non
 
 
 def probe_branches(
-    method: str, wrapped: Any, grid: GridMap, settings: ExperimentSettings, rng: np.random.Generator
+    wrapped: Any, grid: GridMap, settings: ExperimentSettings, rng: np.random.Generator
 ) -> dict[str, BranchProbe]:
-    """Probe each branch action ``settings.probes`` times from copies of the final state."""
+    """Probe each branch action ``settings.probes`` times from copies of the final state.
+
+    Args:
+        wrapped: The design's env after learning (:class:`SGRReward` or ``ManualReward``).
+        grid: The map.
+        settings: ``branches`` and ``probes``.
+        rng: The probes' own noise (fresh sensor noise; the env's stream is untouched).
+    """
     env: PathGridEnv = wrapped.unwrapped
     out: dict[str, BranchProbe] = {}
     for label in settings.branches:
@@ -216,14 +223,8 @@ def run_one(
         actions[trial] = steps
         returns[trial] = total
     path, reached = greedy_path(agent, grid, settings.max_steps)
-    probes = probe_branches(method, wrapped, grid, settings, np.random.default_rng(probe_ss))
-    names = (
-        wrapped.generator.sensor_names
-        if isinstance(wrapped, SGRReward)
-        else tuple(
-            wrapped.unwrapped.sensor_names if hasattr(wrapped.unwrapped, "sensor_names") else ()
-        )
-    )
+    probes = probe_branches(wrapped, grid, settings, np.random.default_rng(probe_ss))
+    names = wrapped.generator.sensor_names if isinstance(wrapped, SGRReward) else ()
     return RunResult(
         method=method,
         seed=seed,
