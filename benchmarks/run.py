@@ -101,7 +101,7 @@ def bench_experiment(cfg: sgreward.SGRConfig, ref_trials: int) -> dict[str, obje
         t_fast = time.perf_counter() - start
         assert f.actions.tolist() == r.actions.tolist(), "engines diverged"
         per_action_ref = t_ref / r.actions.sum()
-        ratios[method] = (t_ref / r.actions.sum()) / (t_fast / f.actions.sum())
+        ratios[method] = float((t_ref / r.actions.sum()) / (t_fast / f.actions.sum()))
         ref_total += per_action_ref * per_design[method][1]
     manual = sum(per_design[m][0] for m in ("Manual1", "Manual2"))
     out["reference_total_s_extrapolated"] = ref_total + manual
