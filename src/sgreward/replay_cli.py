@@ -15,18 +15,18 @@ import csv
 import json
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from sgreward._io import TempFiles, check_writable
 from sgreward.config import SGRConfig, dump_config, load_config
 from sgreward.engines import ENGINES, SGRGenerator, make_generator
-from sgreward.errors import ConfigError, SensorInputError
+from sgreward.errors import SensorInputError
 from sgreward.replay import LogReplay, evaluate_log
 
 __all__ = ["add_evaluate_parser", "run_evaluate", "write_results"]
@@ -133,53 +133,10 @@ def _plot(
     fig.savefig(path, format="png", dpi=100)
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-class _TempFiles:
-    """Files written under temporary names in their final directory, renamed on commit."""
-
-    def __init__(self, out: Path):
-        self.out = out
-        self.pending: list[tuple[Path, Path]] = []
-
-    def new(self, name: str) -> tuple[Path, IO[str]]:
-        fd, tmp = tempfile.mkstemp(dir=self.out, prefix=f".{name}.", suffix=".tmp")
-        self.pending.append((Path(tmp), self.out / name))
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results are ordinary files
-        return Path(tmp), os.fdopen(fd, "w", newline="", encoding="utf-8")
-
-    def commit(self) -> None:
-        for tmp, final in self.pending:
-            os.replace(tmp, final)
-        self.pending = []
-
-    def discard(self) -> None:
-        for tmp, _ in self.pending:
-            tmp.unlink(missing_ok=True)
-        self.pending = []
-
-
 def _integration_name(generator: SGRGenerator) -> str | None:
     integration = getattr(generator, "integration", None)
     name = getattr(integration, "name", integration)
     return name if isinstance(name, str) else None
-
-
-def _check_out(out: Path) -> None:
-    """Create ``out`` and prove it writable, before any reading."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=out, prefix=".write-test.")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise ConfigError(
-            f"--out {out}: cannot write results there: {exc.strerror or exc}", field="out"
-        ) from None
 
 
 def write_results(
@@ -213,9 +170,9 @@ def write_results(
     from tqdm import tqdm
 
     out_dir = Path(out)
-    _check_out(out_dir)
+    check_writable(out_dir)
     names = replay.generator.sensor_names
-    files = _TempFiles(out_dir)
+    files = TempFiles(out_dir)
     samples = _Downsampler(len(names) + 1)
     start = time.perf_counter()
     bar = tqdm(
@@ -343,7 +300,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     log = Path(args.log)
     out = Path(args.out) if args.out else Path.cwd() / f"{log.stem}-sgr"
     config = load_config(args.config)
-    _check_out(out)
+    check_writable(out)
     generator = make_generator(config, args.integration, args.engine)
     replay = evaluate_log(
         log,

@@ -9,10 +9,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from sgreward._io import check_writable
 from sgreward.config import load_config, paper_config
 from sgreward.engines import ENGINES
 from sgreward.envs.maps import default_map, load_map
-from sgreward.experiment.report import check_writable, write_results
+from sgreward.experiment.report import write_results
 from sgreward.experiment.run import default_jobs, run_experiment
 from sgreward.experiment.settings import METHODS, ExperimentSettings
 

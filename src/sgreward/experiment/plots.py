@@ -46,7 +46,7 @@ def plot_actions(summary: dict[str, Any], result: ExperimentResult, path: Path) 
     ax.legend(loc="upper right", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, format="png")
     plt.close(fig)
 
 
@@ -136,5 +136,5 @@ def plot_paths(summary: dict[str, Any], result: ExperimentResult, path: Path) ->
         "Greedy paths after learning (paper Fig. 4); dotted: ideal path; width: share of seeds"
     )
     fig.tight_layout(rect=(0, 0.05, 1, 0.96))
-    fig.savefig(path)
+    fig.savefig(path, format="png")
     plt.close(fig)

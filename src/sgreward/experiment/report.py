@@ -1,9 +1,9 @@
 """Write a reproduction's results: summary.json, tables.md, CSVs, figures, resolved config.
 
-Everything is first written into a temporary folder inside the output folder and moved
-into place only when complete, ``summary.json`` last, so an interrupted run leaves no
-partial result behind. ``summary.json`` holds no timing, so the same seeds give a
-byte-identical file.
+Every file is first written under a temporary name in the output folder and renamed into
+place only when all are complete, ``summary.json`` last (:class:`sgreward._io.TempFiles`),
+so an interrupted run leaves no partial result behind. ``summary.json`` holds no timing,
+so the same seeds give a byte-identical file.
 """
 
 from __future__ import annotations
@@ -11,21 +11,18 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sgreward._io import TempFiles
 from sgreward.config import dump_config
 from sgreward.envs.maps import parse_square
-from sgreward.errors import SGRError
 from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS, manual2_noise_free
 from sgreward.experiment.run import ExperimentResult
 
-__all__ = ["check_writable", "summarize", "write_results"]
+__all__ = ["summarize", "write_results"]
 
 SGR_METHODS = ("PrevSGR", "PropSGR")
 RANKINGS = (("((5,b),down)", "((3,b),up)"), ("((3,f),up)", "((5,f),down)"))
@@ -33,20 +30,6 @@ RANKINGS = (("((5,b),down)", "((3,b),up)"), ("((3,f),up)", "((5,f),down)"))
 
 def _r(x: float | np.floating[Any]) -> float:
     return round(float(x), 8)
-
-
-def check_writable(out: Path) -> None:
-    """Fail before any work if ``out`` cannot be created or written.
-
-    Raises:
-        SGRError: Naming the folder and the reason.
-    """
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
-            pass
-    except OSError as exc:
-        raise SGRError(f"cannot write results to {out}: {exc.strerror or exc}") from None
 
 
 def _method_summary(result: ExperimentResult, method: str) -> dict[str, Any]:
@@ -198,14 +181,16 @@ def tables_markdown(summary: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write_csvs(result: ExperimentResult, folder: Path) -> None:
-    with (folder / "actions_per_trial.csv").open("w", newline="") as fh:
+def _write_csvs(result: ExperimentResult, files: TempFiles) -> None:
+    _, fh = files.new("actions_per_trial.csv")
+    with fh:
         w = csv.writer(fh)
         w.writerow(["method", "seed", "trial", "actions", "return"])
         for run in result.runs:
             for t, (a, g) in enumerate(zip(run.actions, run.returns, strict=True)):
                 w.writerow([run.method, run.seed, t, int(a), f"{g:.8f}"])
-    with (folder / "probes.csv").open("w", newline="") as fh:
+    _, fh = files.new("probes.csv")
+    with fh:
         w = csv.writer(fh)
         names = next((r.sensor_names for r in result.runs if r.method in SGR_METHODS), ())
         w.writerow(["method", "seed", "label", "probe", "reward", *(f"M_E_{n}" for n in names)])
@@ -234,20 +219,28 @@ def write_results(
 
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(result)
-    tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=out))
+    files = TempFiles(out)
+    texts = {
+        "tables.md": tables_markdown(summary),
+        "config.toml": dump_config(result.config),
+        "map.txt": result.grid.render() + "\n",
+        "run.json": json.dumps(extra or {}, indent=1) + "\n",
+    }
     try:
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=False) + "\n")
-        (tmp / "tables.md").write_text(tables_markdown(summary))
-        (tmp / "config.toml").write_text(dump_config(result.config))
-        (tmp / "map.txt").write_text(result.grid.render() + "\n")
-        (tmp / "run.json").write_text(json.dumps(extra or {}, indent=1) + "\n")
-        _write_csvs(result, tmp)
-        plot_actions(summary, result, tmp / "actions_per_trial.png")
-        plot_paths(summary, result, tmp / "paths.png")
-        names = sorted(p.name for p in tmp.iterdir())
-        names.remove("summary.json")
-        for name in [*names, "summary.json"]:
-            os.replace(tmp / name, out / name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        for name, text in texts.items():
+            _, fh = files.new(name)
+            with fh:
+                fh.write(text)
+        _write_csvs(result, files)
+        for name, plot in (("actions_per_trial.png", plot_actions), ("paths.png", plot_paths)):
+            path, fh = files.new(name)
+            fh.close()
+            plot(summary, result, path)
+        _, fh = files.new("summary.json")  # created last, so renamed into place last
+        with fh:
+            fh.write(json.dumps(summary, indent=1, sort_keys=False) + "\n")
+        files.commit()
+    except BaseException:
+        files.discard()
+        raise
     return summary
