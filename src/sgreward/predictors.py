@@ -151,12 +151,12 @@ class SVRPredictor:
 
     def fit(self, stream: FloatArray) -> None:
         """Fit the SVR on the (window, next) pairs of ``stream`` (see :class:`Predictor`)."""
-        x, y = training_pairs(stream, self._window)
-        if y.shape[0] == 0:
+        if stream.shape[0] <= self._window:  # no (window, next) pair yet
             return
         key = np.ascontiguousarray(stream, dtype=np.float64).tobytes()
         model = self._cache.get(key)
-        if model is None:
+        if model is None:  # build the training pairs only when a fit is needed
+            x, y = training_pairs(stream, self._window)
             model = fit_rbf_svr(x, y, self.c, self.epsilon, self.gamma)
             if self.cache_size > 0:
                 self._cache[key] = model
