@@ -8,7 +8,8 @@ import pytest
 import sgreward
 from conftest import random_blocks
 from sgreward import ConfigError, make_generator
-from sgreward._svr import _public_fit, fit_rbf_svr, rbf_gamma
+from sgreward._smo import solve_epsilon_svr
+from sgreward._svr import fit_rbf_svr, rbf_gamma
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.predictors import training_pairs
@@ -17,16 +18,39 @@ from sgreward.reference import ReferenceGenerator
 CONFIG = sgreward.paper_config()
 
 
-def test_direct_libsvm_fit_equals_public_svr():
+def _svr_problems(rng, n):
+    """Streams like the paper's (noise on one level, a jump, a 0/1 step) and pure noise."""
+    for k in range(n):
+        kind = k % 4
+        if kind == 0:
+            stream = 0.2 + 0.05 * rng.uniform(-1, 1, 100)
+        elif kind == 1:
+            stream = np.repeat(rng.uniform(0, 1, 2), 50) + 0.05 * rng.uniform(-1, 1, 100)
+        elif kind == 2:
+            stream = rng.uniform(0, 1, 100)
+        else:
+            stream = np.repeat([0.0, rng.uniform(0.2, 1)], 50)
+        yield training_pairs(stream, 5)
+
+
+def test_compiled_svr_fit_equals_sklearn_svr():
+    """The transcription of libsvm gives SVR's solution on 400 problems, shrinking included."""
+    from sklearn.svm import SVR
+
     rng = np.random.default_rng(0)
-    for _ in range(20):
-        stream = np.repeat(rng.uniform(0, 1, 2), 50) + 0.05 * rng.uniform(-1, 1, 100)
-        x, y = training_pairs(stream, 5)
-        fast = fit_rbf_svr(x, y, 1.0, 0.1, "scale")
-        public = _public_fit(x, y, 1.0, 0.1, rbf_gamma(x, "scale"))
-        np.testing.assert_array_equal(fast[0], public[0])
-        np.testing.assert_array_equal(fast[1], public[1])
-        assert fast[2:] == public[2:]
+    most_iterations = 0
+    for x, y in _svr_problems(rng, 400):
+        gamma = rbf_gamma(x, "scale")
+        model = SVR(kernel="rbf", C=1.0, epsilon=0.1, gamma="scale").fit(x, y)
+        assert gamma == model._gamma  # bit for bit, like numpy's var
+        sv, coef, intercept, _ = fit_rbf_svr(x, y, 1.0, 0.1, "scale")
+        np.testing.assert_array_equal(sv, model.support_vectors_)
+        np.testing.assert_allclose(coef, model.dual_coef_[0], rtol=0, atol=1e-12)
+        assert intercept == pytest.approx(model.intercept_[0], abs=1e-12)
+        iterations = solve_epsilon_svr(x, y, 1.0, 0.1, gamma)[2]
+        assert iterations == model.n_iter_
+        most_iterations = max(most_iterations, iterations)
+    assert most_iterations > 2 * 95  # some problems ran past libsvm's first shrinking
 
 
 @pytest.mark.parametrize("integration", ["logarithmic", "weighted_average"])

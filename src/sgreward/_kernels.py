@@ -15,7 +15,16 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["TRACE_FIELDS", "rbf_predict", "rbf_predict_stream", "sensor_pass"]
+__all__ = [
+    "TRACE_FIELDS",
+    "log_integration",
+    "log_integration_row",
+    "rbf_predict",
+    "rbf_predict_stream",
+    "sensor_pass",
+    "weighted_average",
+    "weighted_average_row",
+]
 
 #: Rows of the trace array filled by :func:`sensor_pass`.
 TRACE_FIELDS = ("mu", "threshold", "prediction", "e_m", "e_p", "e_t", "e", "m", "m_e")
@@ -182,6 +191,15 @@ def rbf_predict_stream(
         first: Index in ``out`` of window 0.
     """
     for i in range(stream.shape[0] - window + 1):
+        if i > 0:  # a window equal to the one before has the same prediction (same ops)
+            same = True
+            for col in range(window):
+                if stream[i + col] != stream[i - 1 + col]:
+                    same = False
+                    break
+            if same:
+                out[first + i] = out[first + i - 1]
+                continue
         acc = 0.0
         for q in range(sv.shape[0]):
             dist = 0.0
@@ -190,3 +208,85 @@ def rbf_predict_stream(
                 dist += t * t
             acc += coef[q] * math.exp(-gamma * dist)
         out[first + i] = lo + span * (acc + intercept)
+
+
+@njit(cache=True, nogil=True)
+def log_integration_row(ev: NDArray[np.float64], mask: NDArray[np.bool_], rho: float) -> float:
+    """Eqs. 16-17 for one action: ``-ln(1 + rho * sum_active(1 - M_E))``.
+
+    Args:
+        ev: ``M_E`` per sensor, shape ``(n_sensors,)``.
+        mask: Active sensors, shape ``(n_sensors,)``.
+        rho: Eq. 16's constant.
+    """
+    danger = 0.0
+    for i in range(ev.shape[0]):
+        if mask[i]:
+            danger += 1.0 - ev[i]
+    return 0.0 - math.log1p(rho * danger)
+
+
+@njit(cache=True, nogil=True)
+def weighted_average_row(
+    ev: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    x1: float,
+    x2: float,
+    x3: float,
+    x4: float,
+) -> float:
+    """Eqs. 13-15 for one action; the plain mean of the active ``M'`` where weights sum to 0.
+
+    Args:
+        ev: ``M_E`` per sensor, shape ``(n_sensors,)``.
+        mask: Active sensors, shape ``(n_sensors,)``.
+        x1: Eq. 15's decay.
+        x2: Eq. 15's angular frequency.
+        x3: Eq. 15's phase.
+        x4: Eq. 15's normaliser (non-zero).
+    """
+    num = 0.0
+    den = 0.0
+    plain = 0.0
+    count = 0
+    for i in range(ev.shape[0]):
+        if mask[i]:
+            m_prime = 2.0 * ev[i] - 1.0  # Eq. 13
+            u = m_prime + 1.0
+            w = math.exp(-x1 * u) * math.cos(x2 * u + x3) / x4  # Eq. 15
+            num += w * m_prime
+            den += w
+            plain += m_prime
+            count += 1
+    if count == 0:
+        return 0.0
+    if den == 0.0:
+        return plain / count
+    return num / den  # Eq. 14
+
+
+@njit(cache=True, nogil=True)
+def log_integration(
+    ev: NDArray[np.float64], mask: NDArray[np.bool_], rho: float
+) -> NDArray[np.float64]:
+    """:func:`log_integration_row` over the rows of ``(m, n_sensors)`` arrays -> ``(m,)``."""
+    out = np.empty(ev.shape[0])
+    for r in range(ev.shape[0]):
+        out[r] = log_integration_row(ev[r], mask[r], rho)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def weighted_average(
+    ev: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    x1: float,
+    x2: float,
+    x3: float,
+    x4: float,
+) -> NDArray[np.float64]:
+    """:func:`weighted_average_row` over the rows of ``(m, n_sensors)`` arrays -> ``(m,)``."""
+    out = np.empty(ev.shape[0])
+    for r in range(ev.shape[0]):
+        out[r] = weighted_average_row(ev[r], mask[r], x1, x2, x3, x4)
+    return out

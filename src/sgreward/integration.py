@@ -14,12 +14,14 @@ only moves when a dangerous input arrives). With no active sensor both methods r
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sgreward._kernels import log_integration, weighted_average
 from sgreward._validation import check_number, config_error
 from sgreward.errors import SensorInputError
 from sgreward.indicators import NEUTRAL_EVALUATION
@@ -120,8 +122,9 @@ class LogarithmicIntegration:
         """
         ev = _check_evaluations(evaluations)
         mask = active_mask(ev, active)
-        danger = np.where(mask, 1.0 - ev, 0.0).sum(axis=-1)
-        return np.asarray(0.0 - np.log1p(self.rho * danger), dtype=np.float64)
+        rows = np.ascontiguousarray(ev).reshape(math.prod(ev.shape[:-1]), ev.shape[-1])
+        out = log_integration(rows, np.ascontiguousarray(mask).reshape(rows.shape), self.rho)
+        return out.reshape(ev.shape[:-1])
 
 
 @dataclass(frozen=True)
@@ -176,15 +179,10 @@ class WeightedAverageIntegration:
         """
         ev = _check_evaluations(evaluations)
         mask = active_mask(ev, active)
-        m_prime = 2.0 * ev - 1.0
-        w = np.where(mask, self.weight(m_prime), 0.0)
-        num = (w * m_prime).sum(axis=-1)
-        den = w.sum(axis=-1)
-        count = mask.sum(axis=-1)
-        plain = np.where(mask, m_prime, 0.0).sum(axis=-1) / np.maximum(count, 1)
-        safe_den = np.where(den == 0.0, 1.0, den)
-        out = np.where(count == 0, 0.0, np.where(den == 0.0, plain, num / safe_den))
-        return np.asarray(out, dtype=np.float64)
+        rows = np.ascontiguousarray(ev).reshape(math.prod(ev.shape[:-1]), ev.shape[-1])
+        flat_mask = np.ascontiguousarray(mask).reshape(rows.shape)
+        out = weighted_average(rows, flat_mask, self.x1, self.x2, self.x3, self.x4)
+        return out.reshape(ev.shape[:-1])
 
 
 #: Integration classes by their config name.

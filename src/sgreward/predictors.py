@@ -7,9 +7,9 @@ values (``(x - min) / (max - min)``, see :class:`~sgreward.sensor.SensorState`),
 hyper-parameters do not depend on a sensor's units.
 
 * :class:`SVRPredictor`: the paper's, epsilon-SVR with an RBF kernel (Eq. 6:
-  ``f = w^T phi + b``), fitted with scikit-learn's libsvm; its prediction evaluates the
-  fitted RBF expansion with numpy, row by row, so a batch and a single window give
-  bit-identical predictions.
+  ``f = w^T phi + b``), fitted by a compiled transcription of libsvm's solver that gives
+  scikit-learn's ``SVR`` solution; its prediction evaluates the fitted RBF expansion in
+  compiled code, row by row, so a batch and a single window give bit-identical predictions.
 * :class:`LinearARPredictor`: a ridge-regularised linear autoregression, for users without
   the compute for an SVR.
 * :class:`LastValuePredictor`: predicts the last input; needs no fit.
@@ -105,9 +105,10 @@ class Predictor(Protocol):
 class SVRPredictor:
     """The paper's predictor: epsilon-SVR with an RBF kernel (Eqs. 5-6).
 
-    Fitting runs scikit-learn's libsvm with ``SVR``'s arguments (:mod:`sgreward._svr`); a
-    fit whose training data equal one of the last ``cache_size`` fits' reuses that model,
-    since libsvm's solution is deterministic (a sensor whose inputs repeat, like the
+    Fitting runs a compiled transcription of libsvm's solver with ``SVR``'s defaults
+    (:mod:`sgreward._smo`, tested against ``sklearn.svm.SVR``); a fit whose training data
+    equal one of the last ``cache_size`` fits' reuses that model, since the solution is
+    deterministic (a sensor whose inputs repeat, like the
     paper's temperature and collision sensors, rarely needs a new fit). Prediction
     evaluates ``sum_k alpha_k exp(-gamma |x - sv_k|^2) + b`` in compiled code, row by row.
 
