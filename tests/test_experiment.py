@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,14 +12,17 @@ import pytest
 import sgreward
 from sgreward import LogarithmicIntegration
 from sgreward.cli import main
-from sgreward.envs import default_map
+from sgreward.envs import default_map, load_map
 from sgreward.experiment import ExperimentSettings, run_experiment, run_one
 from sgreward.experiment.paper import PAPER_REWARDS, manual2_noise_free
 from sgreward.experiment.report import write_results
 from sgreward.experiment.runner import branch_transition
+from sgreward.experiment.settings import PAPER_BRANCHES
 
 GRID = default_map()
 CONFIG = sgreward.paper_config()
+#: The other table-consistent reconstruction of Fig. 2: danger only at the branch squares.
+BRANCH_ONLY = load_map(Path(__file__).resolve().parents[1] / "configs/maps/branch-only.txt")
 
 
 def test_branch_transitions_match_the_papers_labels():
@@ -172,26 +176,59 @@ def test_settings_validation():
         ExperimentSettings(methods=("Manual3",))
 
 
-@pytest.mark.parametrize("gamma_e", [0.02, 0.005])
-def test_known_gap_staying_beats_the_ideal_path_under_propsgr(gamma_e):
-    """Why PropSGR does not learn the path here (README, "What does not, and why").
+def _path_and_stay_values(grid, gamma_e):
+    """Discounted value of walking ``grid``'s ideal path, and of bumping a wall forever.
 
-    A wall bump is never rated dangerous, so staying at the start is worth
-    -0.05 / (1 - 0.99) = -5, while walking the ideal path, even after ten traversals have
-    taught the thresholds and predictors what it feels like, is worth less.
+    The path is walked ten times first, so that the thresholds and predictors know it.
     """
     from sgreward.envs import sensor_block
 
     gen = sgreward.RewardGenerator.from_config(CONFIG.replace(gamma_e=gamma_e))
     rng = np.random.default_rng(0)
-    path = GRID.ideal_path()
+    path = grid.ideal_path()
     for _ in range(10):
         rewards = [
-            -0.05 + gen.evaluate_action(sensor_block(GRID, a, b, False, rng)).reward
+            -0.05 + gen.evaluate_action(sensor_block(grid, a, b, False, rng)).reward
             for a, b in itertools.pairwise(path)
         ]
     value_path = sum(0.99**t * r for t, r in enumerate(rewards)) + 0.99 ** (len(rewards) - 1) * 1.0
-    bump = gen.evaluate_action(sensor_block(GRID, GRID.start, GRID.start, True, rng))
+    bump = gen.evaluate_action(sensor_block(grid, grid.start, grid.start, True, rng))
     assert bump.reward == 0.0  # a collision is not danger under Table 3's parameters
-    value_stay = -0.05 / (1 - 0.99)
+    return value_path, -0.05 / (1 - 0.99)
+
+
+@pytest.mark.parametrize("gamma_e", [0.02, 0.005])
+def test_known_gap_staying_beats_the_ideal_path_under_propsgr(gamma_e):
+    """Why PropSGR does not learn the path on the default map (README, "What does not").
+
+    A wall bump is never rated dangerous, so staying at the start is worth
+    -0.05 / (1 - 0.99) = -5, while walking the ideal path, even after ten traversals have
+    taught the thresholds and predictors what it feels like, is worth less.
+    """
+    value_path, value_stay = _path_and_stay_values(GRID, gamma_e)
     assert value_path < value_stay
+
+
+def test_branch_only_map_is_as_consistent_with_the_tables_as_the_default():
+    for label in PAPER_BRANCHES:
+        transition = branch_transition(BRANCH_ONLY, label)
+        assert transition is not None
+        assert transition == branch_transition(GRID, label)
+        entered = transition[1]
+        assert BRANCH_ONLY.terrain(entered) == GRID.terrain(entered), label
+    assert BRANCH_ONLY.ideal_path() == GRID.ideal_path()
+    assert BRANCH_ONLY.path_danger(BRANCH_ONLY.ideal_path()) == 2
+    assert GRID.path_danger(GRID.ideal_path()) == 10
+
+
+def test_on_the_branch_only_map_the_ideal_path_beats_staying():
+    value_path, value_stay = _path_and_stay_values(BRANCH_ONLY, 0.02)
+    assert value_path > value_stay
+
+
+def test_on_the_branch_only_map_propsgr_learns_the_ideal_path_at_the_papers_rho():
+    """Fig. 4's claim for PropSGR holds at rho = 1 on this reconstruction (one seed)."""
+    assert CONFIG.logarithmic.rho == 1.0
+    run = run_one("PropSGR", 0, ExperimentSettings(probes=2), CONFIG, BRANCH_ONLY)
+    assert run.ideal
+    assert abs(run.actions[-100:].mean() - 16) <= 1.6  # converged: within 10%

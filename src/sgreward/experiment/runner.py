@@ -27,6 +27,7 @@ from sgreward.engines import make_generator
 from sgreward.envs.maps import ACTION_NAMES, MOVES, GridMap, Position, parse_square, square_name
 from sgreward.envs.path_grid import PathGridEnv, sensor_block
 from sgreward.errors import ConfigError
+from sgreward.experiment.compiled import supports_compiled, train_sgr_compiled
 from sgreward.experiment.settings import ExperimentSettings
 from sgreward.manual import ManualReward, manual_reward
 from sgreward.wrappers import SGRReward
@@ -180,29 +181,15 @@ def probe_branches(
     return out
 
 
-def run_one(
-    method: str, seed: int, settings: ExperimentSettings, config: SGRConfig, grid: GridMap
-) -> RunResult:
-    """Train one Q-learning agent with one reward design (Eqs. 18-19, Table 1) and measure.
+def _train_python(
+    wrapped: Any, obs: Any, agent: QLearningAgent, settings: ExperimentSettings, n_cols: int
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Q-learning over ``settings.trials`` trials, one env step per action (any design).
 
-    Randomness: ``SeedSequence(seed)`` is split into the env's noise, the agent's
-    exploration, the design's own draws (Manual2) and the probes, the same for every design.
+    ``obs`` is the observation of the seeded reset that starts the first trial.
     """
-    env_ss, agent_ss, design_ss, probe_ss = np.random.SeedSequence(seed).spawn(4)
-    design_seed = int(design_ss.generate_state(1)[0])
-    wrapped = make_env(method, grid, config, settings.max_steps, design_seed, settings.engine)
-    agent = QLearningAgent(
-        grid.n_rows * grid.n_cols,
-        len(ACTION_NAMES),
-        np.random.default_rng(agent_ss),
-        settings.alpha,
-        settings.gamma,
-        settings.q_init,
-    )
-    n_cols = grid.n_cols
     actions = np.zeros(settings.trials, dtype=np.int64)
     returns = np.zeros(settings.trials)
-    obs, _ = wrapped.reset(seed=int(env_ss.generate_state(1)[0]))
     for trial in range(settings.trials):
         if trial:
             obs, _ = wrapped.reset()
@@ -222,6 +209,59 @@ def run_one(
                 break
         actions[trial] = steps
         returns[trial] = total
+    return actions, returns
+
+
+def run_one(
+    method: str,
+    seed: int,
+    settings: ExperimentSettings,
+    config: SGRConfig,
+    grid: GridMap,
+    compiled: bool = True,
+) -> RunResult:
+    """Train one Q-learning agent with one reward design (Eqs. 18-19, Table 1) and measure.
+
+    Randomness: ``SeedSequence(seed)`` is split into the env's noise, the agent's
+    exploration, the design's own draws (Manual2) and the probes, the same for every design.
+
+    Args:
+        method: The reward design, one of :data:`~sgreward.experiment.METHODS`.
+        seed: The seed.
+        settings: Trials, limits, learning rates, probes, engine.
+        config: The SGR config.
+        grid: The map.
+        compiled: Train SGR designs of the fast engine in the compiled loop of
+            :mod:`sgreward.experiment.compiled` (bit-identical, ~10x faster); False runs
+            the Python loop through the Gymnasium wrappers.
+    """
+    env_ss, agent_ss, design_ss, probe_ss = np.random.SeedSequence(seed).spawn(4)
+    design_seed = int(design_ss.generate_state(1)[0])
+    wrapped = make_env(method, grid, config, settings.max_steps, design_seed, settings.engine)
+    agent = QLearningAgent(
+        grid.n_rows * grid.n_cols,
+        len(ACTION_NAMES),
+        np.random.default_rng(agent_ss),
+        settings.alpha,
+        settings.gamma,
+        settings.q_init,
+    )
+    obs, _ = wrapped.reset(seed=int(env_ss.generate_state(1)[0]))
+    if (
+        compiled
+        and isinstance(wrapped, SGRReward)
+        and isinstance(wrapped.unwrapped, PathGridEnv)
+        and supports_compiled(wrapped.generator)
+    ):
+        epsilons = np.array(
+            [
+                epsilon_schedule(t, settings.epsilon0, settings.epsilon_decay)
+                for t in range(settings.trials)
+            ]
+        )
+        actions, returns = train_sgr_compiled(wrapped.unwrapped, wrapped.generator, agent, epsilons)
+    else:
+        actions, returns = _train_python(wrapped, obs, agent, settings, grid.n_cols)
     path, reached = greedy_path(agent, grid, settings.max_steps)
     probes = probe_branches(wrapped, grid, settings, np.random.default_rng(probe_ss))
     names = wrapped.generator.sensor_names if isinstance(wrapped, SGRReward) else ()

@@ -1,0 +1,367 @@
+"""The training loop of an SGR design, compiled: env, SGR and Q-learning in one numba loop.
+
+``run_one`` trains PrevSGR and PropSGR with :class:`~sgreward.envs.PathGridEnv`,
+:class:`~sgreward.wrappers.SGRReward` and :class:`~sgreward.agents.QLearningAgent`, one
+Python call each per action. At ~100 us per action that is most of a seed's time, since an
+SGR design that never settles on the path takes ~200,000 actions. :func:`train_sgr_compiled`
+runs the same loop in compiled code: the same grid transitions, the same draws from the
+same generators in the same order (numba shares NumPy's bit generators and reproduces
+``uniform``, ``random`` and ``integers``; ``rng.choice(best)`` is
+``best[rng.integers(0, len(best))]``), the same per-sensor kernels of the fast engine
+(:mod:`sgreward._kernels`), the same SVR solver (:mod:`sgreward._smo`) and the same
+integration kernels. Its actions, returns, Q-table and final SGR state are bit-identical
+to the Python loop's (``tests/test_experiment.py`` compares them), so it is an
+implementation detail of the fast engine, used whenever the design's config allows it
+(:func:`supports_compiled`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple, TypeGuard
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from sgreward._kernels import (
+    TRACE_FIELDS,
+    log_integration_row,
+    rbf_predict_stream,
+    sensor_pass,
+    weighted_average_row,
+)
+from sgreward._smo import fit_rbf_svr_compiled, scale_gamma
+from sgreward.agents.qlearning import QLearningAgent
+from sgreward.envs.maps import MOVES, GridMap
+from sgreward.envs.path_grid import (
+    SENSOR_NAMES,
+    TEMPERATURE_HOT,
+    TEMPERATURE_NORMAL,
+    VIBRATION_NOISE,
+    VIBRATION_PAVED,
+    VIBRATION_UNEVEN,
+    PathGridEnv,
+)
+from sgreward.generator import RewardGenerator
+from sgreward.integration import LogarithmicIntegration, WeightedAverageIntegration
+
+__all__ = ["supports_compiled", "train_sgr_compiled"]
+
+_KINDS = {"logarithmic": 0, "weighted_average": 1}
+
+
+def supports_compiled(generator: object) -> TypeGuard[RewardGenerator]:
+    """Whether :func:`train_sgr_compiled` can stand in for the Python loop.
+
+    True for the fast engine's :class:`RewardGenerator` whose sensors are the env's three,
+    in the env's order, each with an SVR predictor, and whose integration is one of the two
+    paper methods.
+    """
+    if not isinstance(generator, RewardGenerator):
+        return False
+    if generator.sensor_names != SENSOR_NAMES:
+        return False
+    if not isinstance(generator.integration, LogarithmicIntegration | WeightedAverageIntegration):
+        return False
+    return all(s.spec.predictor.kind == "svr" for s in generator.sensors)
+
+
+class _FitCache(NamedTuple):
+    """Recent SVR fits per sensor, keyed by the raw history they were fitted on.
+
+    Shapes: ``hist (n_sensors, K, H)``, ``length (n_sensors, K)`` (0: empty slot),
+    ``sv (n_sensors, K, H, L)``, ``coef (n_sensors, K, H)``, ``n_sv (n_sensors, K)``,
+    ``scalars (n_sensors, K, 2)`` (intercept, gamma), ``next (n_sensors,)`` (slot to
+    overwrite, round robin).
+    """
+
+    hist: NDArray[np.float64]
+    length: NDArray[np.int64]
+    sv: NDArray[np.float64]
+    coef: NDArray[np.float64]
+    n_sv: NDArray[np.int64]
+    scalars: NDArray[np.float64]
+    next: NDArray[np.int64]
+
+
+def _fit_cache(n_sensors: int, slots: int, history: int, window: int) -> _FitCache:
+    return _FitCache(
+        np.zeros((n_sensors, slots, history)),
+        np.zeros((n_sensors, slots), dtype=np.int64),
+        np.zeros((n_sensors, slots, history, window)),
+        np.zeros((n_sensors, slots, history)),
+        np.zeros((n_sensors, slots), dtype=np.int64),
+        np.zeros((n_sensors, slots, 2)),
+        np.zeros(n_sensors, dtype=np.int64),
+    )
+
+
+@njit(cache=True, nogil=True)
+def _cached(hist: NDArray[np.float64], length: NDArray[np.int64], h: NDArray[np.float64]) -> int:
+    """The slot whose history equals ``h``, or -1."""
+    for slot in range(length.shape[0]):
+        if length[slot] != h.shape[0]:
+            continue
+        same = True
+        for k in range(h.shape[0]):
+            if hist[slot, k] != h[k]:
+                same = False
+                break
+        if same:
+            return slot
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _sgr_reward(
+    block: NDArray[np.float64],
+    hist: NDArray[np.float64],
+    hist_len: NDArray[np.int64],
+    delta: NDArray[np.float64],
+    d: NDArray[np.float64],
+    par: NDArray[np.float64],
+    ipar: NDArray[np.int64],
+    gamma_e: float,
+    kind: int,
+    ipars: NDArray[np.float64],
+    m_e: NDArray[np.float64],
+    active: NDArray[np.bool_],
+    trace: NDArray[np.float64],
+    cache: _FitCache,
+) -> float:
+    """One action of :meth:`RewardGenerator.evaluate_action` (Eqs. 1-17), state in arrays.
+
+    ``par[i]`` holds sensor ``i``'s ``(min, span, max, N, beta, S, k, gamma_t, C, epsilon,
+    gamma)`` (``gamma < 0`` for ``"scale"``); ``ipar[i]`` its ``(L, H)``.
+    """
+    n_in = block.shape[0]
+    for i in range(block.shape[1]):
+        lo, span, vmax = par[i, 0], par[i, 1], par[i, 2]
+        window, history = ipar[i, 0], ipar[i, 1]
+        h = hist[i, : hist_len[i]]
+        x = np.ascontiguousarray(block[:, i])
+        prediction = np.full(n_in, np.nan)
+        if h.shape[0] > window:  # begin_action: refit on the last H inputs
+            slot = _cached(cache.hist[i], cache.length[i], h)
+            if slot < 0:  # a fit is deterministic: reuse one on the same history
+                slot = cache.next[i]
+                cache.next[i] = (slot + 1) % cache.length.shape[1]
+                scaled = (h - lo) / span
+                n_pairs = scaled.shape[0] - window
+                feats = np.empty((n_pairs, window))
+                for r in range(n_pairs):
+                    feats[r] = scaled[r : r + window]
+                target = scaled[window:].copy()
+                g = scale_gamma(feats) if par[i, 10] < 0 else par[i, 10]
+                sv, coef, b = fit_rbf_svr_compiled(feats, target, par[i, 8], par[i, 9], g)
+                cache.hist[i, slot, : h.shape[0]] = h
+                cache.length[i, slot] = h.shape[0]
+                cache.n_sv[i, slot] = coef.shape[0]
+                cache.sv[i, slot, : coef.shape[0], :window] = sv
+                cache.coef[i, slot, : coef.shape[0]] = coef
+                cache.scalars[i, slot, 0] = b
+                cache.scalars[i, slot, 1] = g
+            n_sv = cache.n_sv[i, slot]
+            sv = np.ascontiguousarray(cache.sv[i, slot, :n_sv, :window])
+            coef = cache.coef[i, slot, :n_sv]
+            intercept = cache.scalars[i, slot, 0]
+            g = cache.scalars[i, slot, 1]
+            past = h[h.shape[0] - window :]
+            stream = np.concatenate((past, x[:-1]))
+            rbf_predict_stream(stream, window, lo, span, sv, coef, intercept, g, prediction, 0)
+        _, _, m, new_delta, new_d, act = sensor_pass(
+            x, prediction, 0.0, 0, 0.5, delta[i], d[i], vmax, par[i, 3], par[i, 4],
+            par[i, 5], par[i, 6], par[i, 7], gamma_e, trace,
+        )  # fmt: skip
+        m_e[i] = m
+        active[i] = act
+        delta[i] = new_delta
+        d[i] = new_d
+        keep = min(history, hist_len[i] + n_in)  # commit: history <- last H inputs
+        merged = np.concatenate((h, x))[-keep:]
+        hist[i, :keep] = merged
+        hist_len[i] = keep
+    if kind == 0:
+        return log_integration_row(m_e, active, ipars[0])
+    return weighted_average_row(m_e, active, ipars[0], ipars[1], ipars[2], ipars[3])
+
+
+@njit(cache=True, nogil=True)
+def _train(
+    next_state: NDArray[np.int64],
+    collide: NDArray[np.bool_],
+    vib: NDArray[np.float64],
+    temp: NDArray[np.float64],
+    start: int,
+    goal: int,
+    q: NDArray[np.float64],
+    epsilons: NDArray[np.float64],
+    alpha: float,
+    gamma: float,
+    max_steps: int,
+    step_reward: float,
+    goal_reward: float,
+    n_in: int,
+    env_rng: Any,
+    agent_rng: Any,
+    hist: NDArray[np.float64],
+    hist_len: NDArray[np.int64],
+    delta: NDArray[np.float64],
+    d: NDArray[np.float64],
+    par: NDArray[np.float64],
+    ipar: NDArray[np.int64],
+    gamma_e: float,
+    kind: int,
+    ipars: NDArray[np.float64],
+    cache: _FitCache,
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """The loop of ``run_one`` for an SGR design; ``q`` and the SGR state change in place."""
+    trials = epsilons.shape[0]
+    n_actions = q.shape[1]
+    actions = np.zeros(trials, dtype=np.int64)
+    returns = np.zeros(trials)
+    n_sensors = par.shape[0]
+    m_e = np.empty(n_sensors)
+    active = np.empty(n_sensors, dtype=np.bool_)
+    trace = np.empty((len(TRACE_FIELDS), 0))
+    block = np.empty((n_in, 3))
+    half = n_in // 2
+    for trial in range(trials):
+        eps = epsilons[trial]
+        state = start
+        total = 0.0
+        steps = 0
+        while True:
+            if agent_rng.random() < eps:  # QLearningAgent.act
+                action = agent_rng.integers(0, n_actions)
+            else:
+                row = q[state]
+                best_value = row.max()
+                n_best = 0
+                for b in range(n_actions):
+                    if row[b] == best_value:
+                        n_best += 1
+                pick = 0 if n_best == 1 else agent_rng.integers(0, n_best)
+                action = -1
+                for b in range(n_actions):
+                    if row[b] == best_value:
+                        if pick == 0:
+                            action = b
+                            break
+                        pick -= 1
+            nxt = next_state[state, action]  # PathGridEnv.step
+            noise = env_rng.uniform(-1.0, 1.0, n_in)
+            for j in range(n_in):
+                here = state if j < half else nxt
+                block[j, 0] = vib[here] + VIBRATION_NOISE * noise[j]
+                block[j, 1] = temp[here]
+                block[j, 2] = 1.0 if (j >= half and collide[state, action]) else 0.0
+            steps += 1
+            terminated = nxt == goal
+            r_env = step_reward + (goal_reward if terminated else 0.0)
+            truncated = not terminated and steps >= max_steps
+            sgr = _sgr_reward(
+                block, hist, hist_len, delta, d, par, ipar, gamma_e, kind, ipars, m_e, active,
+                trace, cache,
+            )  # fmt: skip
+            reward = r_env + sgr  # SGRReward, mode "add"
+            target = reward if terminated else reward + gamma * q[nxt].max()  # Eq. 18
+            q[state, action] += alpha * (target - q[state, action])
+            total += reward
+            state = nxt
+            if terminated or truncated:
+                break
+        actions[trial] = steps
+        returns[trial] = total
+    return actions, returns
+
+
+def _sensor_arrays(
+    generator: RewardGenerator,
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """Per-sensor constants ``par``/``ipar`` and the history buffer of ``generator``."""
+    par = np.empty((generator.n_sensors, 11))
+    ipar = np.empty((generator.n_sensors, 2), dtype=np.int64)
+    width = max(s.spec.predictor.history for s in generator.sensors)
+    hist = np.zeros((generator.n_sensors, width))
+    hist_len = np.zeros(generator.n_sensors, dtype=np.int64)
+    for i, sensor in enumerate(generator.sensors):
+        spec, p = sensor.spec, sensor.spec.predictor
+        gamma = -1.0 if p.gamma == "scale" else float(p.gamma)
+        par[i, :7] = (spec.min, spec.span, spec.max, spec.n, spec.beta, spec.s, spec.k)
+        par[i, 7:] = (spec.gamma_t, p.c, p.epsilon, gamma)
+        ipar[i] = (p.window, p.history)
+        hist_len[i] = sensor.history.shape[0]
+        hist[i, : hist_len[i]] = sensor.history
+    return par, ipar, hist, hist_len
+
+
+def _grid_arrays(
+    grid: GridMap,
+) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Transitions and terrain levels per state index ``row * n_cols + col``."""
+    n_states = grid.n_rows * grid.n_cols
+    next_state = np.zeros((n_states, len(MOVES)), dtype=np.int64)
+    collide = np.zeros((n_states, len(MOVES)), dtype=np.bool_)
+    vib = np.zeros(n_states)
+    temp = np.zeros(n_states)
+    for pos in grid.free_squares():
+        s = pos[0] * grid.n_cols + pos[1]
+        vib[s] = VIBRATION_UNEVEN if grid.uneven(pos) else VIBRATION_PAVED
+        temp[s] = TEMPERATURE_HOT if grid.hot(pos) else TEMPERATURE_NORMAL
+        for a in range(len(MOVES)):
+            dst, hit = grid.transition(pos, a)
+            next_state[s, a] = dst[0] * grid.n_cols + dst[1]
+            collide[s, a] = hit
+    return next_state, collide, vib, temp
+
+
+def train_sgr_compiled(
+    env: PathGridEnv,
+    generator: RewardGenerator,
+    agent: QLearningAgent,
+    epsilons: NDArray[np.float64],
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Train ``agent`` on ``env`` with SGR rewards ``r_EX + M*`` for ``len(epsilons)`` trials.
+
+    The env must have been reset with its seed; ``env.np_random``, ``agent.rng``,
+    ``agent.q`` and the generator's sensor states advance exactly as the Python loop of
+    ``run_one`` would advance them.
+
+    Args:
+        env: The unwrapped PathGrid env (its grid, limits, rewards and noise generator).
+        generator: The design's fast-engine generator (see :func:`supports_compiled`).
+        agent: The Q-learning agent (table, rates, exploration generator).
+        epsilons: Exploration rate per trial, shape ``(trials,)``.
+
+    Returns:
+        Actions and summed rewards per trial, shapes ``(trials,)``.
+    """
+    grid = env.grid
+    next_state, collide, vib, temp = _grid_arrays(grid)
+    par, ipar, hist, hist_len = _sensor_arrays(generator)
+    delta = np.array([s.delta for s in generator.sensors])
+    d = np.array([s.d for s in generator.sensors])
+    integ = generator.integration
+    kind = _KINDS[integ.name]
+    if isinstance(integ, LogarithmicIntegration):
+        ipars = np.array([integ.rho, 0.0, 0.0, 0.0])
+    elif isinstance(integ, WeightedAverageIntegration):
+        ipars = np.array([integ.x1, integ.x2, integ.x3, integ.x4])
+    else:  # supports_compiled rules this out
+        raise TypeError(f"no compiled loop for integration {integ!r}")
+    actions, returns = _train(
+        next_state, collide, vib, temp,
+        grid.start[0] * grid.n_cols + grid.start[1],
+        grid.goal[0] * grid.n_cols + grid.goal[1],
+        agent.q, np.ascontiguousarray(epsilons, dtype=np.float64),
+        agent.alpha, agent.gamma, env.max_steps, env.step_reward, env.goal_reward,
+        env.inputs_per_action, env.np_random, agent.rng,
+        hist, hist_len, delta, d, par, ipar, generator.gamma_e, kind, ipars,
+        _fit_cache(generator.n_sensors, 8, hist.shape[1], int(ipar[:, 0].max())),
+    )  # fmt: skip
+    for i, sensor in enumerate(generator.sensors):
+        sensor.delta = float(delta[i])
+        sensor.d = float(d[i])
+        sensor.history = hist[i, : hist_len[i]].copy()
+    return actions, returns

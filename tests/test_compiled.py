@@ -1,0 +1,90 @@
+"""The compiled training loop against the Python loop through the Gymnasium wrappers."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sgreward
+from sgreward import PredictorSpec
+from sgreward.agents.qlearning import QLearningAgent, epsilon_schedule
+from sgreward.engines import make_generator
+from sgreward.envs import default_map, load_map
+from sgreward.experiment import ExperimentSettings, run_one
+from sgreward.experiment.compiled import supports_compiled, train_sgr_compiled
+from sgreward.experiment.runner import _train_python, make_env
+
+CONFIG = sgreward.paper_config()
+GRIDS = {
+    "default": default_map(),
+    "branch-only": load_map(Path(__file__).resolve().parents[1] / "configs/maps/branch-only.txt"),
+}
+
+
+def _trained(method, grid, settings, compiled):
+    """(actions, returns, Q-table, generator) after training one design, either loop."""
+    wrapped = make_env(method, grid, CONFIG, settings.max_steps, 7, "fast")
+    agent = QLearningAgent(grid.n_rows * grid.n_cols, 4, np.random.default_rng(11), 0.3, 0.99)
+    obs, _ = wrapped.reset(seed=5)
+    if compiled:
+        eps = np.array([epsilon_schedule(t) for t in range(settings.trials)])
+        actions, returns = train_sgr_compiled(wrapped.unwrapped, wrapped.generator, agent, eps)
+    else:
+        actions, returns = _train_python(wrapped, obs, agent, settings, grid.n_cols)
+    return actions, returns, agent.q, wrapped
+
+
+@pytest.mark.parametrize("map_name", list(GRIDS))
+@pytest.mark.parametrize("method", ["PrevSGR", "PropSGR"])
+def test_compiled_loop_is_bit_identical_to_the_python_loop(method, map_name):
+    settings = ExperimentSettings(trials=25)
+    grid = GRIDS[map_name]
+    a = _trained(method, grid, settings, compiled=True)
+    b = _trained(method, grid, settings, compiled=False)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_array_equal(a[2], b[2])
+    assert a[0].sum() > 1000  # a real workload: predictors fitted, thresholds moved
+    for sa, sb in zip(a[3].generator.sensors, b[3].generator.sensors, strict=True):
+        assert sa.delta == sb.delta
+        assert sa.d == sb.d
+        np.testing.assert_array_equal(sa.history, sb.history)
+    # The env's noise stream and the agent's exploration stream advanced alike.
+    assert a[3].unwrapped.np_random.random() == b[3].unwrapped.np_random.random()
+
+
+def test_run_one_results_do_not_depend_on_the_loop():
+    settings = ExperimentSettings(trials=20, probes=3)
+    grid = GRIDS["default"]
+    a = run_one("PropSGR", 2, settings, CONFIG, grid, compiled=True)
+    b = run_one("PropSGR", 2, settings, CONFIG, grid, compiled=False)
+    assert a.actions.tolist() == b.actions.tolist()
+    np.testing.assert_array_equal(a.returns, b.returns)
+    assert a.greedy_path == b.greedy_path
+    for label, probe in a.probes.items():
+        np.testing.assert_array_equal(probe.rewards, b.probes[label].rewards)
+        np.testing.assert_array_equal(probe.evaluations, b.probes[label].evaluations)
+
+
+def test_supports_compiled_only_what_it_reproduces():
+    assert supports_compiled(make_generator(CONFIG, "logarithmic", "fast"))
+    assert supports_compiled(make_generator(CONFIG, "weighted_average", "fast"))
+    assert not supports_compiled(make_generator(CONFIG, "logarithmic", "reference"))
+    linear = dataclasses.replace(CONFIG.sensors[0], predictor=PredictorSpec(kind="linear"))
+    other = CONFIG.replace(sensors=(linear, *CONFIG.sensors[1:]))
+    assert not supports_compiled(make_generator(other, "logarithmic", "fast"))
+    swapped = CONFIG.replace(sensors=(CONFIG.sensors[1], CONFIG.sensors[0], CONFIG.sensors[2]))
+    assert not supports_compiled(make_generator(swapped, "logarithmic", "fast"))
+
+
+def test_unsupported_configs_fall_back_to_the_python_loop():
+    linear = dataclasses.replace(CONFIG.sensors[0], predictor=PredictorSpec(kind="linear"))
+    other = CONFIG.replace(sensors=(linear, *CONFIG.sensors[1:]))
+    settings = ExperimentSettings(trials=5, probes=2)
+    a = run_one("PropSGR", 0, settings, other, GRIDS["default"], compiled=True)
+    b = run_one("PropSGR", 0, settings, other, GRIDS["default"], compiled=False)
+    assert a.actions.tolist() == b.actions.tolist()
+    np.testing.assert_array_equal(a.returns, b.returns)
