@@ -36,8 +36,9 @@ pytest: $(VENV)/.installed-test  ## the test suite alone
 
 test: lint typecheck pytest  ## everything CI runs: ruff, mypy, pytest
 
-reproduce: $(VENV)/.installed  ## the paper's path-learning experiment, 10 seeds, into $(OUT)/
+reproduce: $(VENV)/.installed  ## the paper's experiment, 10 seeds, on both map reconstructions, into $(OUT)/
 	$(BIN)/sgreward reproduce --out $(OUT)
+	$(BIN)/sgreward reproduce --map configs/maps/branch-only.txt --out $(OUT)/branch-only
 
 bench: $(VENV)/.installed-test  ## benchmarks against the reference implementation
 	$(BIN)/python benchmarks/run.py

@@ -28,7 +28,7 @@ import numpy as np
 import sgreward
 from sgreward import PredictorSpec, RewardGenerator, SensorSpec
 from sgreward.envs import default_map
-from sgreward.experiment import ExperimentSettings, run_one
+from sgreward.experiment import ExperimentSettings, run_experiment, run_one
 from sgreward.reference import ReferenceGenerator
 
 
@@ -86,12 +86,17 @@ def bench_experiment(cfg: sgreward.SGRConfig, ref_trials: int) -> dict[str, obje
     out["fast_per_design_s"] = {m: round(t, 2) for m, (t, _) in per_design.items()}
     out["fast_actions"] = {m: a for m, (_, a) in per_design.items()}
     out["fast_total_s"] = sum(t for t, _ in per_design.values())
+    # The goal's figure: one seed, all four designs, on the machine's cores (2 here).
+    start = time.perf_counter()
+    run_experiment(full, cfg, grid, jobs=os.cpu_count(), progress=False)
+    out["fast_one_seed_all_cores_s"] = time.perf_counter() - start
     # Reference: the same SGR designs for the first `ref_trials` trials, timed per action,
     # extrapolated to the fast engine's action counts of the full run.
     part = ExperimentSettings(trials=ref_trials, probes=1, seeds=(0,), engine="reference")
     part_fast = ExperimentSettings(trials=ref_trials, probes=1, seeds=(0,))
     ref_total = 0.0
     ratios = {}
+    python_loop = {}
     for method in ("PrevSGR", "PropSGR"):
         start = time.perf_counter()
         r = run_one(method, 0, part, cfg, grid)
@@ -99,13 +104,18 @@ def bench_experiment(cfg: sgreward.SGRConfig, ref_trials: int) -> dict[str, obje
         start = time.perf_counter()
         f = run_one(method, 0, part_fast, cfg, grid)
         t_fast = time.perf_counter() - start
-        assert f.actions.tolist() == r.actions.tolist(), "engines diverged"
+        start = time.perf_counter()
+        py = run_one(method, 0, part_fast, cfg, grid, compiled=False)
+        t_py = time.perf_counter() - start
+        assert f.actions.tolist() == r.actions.tolist() == py.actions.tolist(), "diverged"
         per_action_ref = t_ref / r.actions.sum()
         ratios[method] = float((t_ref / r.actions.sum()) / (t_fast / f.actions.sum()))
+        python_loop[method] = float(t_py / t_fast)
         ref_total += per_action_ref * per_design[method][1]
     manual = sum(per_design[m][0] for m in ("Manual1", "Manual2"))
     out["reference_total_s_extrapolated"] = ref_total + manual
     out["reference_over_fast_per_action"] = {m: round(v, 1) for m, v in ratios.items()}
+    out["python_loop_over_compiled"] = {m: round(v, 1) for m, v in python_loop.items()}
     out["reference_measured_trials"] = ref_trials
     return out
 
@@ -171,16 +181,24 @@ def main() -> None:
     print(f"    ratio     {a['fast_inputs_per_s'] / a['reference_inputs_per_s']:>12.1f}x")
 
     b = bench_experiment(cfg, args.ref_trials)
-    print("\n(b) one seed of the paper experiment (4 designs x 1000 trials, one core)")
+    print("\n(b) one seed of the paper experiment (4 designs x 1000 trials; per design: one core)")
     for method, seconds in b["fast_per_design_s"].items():  # type: ignore[union-attr]
         print(f"    fast {method:8s} {seconds:8.2f} s  ({b['fast_actions'][method]:,} actions)")  # type: ignore[index]
     print(f"    fast total       {b['fast_total_s']:8.2f} s")
+    print(
+        f"    fast, one seed on all {os.cpu_count()} cores (run_experiment, incl. probes): "
+        f"{b['fast_one_seed_all_cores_s']:.2f} s wall"
+    )
     print(
         f"    reference total  {b['reference_total_s_extrapolated']:8.1f} s  (extrapolated: "
         f"per-action time measured on the first {b['reference_measured_trials']} trials "
         "of PrevSGR and PropSGR)"
     )
     print(f"    reference/fast per SGR action: {b['reference_over_fast_per_action']}")
+    print(
+        "    fast engine through the Python loop (Gymnasium wrappers) / compiled loop, "
+        f"same trials: {b['python_loop_over_compiled']}"
+    )
 
     print("\n(c) fast engine, ms per action by sensors x inputs per action (SVR on every sensor)")
     rows = bench_scaling()

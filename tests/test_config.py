@@ -163,3 +163,9 @@ def test_rho_variant_differs_from_the_paper_only_in_rho():
     assert (
         variant.replace(logarithmic=sgreward.LogarithmicIntegration(1.0)) == sgreward.paper_config()
     )
+
+
+def test_gamma_e_variant_differs_from_the_paper_only_in_gamma_e():
+    variant = load_config(PAPER.parent / "gamma_e0.005.toml")
+    assert variant.gamma_e == 0.005
+    assert variant.replace(gamma_e=0.02) == sgreward.paper_config()

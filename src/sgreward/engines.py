@@ -1,7 +1,9 @@
 """Evaluation engines: one API, two implementations.
 
 * ``"fast"``: :class:`~sgreward.RewardGenerator`, compiled per-sensor passes
-  (:mod:`sgreward._kernels`) and direct libsvm fits;
+  (:mod:`sgreward._kernels`) and a compiled transcription of libsvm's SVR solver
+  (:mod:`sgreward._smo`); the experiment trains its SGR designs in one compiled loop
+  (:mod:`sgreward.experiment.compiled`);
 * ``"reference"``: :class:`~sgreward.reference.ReferenceGenerator`, the literal per-input
   loop with one scikit-learn call per prediction.
 

@@ -136,5 +136,6 @@ def plot_paths(summary: dict[str, Any], result: ExperimentResult, path: Path) ->
         "Greedy paths after learning (paper Fig. 4); dotted: ideal path; width: share of seeds"
     )
     fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+    fig.subplots_adjust(hspace=0.28)  # keep a row's column letters clear of the next title
     fig.savefig(path, format="png")
     plt.close(fig)
