@@ -26,6 +26,9 @@ __all__ = [
     "weighted_average_row",
 ]
 
+#: An exponent below this gives ``exp(-x) > 0.50002``, no danger (0.6931 < ln 2).
+_BELOW_LN2 = 0.6931
+
 #: Rows of the trace array filled by :func:`sensor_pass`.
 TRACE_FIELDS = ("mu", "threshold", "prediction", "e_m", "e_p", "e_t", "e", "m", "m_e")
 
@@ -87,21 +90,28 @@ def sensor_pass(
             z = -math.inf
         else:
             z = 0.0
-        if z >= 0.0:
+        # An indicator of 0.5 or more has weight 0 in Eqs. 9-11, so unless it is traced its
+        # value is not needed: where it is certainly >= 0.5 (z <= 0 in Eq. 1; an exponent
+        # below 0.6931 < ln 2 in Eqs. 4 and 7) the exp is skipped and 1.0 stands in.
+        if z > 0.0:
             ez = math.exp(-z)
             e_m = ez / (1.0 + ez)
+        elif keep:
+            e_m = 0.5 if z == 0.0 else 1.0 / (1.0 + math.exp(z))
         else:
-            e_m = 1.0 / (1.0 + math.exp(z))
+            e_m = 1.0
         threshold = delta
         delta = delta + beta * (mu - delta)  # Eq. 3
         p = prediction[j]
-        if math.isnan(p):
-            e_p = 1.0
-        else:
+        e_p = 1.0
+        if not math.isnan(p):
             err = xj - p
-            e_p = math.exp(-(err * err) / s)  # Eqs. 4-5
+            q = (err * err) / s
+            if keep or q >= _BELOW_LN2:
+                e_p = math.exp(-q)  # Eqs. 4-5
         d = d + 1.0 if xj == 0.0 else gamma_t * d  # Eq. 8
-        e_t = math.exp(-d / k)  # Eq. 7
+        r = d / k
+        e_t = math.exp(-r) if (keep or r >= _BELOW_LN2) else 1.0  # Eq. 7
         m = 0  # Eqs. 9-11
         log_sum = 0.0
         for v in (e_m, e_p, e_t):
