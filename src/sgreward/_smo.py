@@ -387,8 +387,9 @@ def solve_epsilon_svr(
         k.sign[t], k.sign[t + n] = 1, -1
         k.sample[t], k.sample[t + n] = t, t
         # K(x_t, x_t) = exp(-gamma (|x_t|^2 + |x_t|^2 - 2 x_t.x_t)), with the dot that
-        # gave |x_t|^2, as libsvm computes it
-        k.qd[t] = math.exp(-gamma * (x_square[t] + x_square[t] - 2.0 * x_square[t]))
+        # gave |x_t|^2, as libsvm computes it: exp(-0.0) = 1 unless |x_t|^2 overflowed
+        arg = x_square[t] + x_square[t] - 2.0 * x_square[t]
+        k.qd[t] = 1.0 if arg == 0.0 else math.exp(-gamma * arg)
         k.qd[t + n] = k.qd[t]
         d.p[t], d.p[t + n] = epsilon - target[t], epsilon + target[t]
         d.y[t], d.y[t + n] = 1, -1
