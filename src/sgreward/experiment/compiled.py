@@ -1,16 +1,16 @@
 """The training loop of an SGR design, compiled: env, SGR and Q-learning in one numba loop.
 
-``run_one`` trains PrevSGR and PropSGR with :class:`~sgreward.envs.PathGridEnv`,
-:class:`~sgreward.wrappers.SGRReward` and :class:`~sgreward.agents.QLearningAgent`, one
-Python call each per action. At ~100 us per action that is most of a seed's time, since an
-SGR design that never settles on the path takes ~200,000 actions. :func:`train_sgr_compiled`
+Through :class:`~sgreward.envs.PathGridEnv`, :class:`~sgreward.wrappers.SGRReward` and
+:class:`~sgreward.agents.QLearningAgent` an action costs several Python calls, 4-6 times
+the action itself (``make bench``), and an SGR design that never settles on the path takes
+~200,000 actions per seed. :func:`train_sgr_compiled`
 runs the same loop in compiled code: the same grid transitions, the same draws from the
 same generators in the same order (numba shares NumPy's bit generators and reproduces
 ``uniform``, ``random`` and ``integers``; ``rng.choice(best)`` is
 ``best[rng.integers(0, len(best))]``), the same per-sensor kernels of the fast engine
 (:mod:`sgreward._kernels`), the same SVR solver (:mod:`sgreward._smo`) and the same
 integration kernels. Its actions, returns, Q-table and final SGR state are bit-identical
-to the Python loop's (``tests/test_experiment.py`` compares them), so it is an
+to the Python loop's (``tests/test_compiled.py`` compares them), so it is an
 implementation detail of the fast engine, used whenever the design's config allows it
 (:func:`supports_compiled`).
 """

@@ -232,7 +232,7 @@ def run_one(
         config: The SGR config.
         grid: The map.
         compiled: Train SGR designs of the fast engine in the compiled loop of
-            :mod:`sgreward.experiment.compiled` (bit-identical, ~10x faster); False runs
+            :mod:`sgreward.experiment.compiled` (bit-identical, 4-6x faster); False runs
             the Python loop through the Gymnasium wrappers.
     """
     env_ss, agent_ss, design_ss, probe_ss = np.random.SeedSequence(seed).spawn(4)
