@@ -43,5 +43,6 @@ reproduce: $(VENV)/.installed  ## the paper's experiment, 10 seeds, on both map 
 bench: $(VENV)/.installed-test  ## benchmarks against the reference implementation
 	$(BIN)/python benchmarks/run.py
 
-clean:  ## remove the virtual environment and caches
+clean:  ## remove the virtual environment and caches (numba's compiled kernels included)
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	find src -name '*.nbi' -delete -o -name '*.nbc' -delete
