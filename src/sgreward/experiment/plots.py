@@ -22,7 +22,10 @@ COLORS = {"Manual1": "#1f77b4", "Manual2": "#2ca02c", "PrevSGR": "#d62728", "Pro
 
 
 def plot_actions(summary: dict[str, Any], result: ExperimentResult, path: Path) -> None:
-    """Fig. 3: actions per trial, mean over seeds with a 95% t-interval band, log scale."""
+    """Fig. 3: actions per trial, mean over seeds with a 95% t-interval band, log scale.
+
+    The band is the t-interval of the mean, clipped to the range of the seeds' values.
+    """
     fig, ax = plt.subplots(figsize=(9, 5), dpi=120)
     for method in result.settings.methods:
         runs = result.by_method(method)
@@ -34,15 +37,20 @@ def plot_actions(summary: dict[str, Any], result: ExperimentResult, path: Path) 
         if actions.shape[0] > 1:
             sem = actions.std(axis=0, ddof=1) / np.sqrt(actions.shape[0])
             half = stats.t.ppf(0.975, actions.shape[0] - 1) * sem
-            ax.fill_between(
-                trials, np.maximum(mean - half, 1), mean + half, color=color, alpha=0.2, lw=0
-            )
+            # A t-interval can leave the range of the data when seeds disagree (16 vs 200
+            # actions); the mean cannot, so the band is clipped to the seeds' range.
+            low = np.maximum(mean - half, actions.min(axis=0))
+            high = np.minimum(mean + half, actions.max(axis=0))
+            ax.fill_between(trials, low, high, color=color, alpha=0.2, lw=0)
     ideal = len(result.grid.ideal_path()) - 1
     ax.axhline(ideal, color="black", ls="--", lw=0.8, label=f"ideal path ({ideal} moves)")
     ax.set_yscale("log")
     ax.set_xlabel("trial")
     ax.set_ylabel("actions per trial (log scale)")
-    ax.set_title("Actions per trial (paper Fig. 3): mean and 95% band over seeds")
+    ax.set_title(
+        "Actions per trial (paper Fig. 3): mean over seeds, "
+        "95% t-interval (within the seeds' range)"
+    )
     ax.legend(loc="upper right", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
