@@ -88,3 +88,21 @@ def test_unsupported_configs_fall_back_to_the_python_loop():
     b = run_one("PropSGR", 0, settings, other, GRIDS["default"], compiled=False)
     assert a.actions.tolist() == b.actions.tolist()
     np.testing.assert_array_equal(a.returns, b.returns)
+
+
+def test_compiled_loop_handles_per_sensor_predictor_settings():
+    """Different L, H and a numeric gamma per sensor: still the Python loop's numbers."""
+    vib, temp, coll = CONFIG.sensors
+    sensors = (
+        dataclasses.replace(vib, predictor=PredictorSpec(window=3, history=50)),
+        dataclasses.replace(temp, predictor=PredictorSpec(window=7, history=120, gamma=0.5)),
+        coll,
+    )
+    config = CONFIG.replace(sensors=sensors)
+    settings = ExperimentSettings(trials=12, probes=2)
+    a = run_one("PrevSGR", 4, settings, config, GRIDS["default"], compiled=True)
+    b = run_one("PrevSGR", 4, settings, config, GRIDS["default"], compiled=False)
+    assert a.actions.tolist() == b.actions.tolist()
+    np.testing.assert_array_equal(a.returns, b.returns)
+    for label, probe in a.probes.items():
+        np.testing.assert_array_equal(probe.rewards, b.probes[label].rewards)
