@@ -112,9 +112,33 @@ def _cached(hist: NDArray[np.float64], length: NDArray[np.int64], h: NDArray[np.
     return -1
 
 
+class _Buffers(NamedTuple):
+    """Work arrays reused by every action.
+
+    Shapes: ``block (n_sensors, n_in)`` (one row per sensor), ``prediction (n_in,)``,
+    ``stream (L + n_in - 1,)``, ``scaled (H,)``, ``feats (H, L)``.
+    """
+
+    block: NDArray[np.float64]
+    prediction: NDArray[np.float64]
+    stream: NDArray[np.float64]
+    scaled: NDArray[np.float64]
+    feats: NDArray[np.float64]
+
+
+def _buffers(n_sensors: int, n_in: int, history: int, window: int) -> _Buffers:
+    return _Buffers(
+        np.zeros((n_sensors, n_in)),
+        np.zeros(n_in),
+        np.zeros(window + n_in - 1),
+        np.zeros(history),
+        np.zeros((history, window)),
+    )
+
+
 @njit(cache=True, nogil=True)
 def _sgr_reward(
-    block: NDArray[np.float64],
+    buf: _Buffers,
     hist: NDArray[np.float64],
     hist_len: NDArray[np.int64],
     delta: NDArray[np.float64],
@@ -131,44 +155,51 @@ def _sgr_reward(
 ) -> float:
     """One action of :meth:`RewardGenerator.evaluate_action` (Eqs. 1-17), state in arrays.
 
-    ``par[i]`` holds sensor ``i``'s ``(min, span, max, N, beta, S, k, gamma_t, C, epsilon,
-    gamma)`` (``gamma < 0`` for ``"scale"``); ``ipar[i]`` its ``(L, H)``.
+    The action's inputs are ``buf.block``, one row per sensor. ``par[i]`` holds sensor
+    ``i``'s ``(min, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma)`` (``gamma < 0``
+    for ``"scale"``); ``ipar[i]`` its ``(L, H)``.
     """
-    n_in = block.shape[0]
-    for i in range(block.shape[1]):
+    n_in = buf.block.shape[1]
+    prediction = buf.prediction
+    for i in range(buf.block.shape[0]):
         lo, span, vmax = par[i, 0], par[i, 1], par[i, 2]
         window, history = ipar[i, 0], ipar[i, 1]
-        h = hist[i, : hist_len[i]]
-        x = np.ascontiguousarray(block[:, i])
-        prediction = np.full(n_in, np.nan)
-        if h.shape[0] > window:  # begin_action: refit on the last H inputs
+        n_hist = hist_len[i]
+        h = hist[i, :n_hist]
+        x = buf.block[i]
+        prediction[:] = np.nan
+        if n_hist > window:  # begin_action: refit on the last H inputs
             slot = _cached(cache.hist[i], cache.length[i], h)
             if slot < 0:  # a fit is deterministic: reuse one on the same history
                 slot = cache.next[i]
                 cache.next[i] = (slot + 1) % cache.length.shape[1]
-                scaled = (h - lo) / span
-                n_pairs = scaled.shape[0] - window
-                feats = np.empty((n_pairs, window))
+                scaled = buf.scaled[:n_hist]
+                for t in range(n_hist):
+                    scaled[t] = (h[t] - lo) / span
+                n_pairs = n_hist - window
+                feats = buf.feats[:n_pairs, :window]
                 for r in range(n_pairs):
                     feats[r] = scaled[r : r + window]
+                feats = np.ascontiguousarray(feats)
                 target = scaled[window:].copy()
                 g = scale_gamma(feats) if par[i, 10] < 0 else par[i, 10]
                 sv, coef, b = fit_rbf_svr_compiled(feats, target, par[i, 8], par[i, 9], g)
-                cache.hist[i, slot, : h.shape[0]] = h
-                cache.length[i, slot] = h.shape[0]
+                cache.hist[i, slot, :n_hist] = h
+                cache.length[i, slot] = n_hist
                 cache.n_sv[i, slot] = coef.shape[0]
                 cache.sv[i, slot, : coef.shape[0], :window] = sv
                 cache.coef[i, slot, : coef.shape[0]] = coef
                 cache.scalars[i, slot, 0] = b
                 cache.scalars[i, slot, 1] = g
             n_sv = cache.n_sv[i, slot]
-            sv = np.ascontiguousarray(cache.sv[i, slot, :n_sv, :window])
-            coef = cache.coef[i, slot, :n_sv]
-            intercept = cache.scalars[i, slot, 0]
-            g = cache.scalars[i, slot, 1]
-            past = h[h.shape[0] - window :]
-            stream = np.concatenate((past, x[:-1]))
-            rbf_predict_stream(stream, window, lo, span, sv, coef, intercept, g, prediction, 0)
+            stream = buf.stream[: window + n_in - 1]
+            stream[:window] = h[n_hist - window :]
+            stream[window:] = x[:-1]
+            rbf_predict_stream(
+                stream, window, lo, span, cache.sv[i, slot, :n_sv, :window],
+                cache.coef[i, slot, :n_sv], cache.scalars[i, slot, 0], cache.scalars[i, slot, 1],
+                prediction, 0,
+            )  # fmt: skip
         _, _, m, new_delta, new_d, act = sensor_pass(
             x, prediction, 0.0, 0, 0.5, delta[i], d[i], vmax, par[i, 3], par[i, 4],
             par[i, 5], par[i, 6], par[i, 7], gamma_e, trace,
@@ -177,9 +208,14 @@ def _sgr_reward(
         active[i] = act
         delta[i] = new_delta
         d[i] = new_d
-        keep = min(history, hist_len[i] + n_in)  # commit: history <- last H inputs
-        merged = np.concatenate((h, x))[-keep:]
-        hist[i, :keep] = merged
+        # commit: the history becomes the last H inputs of (history, block)
+        keep = min(history, n_hist + n_in)
+        old = keep - n_in  # inputs kept from the old history (may be <= 0)
+        if old > 0:
+            hist[i, :old] = hist[i, n_hist - old : n_hist].copy()
+            hist[i, old:keep] = x
+        else:
+            hist[i, :keep] = x[n_in - keep :]
         hist_len[i] = keep
     if kind == 0:
         return log_integration_row(m_e, active, ipars[0])
@@ -214,6 +250,7 @@ def _train(
     kind: int,
     ipars: NDArray[np.float64],
     cache: _FitCache,
+    buf: _Buffers,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """The loop of ``run_one`` for an SGR design; ``q`` and the SGR state change in place."""
     trials = epsilons.shape[0]
@@ -224,7 +261,7 @@ def _train(
     m_e = np.empty(n_sensors)
     active = np.empty(n_sensors, dtype=np.bool_)
     trace = np.empty((len(TRACE_FIELDS), 0))
-    block = np.empty((n_in, 3))
+    block = buf.block
     half = n_in // 2
     for trial in range(trials):
         eps = epsilons[trial]
@@ -253,15 +290,15 @@ def _train(
             noise = env_rng.uniform(-1.0, 1.0, n_in)
             for j in range(n_in):
                 here = state if j < half else nxt
-                block[j, 0] = vib[here] + VIBRATION_NOISE * noise[j]
-                block[j, 1] = temp[here]
-                block[j, 2] = 1.0 if (j >= half and collide[state, action]) else 0.0
+                block[0, j] = vib[here] + VIBRATION_NOISE * noise[j]
+                block[1, j] = temp[here]
+                block[2, j] = 1.0 if (j >= half and collide[state, action]) else 0.0
             steps += 1
             terminated = nxt == goal
             r_env = step_reward + (goal_reward if terminated else 0.0)
             truncated = not terminated and steps >= max_steps
             sgr = _sgr_reward(
-                block, hist, hist_len, delta, d, par, ipar, gamma_e, kind, ipars, m_e, active,
+                buf, hist, hist_len, delta, d, par, ipar, gamma_e, kind, ipars, m_e, active,
                 trace, cache,
             )  # fmt: skip
             reward = r_env + sgr  # SGRReward, mode "add"
@@ -359,6 +396,7 @@ def train_sgr_compiled(
         env.inputs_per_action, env.np_random, agent.rng,
         hist, hist_len, delta, d, par, ipar, generator.gamma_e, kind, ipars,
         _fit_cache(generator.n_sensors, 8, hist.shape[1], int(ipar[:, 0].max())),
+        _buffers(generator.n_sensors, env.inputs_per_action, hist.shape[1], int(ipar[:, 0].max())),
     )  # fmt: skip
     for i, sensor in enumerate(generator.sensors):
         sensor.delta = float(delta[i])
