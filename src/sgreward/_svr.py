@@ -4,7 +4,7 @@
 problems (95 samples of 5 features). :func:`fit_rbf_svr` runs the compiled transcription of
 libsvm's solver in :mod:`sgreward._smo` instead, with ``SVR``'s defaults (``tol = 1e-3``,
 shrinking) and ``gamma="scale"`` computed as scikit-learn computes it; the tests compare it
-with ``SVR`` on thousands of problems (``tests/test_engines.py``).
+with ``SVR`` on 400 problems (``tests/test_engines.py``).
 """
 
 from __future__ import annotations
