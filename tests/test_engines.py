@@ -9,7 +9,7 @@ import sgreward
 from conftest import random_blocks
 from sgreward import ConfigError, make_generator
 from sgreward._smo import solve_epsilon_svr
-from sgreward._svr import fit_rbf_svr, rbf_gamma
+from sgreward._svr import fit_rbf_svr
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.predictors import training_pairs
@@ -30,7 +30,7 @@ def _svr_problems(rng, n):
             stream = rng.uniform(0, 1, 100)
         else:
             stream = np.repeat([0.0, rng.uniform(0.2, 1)], 50)
-        yield training_pairs(stream, 5)
+        yield stream
 
 
 def test_compiled_svr_fit_equals_sklearn_svr():
@@ -39,11 +39,11 @@ def test_compiled_svr_fit_equals_sklearn_svr():
 
     rng = np.random.default_rng(0)
     most_iterations = 0
-    for x, y in _svr_problems(rng, 400):
-        gamma = rbf_gamma(x, "scale")
+    for stream in _svr_problems(rng, 400):
+        x, y = training_pairs(stream, 5)
         model = SVR(kernel="rbf", C=1.0, epsilon=0.1, gamma="scale").fit(x, y)
+        sv, coef, intercept, gamma = fit_rbf_svr(stream, 5, 1.0, 0.1, "scale")
         assert gamma == model._gamma  # bit for bit, like numpy's var
-        sv, coef, intercept, _ = fit_rbf_svr(x, y, 1.0, 0.1, "scale")
         np.testing.assert_array_equal(sv, model.support_vectors_)
         np.testing.assert_allclose(coef, model.dual_coef_[0], rtol=0, atol=1e-12)
         assert intercept == pytest.approx(model.intercept_[0], abs=1e-12)

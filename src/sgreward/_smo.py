@@ -24,9 +24,17 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["fit_rbf_svr_compiled", "scale_gamma", "solve_epsilon_svr"]
+__all__ = [
+    "SCALE",
+    "fit_rbf_svr_compiled",
+    "fit_rbf_svr_stream",
+    "scale_gamma",
+    "solve_epsilon_svr",
+]
 
 _TAU = 1e-12  # libsvm's TAU
+#: ``gamma`` argument of :func:`fit_rbf_svr_stream` meaning scikit-learn's ``"scale"``.
+SCALE = -1.0
 _LOWER, _UPPER, _FREE = 0, 1, 2
 
 
@@ -538,3 +546,29 @@ def fit_rbf_svr_compiled(
             dual[q] = coef[k]
             q += 1
     return sv, dual, -rho
+
+
+@njit(cache=True, nogil=True)
+def fit_rbf_svr_stream(
+    stream: NDArray[np.float64], window: int, c: float, epsilon: float, gamma: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float]:
+    """Eqs. 5-6's fit: the SVR on the (window, next input) pairs of a stream.
+
+    Args:
+        stream: Range-scaled inputs, oldest first, shape ``(n,)`` with ``n > window``.
+        window: ``L``; pair ``r`` is ``(stream[r : r + L], stream[r + L])``.
+        c: ``C``.
+        epsilon: Tube width.
+        gamma: RBF coefficient (> 0), or :data:`SCALE` for ``1 / (L var(X))``.
+
+    Returns:
+        ``(support_vectors (n_sv, L), dual_coef (n_sv,), intercept, gamma)``.
+    """
+    n_pairs = stream.shape[0] - window
+    feats = np.empty((n_pairs, window))
+    for r in range(n_pairs):
+        feats[r] = stream[r : r + window]
+    target = stream[window:].copy()
+    g = scale_gamma(feats) if gamma == SCALE else gamma
+    sv, coef, intercept = fit_rbf_svr_compiled(feats, target, c, epsilon, g)
+    return sv, coef, intercept, g

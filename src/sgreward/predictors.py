@@ -156,9 +156,8 @@ class SVRPredictor:
             return
         key = np.ascontiguousarray(stream, dtype=np.float64).tobytes()
         model = self._cache.get(key)
-        if model is None:  # build the training pairs only when a fit is needed
-            x, y = training_pairs(stream, self._window)
-            model = fit_rbf_svr(x, y, self.c, self.epsilon, self.gamma)
+        if model is None:
+            model = fit_rbf_svr(stream, self._window, self.c, self.epsilon, self.gamma)
             if self.cache_size > 0:
                 self._cache[key] = model
                 if len(self._cache) > self.cache_size:

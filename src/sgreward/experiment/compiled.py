@@ -30,7 +30,7 @@ from sgreward._kernels import (
     sensor_pass,
     weighted_average_row,
 )
-from sgreward._smo import fit_rbf_svr_compiled, scale_gamma
+from sgreward._smo import SCALE, fit_rbf_svr_stream
 from sgreward.agents.qlearning import QLearningAgent
 from sgreward.envs.maps import MOVES, GridMap
 from sgreward.envs.path_grid import (
@@ -46,8 +46,6 @@ from sgreward.generator import RewardGenerator
 from sgreward.integration import LogarithmicIntegration, WeightedAverageIntegration
 
 __all__ = ["supports_compiled", "train_sgr_compiled"]
-
-_KINDS = {"logarithmic": 0, "weighted_average": 1}
 
 
 def supports_compiled(generator: object) -> TypeGuard[RewardGenerator]:
@@ -116,49 +114,51 @@ class _Buffers(NamedTuple):
     """Work arrays reused by every action.
 
     Shapes: ``block (n_sensors, n_in)`` (one row per sensor), ``prediction (n_in,)``,
-    ``stream (L + n_in - 1,)``, ``scaled (H,)``, ``feats (H, L)``.
+    ``stream (L + n_in - 1,)``, ``scaled (H,)``.
     """
 
     block: NDArray[np.float64]
     prediction: NDArray[np.float64]
     stream: NDArray[np.float64]
     scaled: NDArray[np.float64]
-    feats: NDArray[np.float64]
 
 
-def _buffers(n_sensors: int, n_in: int, history: int, window: int) -> _Buffers:
-    return _Buffers(
-        np.zeros((n_sensors, n_in)),
-        np.zeros(n_in),
-        np.zeros(window + n_in - 1),
-        np.zeros(history),
-        np.zeros((history, window)),
-    )
+class _SGR(NamedTuple):
+    """A :class:`RewardGenerator` in arrays, for compiled code.
+
+    Constants: ``par[i]`` is sensor ``i``'s ``(min, span, max, N, beta, S, k, gamma_t, C,
+    epsilon, gamma)`` (``gamma`` is :data:`sgreward._smo.SCALE` for ``"scale"``), ``ipar[i]``
+    its ``(L, H)``; ``kind`` 0 (logarithmic, ``ipars = (rho, 0, 0, 0)``) or 1 (weighted
+    average, ``ipars = (x1, x2, x3, x4)``); ``gamma_e``. Learned state: ``hist (n_sensors,
+    H)`` with ``hist_len``, ``delta``, ``d``. The last action's ``m_e`` and ``active``; an
+    empty ``trace``; the fit cache and the work arrays.
+    """
+
+    par: NDArray[np.float64]
+    ipar: NDArray[np.int64]
+    kind: int
+    ipars: NDArray[np.float64]
+    gamma_e: float
+    hist: NDArray[np.float64]
+    hist_len: NDArray[np.int64]
+    delta: NDArray[np.float64]
+    d: NDArray[np.float64]
+    m_e: NDArray[np.float64]
+    active: NDArray[np.bool_]
+    trace: NDArray[np.float64]
+    cache: _FitCache
+    buf: _Buffers
 
 
 @njit(cache=True, nogil=True)
-def _sgr_reward(
-    buf: _Buffers,
-    hist: NDArray[np.float64],
-    hist_len: NDArray[np.int64],
-    delta: NDArray[np.float64],
-    d: NDArray[np.float64],
-    par: NDArray[np.float64],
-    ipar: NDArray[np.int64],
-    gamma_e: float,
-    kind: int,
-    ipars: NDArray[np.float64],
-    m_e: NDArray[np.float64],
-    active: NDArray[np.bool_],
-    trace: NDArray[np.float64],
-    cache: _FitCache,
-) -> float:
-    """One action of :meth:`RewardGenerator.evaluate_action` (Eqs. 1-17), state in arrays.
+def _sgr_reward(sgr: _SGR) -> float:
+    """One action of :meth:`RewardGenerator.evaluate_action` (Eqs. 1-17) on ``sgr.buf.block``.
 
-    The action's inputs are ``buf.block``, one row per sensor. ``par[i]`` holds sensor
-    ``i``'s ``(min, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma)`` (``gamma < 0``
-    for ``"scale"``); ``ipar[i]`` its ``(L, H)``.
+    The block holds one row per sensor; the learned state in ``sgr`` is updated in place.
     """
+    buf, cache, par, ipar = sgr.buf, sgr.cache, sgr.par, sgr.ipar
+    hist, hist_len, delta, d = sgr.hist, sgr.hist_len, sgr.delta, sgr.d
+    m_e, active = sgr.m_e, sgr.active
     n_in = buf.block.shape[1]
     prediction = buf.prediction
     for i in range(buf.block.shape[0]):
@@ -176,14 +176,9 @@ def _sgr_reward(
                 scaled = buf.scaled[:n_hist]
                 for t in range(n_hist):
                     scaled[t] = (h[t] - lo) / span
-                n_pairs = n_hist - window
-                feats = buf.feats[:n_pairs, :window]
-                for r in range(n_pairs):
-                    feats[r] = scaled[r : r + window]
-                feats = np.ascontiguousarray(feats)
-                target = scaled[window:].copy()
-                g = scale_gamma(feats) if par[i, 10] < 0 else par[i, 10]
-                sv, coef, b = fit_rbf_svr_compiled(feats, target, par[i, 8], par[i, 9], g)
+                sv, coef, b, g = fit_rbf_svr_stream(
+                    scaled, window, par[i, 8], par[i, 9], par[i, 10]
+                )
                 cache.hist[i, slot, :n_hist] = h
                 cache.length[i, slot] = n_hist
                 cache.n_sv[i, slot] = coef.shape[0]
@@ -202,7 +197,7 @@ def _sgr_reward(
             )  # fmt: skip
         _, _, m, new_delta, new_d, act = sensor_pass(
             x, prediction, 0.0, 0, 0.5, delta[i], d[i], vmax, par[i, 3], par[i, 4],
-            par[i, 5], par[i, 6], par[i, 7], gamma_e, trace,
+            par[i, 5], par[i, 6], par[i, 7], sgr.gamma_e, sgr.trace,
         )  # fmt: skip
         m_e[i] = m
         active[i] = act
@@ -217,9 +212,10 @@ def _sgr_reward(
         else:
             hist[i, :keep] = x[n_in - keep :]
         hist_len[i] = keep
-    if kind == 0:
-        return log_integration_row(m_e, active, ipars[0])
-    return weighted_average_row(m_e, active, ipars[0], ipars[1], ipars[2], ipars[3])
+    w = sgr.ipars
+    if sgr.kind == 0:
+        return log_integration_row(m_e, active, w[0])
+    return weighted_average_row(m_e, active, w[0], w[1], w[2], w[3])
 
 
 @njit(cache=True, nogil=True)
@@ -240,28 +236,14 @@ def _train(
     n_in: int,
     env_rng: Any,
     agent_rng: Any,
-    hist: NDArray[np.float64],
-    hist_len: NDArray[np.int64],
-    delta: NDArray[np.float64],
-    d: NDArray[np.float64],
-    par: NDArray[np.float64],
-    ipar: NDArray[np.int64],
-    gamma_e: float,
-    kind: int,
-    ipars: NDArray[np.float64],
-    cache: _FitCache,
-    buf: _Buffers,
+    sgr: _SGR,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """The loop of ``run_one`` for an SGR design; ``q`` and the SGR state change in place."""
     trials = epsilons.shape[0]
     n_actions = q.shape[1]
     actions = np.zeros(trials, dtype=np.int64)
     returns = np.zeros(trials)
-    n_sensors = par.shape[0]
-    m_e = np.empty(n_sensors)
-    active = np.empty(n_sensors, dtype=np.bool_)
-    trace = np.empty((len(TRACE_FIELDS), 0))
-    block = buf.block
+    block = sgr.buf.block
     half = n_in // 2
     for trial in range(trials):
         eps = epsilons[trial]
@@ -297,11 +279,7 @@ def _train(
             terminated = nxt == goal
             r_env = step_reward + (goal_reward if terminated else 0.0)
             truncated = not terminated and steps >= max_steps
-            sgr = _sgr_reward(
-                buf, hist, hist_len, delta, d, par, ipar, gamma_e, kind, ipars, m_e, active,
-                trace, cache,
-            )  # fmt: skip
-            reward = r_env + sgr  # SGRReward, mode "add"
+            reward = r_env + _sgr_reward(sgr)  # SGRReward, mode "add"
             target = reward if terminated else reward + gamma * q[nxt].max()  # Eq. 18
             q[state, action] += alpha * (target - q[state, action])
             total += reward
@@ -313,24 +291,46 @@ def _train(
     return actions, returns
 
 
-def _sensor_arrays(
-    generator: RewardGenerator,
-) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
-    """Per-sensor constants ``par``/``ipar`` and the history buffer of ``generator``."""
-    par = np.empty((generator.n_sensors, 11))
-    ipar = np.empty((generator.n_sensors, 2), dtype=np.int64)
+def _sgr_state(generator: RewardGenerator, n_in: int) -> _SGR:
+    """``generator`` in arrays (constants and learned state), for ``n_in`` inputs per action."""
+    n = generator.n_sensors
+    par = np.empty((n, 11))
+    ipar = np.empty((n, 2), dtype=np.int64)
     width = max(s.spec.predictor.history for s in generator.sensors)
-    hist = np.zeros((generator.n_sensors, width))
-    hist_len = np.zeros(generator.n_sensors, dtype=np.int64)
+    hist = np.zeros((n, width))
+    hist_len = np.zeros(n, dtype=np.int64)
     for i, sensor in enumerate(generator.sensors):
         spec, p = sensor.spec, sensor.spec.predictor
-        gamma = -1.0 if p.gamma == "scale" else float(p.gamma)
+        gamma = SCALE if p.gamma == "scale" else float(p.gamma)
         par[i, :7] = (spec.min, spec.span, spec.max, spec.n, spec.beta, spec.s, spec.k)
         par[i, 7:] = (spec.gamma_t, p.c, p.epsilon, gamma)
         ipar[i] = (p.window, p.history)
         hist_len[i] = sensor.history.shape[0]
         hist[i, : hist_len[i]] = sensor.history
-    return par, ipar, hist, hist_len
+    integ = generator.integration
+    if isinstance(integ, LogarithmicIntegration):
+        kind, ipars = 0, np.array([integ.rho, 0.0, 0.0, 0.0])
+    elif isinstance(integ, WeightedAverageIntegration):
+        kind, ipars = 1, np.array([integ.x1, integ.x2, integ.x3, integ.x4])
+    else:  # supports_compiled rules this out
+        raise TypeError(f"no compiled loop for integration {integ!r}")
+    window = int(ipar[:, 0].max())
+    return _SGR(
+        par,
+        ipar,
+        kind,
+        ipars,
+        float(generator.gamma_e),
+        hist,
+        hist_len,
+        np.array([s.delta for s in generator.sensors]),
+        np.array([s.d for s in generator.sensors]),
+        np.empty(n),
+        np.empty(n, dtype=np.bool_),
+        np.empty((len(TRACE_FIELDS), 0)),
+        _fit_cache(n, 8, width, window),
+        _Buffers(np.zeros((n, n_in)), np.zeros(n_in), np.zeros(window + n_in - 1), np.zeros(width)),
+    )
 
 
 def _grid_arrays(
@@ -376,30 +376,17 @@ def train_sgr_compiled(
     """
     grid = env.grid
     next_state, collide, vib, temp = _grid_arrays(grid)
-    par, ipar, hist, hist_len = _sensor_arrays(generator)
-    delta = np.array([s.delta for s in generator.sensors])
-    d = np.array([s.d for s in generator.sensors])
-    integ = generator.integration
-    kind = _KINDS[integ.name]
-    if isinstance(integ, LogarithmicIntegration):
-        ipars = np.array([integ.rho, 0.0, 0.0, 0.0])
-    elif isinstance(integ, WeightedAverageIntegration):
-        ipars = np.array([integ.x1, integ.x2, integ.x3, integ.x4])
-    else:  # supports_compiled rules this out
-        raise TypeError(f"no compiled loop for integration {integ!r}")
+    sgr = _sgr_state(generator, env.inputs_per_action)
     actions, returns = _train(
         next_state, collide, vib, temp,
         grid.start[0] * grid.n_cols + grid.start[1],
         grid.goal[0] * grid.n_cols + grid.goal[1],
         agent.q, np.ascontiguousarray(epsilons, dtype=np.float64),
         agent.alpha, agent.gamma, env.max_steps, env.step_reward, env.goal_reward,
-        env.inputs_per_action, env.np_random, agent.rng,
-        hist, hist_len, delta, d, par, ipar, generator.gamma_e, kind, ipars,
-        _fit_cache(generator.n_sensors, 8, hist.shape[1], int(ipar[:, 0].max())),
-        _buffers(generator.n_sensors, env.inputs_per_action, hist.shape[1], int(ipar[:, 0].max())),
+        env.inputs_per_action, env.np_random, agent.rng, sgr,
     )  # fmt: skip
     for i, sensor in enumerate(generator.sensors):
-        sensor.delta = float(delta[i])
-        sensor.d = float(d[i])
-        sensor.history = hist[i, : hist_len[i]].copy()
+        sensor.delta = float(sgr.delta[i])
+        sensor.d = float(sgr.d[i])
+        sensor.history = sgr.hist[i, : sgr.hist_len[i]].copy()
     return actions, returns
