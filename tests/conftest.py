@@ -1,13 +1,41 @@
-"""Shared helpers for the test suite."""
+"""Shared helpers for the test suite, and the suite's fixed Hypothesis profiles.
+
+Profiles (select with ``HYPOTHESIS_PROFILE=dev``): ``ci``, the default, is deterministic
+(``derandomize=True``: the same examples on every run and machine, no example database,
+no deadline, since a first example may include numba compiling); ``dev`` draws more and
+random examples to hunt for new counterexamples. The numba kernels are compiled once
+before any test runs (:func:`pytest_sessionstart`), so no test's time includes compiling.
+"""
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
 
 import sgreward
+
+settings.register_profile(
+    "ci",
+    derandomize=True,
+    database=None,
+    deadline=None,
+    max_examples=100,
+    print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile("dev", deadline=None, max_examples=1000)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile (or load from numba's cache) every kernel the tests call, before any test."""
+    from sgreward._warmup import warm_up
+
+    warm_up()
 
 
 def assert_state_equal(a: Any, b: Any, path: str = "state") -> None:

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+import random
 
 import numpy as np
 import pytest
-from hypothesis import assume, find, given
+from hypothesis import assume, find, given, settings
 from hypothesis import strategies as st
 
 from sgreward import LogarithmicIntegration, WeightedAverageIntegration
@@ -157,7 +158,12 @@ def test_weighted_average_violates_the_property():
         two = float(prev([p[0], p[1]], np.array([True, True])))
         return two > one
 
-    a, b = find(pair, adding_danger_helps)
+    a, b = find(
+        pair,
+        adding_danger_helps,
+        settings=settings(database=None, max_examples=2000),
+        random=random.Random(0),
+    )
     assert float(prev([a, b], np.array([True, True]))) > float(prev([a], np.array([True])))
     # The proposed method never does this on the same counterexample.
     prop = LogarithmicIntegration()
