@@ -86,7 +86,7 @@ max = 10.0
         ("[sensor.predictor]\nhistory = 5", r"history must be > window \(5\), got 5"),
         ('[sensor.predictor]\nkind = "lstm"', "kind must be one of svr, linear, last, got 'lstm'"),
         ("[sensor.predictor]\nc = -1", "c must be > 0, got -1"),
-        ('[sensor.predictor]\ngamma = "auto"', "gamma must be a number, got 'auto'"),
+        ('[sensor.predictor]\ngamma = "auto"', "gamma must be a number or 'scale', got 'auto'"),
     ],
 )
 def test_each_bad_sensor_field_is_named(tmp_path, extra, message):

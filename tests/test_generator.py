@@ -194,7 +194,7 @@ def test_bad_block_raises_and_leaves_state_untouched(paper_config, corrupt, mess
         (np.zeros((100, 2)), r"shape \(100, 2\), expected \(n_inputs, 3\)"),
         (np.zeros(100), r"shape \(100,\)"),
         (np.zeros((0, 3)), "no inputs"),
-        ([["a", "b", "c"]], "not numbers"),
+        ([["a", "b", "c"]], "must be real numbers, got text"),
         ({"vibration": np.zeros(3), "temperature": np.zeros(3)}, "no value for sensor 'collision'"),
         (
             {"vibration": [1.0], "temperature": [1.0], "collision": [0.0], "sonar": [1.0]},
@@ -248,9 +248,13 @@ def test_streaming_out_of_order(paper_config):
         gen.begin_action()
     with pytest.raises(ActionStateError, match="end_action"):
         gen.evaluate_action(np.zeros((3, 3)))
-    empty = gen.end_action()
-    assert empty.reward == 0.0
-    assert empty.n_inputs == 0
+    # One rule for both APIs: an action needs at least one input (evaluate_action refuses
+    # an empty block); the action stays open, so the robot can still observe and end it.
+    with pytest.raises(ActionStateError, match="before any observe"):
+        gen.end_action()
+    assert gen.in_action
+    gen.observe([2.0, 20.0, 0.0])
+    assert gen.end_action().n_inputs == 1
 
 
 def test_generator_construction_errors():

@@ -17,8 +17,15 @@ from numpy.typing import NDArray
 
 __all__ = [
     "TRACE_FIELDS",
+    "combine_indicators",
+    "combine_many",
+    "indicators_many",
     "log_integration",
     "log_integration_row",
+    "logistic",
+    "magnitude_exponent",
+    "no_input_exponent",
+    "predictability_exponent",
     "rbf_predict",
     "rbf_predict_stream",
     "sensor_pass",
@@ -31,6 +38,84 @@ _BELOW_LN2 = 0.6931
 
 #: Rows of the trace array filled by :func:`sensor_pass`.
 TRACE_FIELDS = ("mu", "threshold", "prediction", "e_m", "e_p", "e_t", "e", "m", "m_e")
+
+
+@njit(cache=True, nogil=True)
+def magnitude_exponent(mu: float, delta: float, vmax: float, n: float) -> float:
+    """The exponent ``z`` of Eq. 1, ``E_M = 1 / (1 + exp(z))``; defined for every argument.
+
+    ``z = (mu - (max + delta) / 2) / (N (max - delta))``. Where ``delta == max`` the sigmoid
+    is a step at ``mu = max`` (``z = +-inf``, or 0 exactly on the step). Where the formula's
+    intermediates overflow (arguments near the float64 limit) or ``mu`` is infinite, the
+    same ratio is taken on the arguments scaled by a power of two, so the result is the
+    correct value or limit, never NaN.
+
+    Args:
+        mu: Mean of the action's inputs so far (Eq. 2); finite or +-inf, not NaN.
+        delta: Threshold (Eq. 3), finite.
+        vmax: ``max_i``, finite.
+        n: ``N_i``, finite and > 0.
+    """
+    num = mu - (vmax + delta) / 2.0
+    den = n * (vmax - delta)
+    if not (math.isfinite(num) and math.isfinite(den)):
+        big = max(abs(delta), abs(vmax))
+        if math.isfinite(mu):
+            big = max(big, abs(mu))
+        scale = math.ldexp(1.0, -math.frexp(big)[1] - 2) if big > 0.0 else 1.0
+        num = mu * scale - (vmax * scale + delta * scale) / 2.0
+        diff = vmax * scale - delta * scale
+        if diff != 0.0:
+            return (num / diff) / n
+        den = 0.0
+    if den != 0.0:
+        return num / den
+    if num > 0.0:
+        return math.inf
+    if num < 0.0:
+        return -math.inf
+    return 0.0
+
+
+@njit(cache=True, nogil=True)
+def logistic(z: float) -> float:
+    """``1 / (1 + exp(z))`` without overflow, for any ``z`` (Eq. 1's sigmoid); in [0, 1]."""
+    if z > 0.0:
+        ez = math.exp(-z)
+        return ez / (1.0 + ez)
+    if z == 0.0:
+        return 0.5
+    return 1.0 / (1.0 + math.exp(z))
+
+
+@njit(cache=True, nogil=True)
+def predictability_exponent(error: float, s: float) -> float:
+    """The exponent of Eq. 4, ``D^2 / S`` (``E_P = exp(-D^2 / S)``); ``inf`` on overflow."""
+    return (error * error) / s
+
+
+@njit(cache=True, nogil=True)
+def no_input_exponent(d: float, k: float) -> float:
+    """The exponent of Eq. 7, ``d / k`` (``E_T = exp(-d / k)``)."""
+    return d / k
+
+
+@njit(cache=True, nogil=True)
+def combine_indicators(e_m: float, e_p: float, e_t: float) -> tuple[float, int]:
+    """Eqs. 9-11: the geometric mean of the indicators below 0.5, and their number ``m``.
+
+    Returns:
+        ``(E, m)``; ``E = 0.5`` when ``m = 0``, and 0 when an indicator is exactly 0.
+    """
+    m = 0
+    log_sum = 0.0
+    for v in (e_m, e_p, e_t):
+        if v < 0.5:  # Eq. 10
+            m += 1
+            log_sum += math.log(v) if v > 0.0 else -math.inf
+    if m == 0:
+        return 0.5, 0
+    return math.exp(log_sum / m), m  # Eq. 9 with Eq. 11's m
 
 
 @njit(cache=True, nogil=True)
@@ -54,7 +139,7 @@ def sensor_pass(
     """Eqs. 1-12 over one sensor's block, input by input.
 
     Args:
-        x: Inputs, shape ``(n_inputs,)``, sensor units, finite.
+        x: Inputs, shape ``(n_inputs,)``, sensor units, finite and within the sensor's range.
         prediction: Eq. 6's prediction of each input, NaN where none (then ``E_P = 1``).
         total: Sum of the action's inputs before the block (Eq. 2).
         count: Number of the action's inputs before the block (Eq. 2).
@@ -80,49 +165,25 @@ def sensor_pass(
         total += xj  # Eq. 2
         count += 1
         mu = total / count
-        num = mu - (vmax + delta) / 2.0  # Eq. 1, stable sigmoid
-        den = n * (vmax - delta)
-        if den != 0.0:
-            z = num / den
-        elif num > 0.0:
-            z = math.inf
-        elif num < 0.0:
-            z = -math.inf
-        else:
-            z = 0.0
+        z = magnitude_exponent(mu, delta, vmax, n)  # Eq. 1
         # An indicator of 0.5 or more has weight 0 in Eqs. 9-11, so unless it is traced its
         # value is not needed: where it is certainly >= 0.5 (z <= 0 in Eq. 1; an exponent
         # below 0.6931 < ln 2 in Eqs. 4 and 7) the exp is skipped and 1.0 stands in.
-        if z > 0.0:
-            ez = math.exp(-z)
-            e_m = ez / (1.0 + ez)
-        elif keep:
-            e_m = 0.5 if z == 0.0 else 1.0 / (1.0 + math.exp(z))
-        else:
-            e_m = 1.0
+        e_m = logistic(z) if (z > 0.0 or keep) else 1.0
         threshold = delta
         delta = delta + beta * (mu - delta)  # Eq. 3
         p = prediction[j]
         e_p = 1.0
         if not math.isnan(p):
-            err = xj - p
-            q = (err * err) / s
+            q = predictability_exponent(xj - p, s)  # Eqs. 4-5
             if keep or q >= _BELOW_LN2:
-                e_p = math.exp(-q)  # Eqs. 4-5
+                e_p = math.exp(-q)
         d = d + 1.0 if xj == 0.0 else gamma_t * d  # Eq. 8
-        r = d / k
+        r = no_input_exponent(d, k)
         e_t = math.exp(-r) if (keep or r >= _BELOW_LN2) else 1.0  # Eq. 7
-        m = 0  # Eqs. 9-11
-        log_sum = 0.0
-        for v in (e_m, e_p, e_t):
-            if v < 0.5:
-                m += 1
-                log_sum += math.log(v) if v > 0.0 else -math.inf
+        e, m = combine_indicators(e_m, e_p, e_t)  # Eqs. 9-11
         if m > 0:
-            e = math.exp(log_sum / m)
             active = True
-        else:
-            e = 0.5
         m_e = m_e + gamma_e * (e - m_e)  # Eq. 12
         if keep:
             trace[0, j] = mu
@@ -135,6 +196,42 @@ def sensor_pass(
             trace[7, j] = m
             trace[8, j] = m_e
     return total, count, m_e, delta, d, active
+
+
+@njit(cache=True, nogil=True)
+def indicators_many(
+    kind: int,
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    d: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    """Eqs. 1, 4 or 7 elementwise over flat arrays, into ``out``.
+
+    ``kind`` 0: Eq. 1 with ``a..d`` = mu, delta, max, N; 1: Eq. 4 with ``a, b`` = D, S;
+    2: Eq. 7 with ``a, b`` = d, k (``c`` and ``d`` unused).
+    """
+    for i in range(out.shape[0]):
+        if kind == 0:
+            out[i] = logistic(magnitude_exponent(a[i], b[i], c[i], d[i]))
+        elif kind == 1:
+            out[i] = math.exp(-predictability_exponent(a[i], b[i]))
+        else:
+            out[i] = math.exp(-no_input_exponent(a[i], b[i]))
+
+
+@njit(cache=True, nogil=True)
+def combine_many(
+    e_m: NDArray[np.float64],
+    e_p: NDArray[np.float64],
+    e_t: NDArray[np.float64],
+    e: NDArray[np.float64],
+    m: NDArray[np.int64],
+) -> None:
+    """:func:`combine_indicators` elementwise over flat arrays, into ``e`` and ``m``."""
+    for i in range(e.shape[0]):
+        e[i], m[i] = combine_indicators(e_m[i], e_p[i], e_t[i])
 
 
 @njit(cache=True, nogil=True)
@@ -245,7 +342,11 @@ def weighted_average_row(
     x3: float,
     x4: float,
 ) -> float:
-    """Eqs. 13-15 for one action; the plain mean of the active ``M'`` where weights sum to 0.
+    """Eqs. 13-15 for one action.
+
+    Where the weights cancel (``|sum w| <= 1e-12 sum |w|``, including an exact zero) Eq. 14
+    is undefined or pure rounding error, and the plain mean of the active ``M'`` is
+    returned instead; so the result is finite for every accepted ``x1..x4``.
 
     Args:
         ev: ``M_E`` per sensor, shape ``(n_sensors,)``.
@@ -257,6 +358,7 @@ def weighted_average_row(
     """
     num = 0.0
     den = 0.0
+    size = 0.0
     plain = 0.0
     count = 0
     for i in range(ev.shape[0]):
@@ -266,11 +368,12 @@ def weighted_average_row(
             w = math.exp(-x1 * u) * math.cos(x2 * u + x3) / x4  # Eq. 15
             num += w * m_prime
             den += w
+            size += abs(w)
             plain += m_prime
             count += 1
     if count == 0:
         return 0.0
-    if den == 0.0:
+    if abs(den) <= 1e-12 * size:
         return plain / count
     return num / den  # Eq. 14
 

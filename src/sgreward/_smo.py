@@ -25,6 +25,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 __all__ = [
+    "MAX_SVR_ITERATIONS",
     "SCALE",
     "fit_rbf_svr_compiled",
     "fit_rbf_svr_stream",
@@ -33,6 +34,10 @@ __all__ = [
 ]
 
 _TAU = 1e-12  # libsvm's TAU
+#: Iteration cap of every fit (scikit-learn's ``max_iter``): a fit that reaches it stops
+#: with its current iterate, as libsvm does, so that no configuration can make a fit hang.
+#: Problems of the paper's size need a few hundred to a few thousand iterations.
+MAX_SVR_ITERATIONS = 100_000
 #: ``gamma`` argument of :func:`fit_rbf_svr_stream` meaning scikit-learn's ``"scale"``.
 SCALE = -1.0
 _LOWER, _UPPER, _FREE = 0, 1, 2
@@ -351,6 +356,7 @@ def solve_epsilon_svr(
     epsilon: float,
     gamma: float,
     tol: float = 1e-3,
+    max_iter: int = MAX_SVR_ITERATIONS,
 ) -> tuple[NDArray[np.float64], float, int]:
     """Solve the epsilon-SVR dual with an RBF kernel as libsvm does (shrinking on).
 
@@ -361,6 +367,7 @@ def solve_epsilon_svr(
         epsilon: Tube width ``p``.
         gamma: RBF coefficient.
         tol: Stopping tolerance (libsvm's ``eps``; scikit-learn's ``tol``).
+        max_iter: Iteration cap (scikit-learn's ``max_iter``; -1: none).
 
     Returns:
         ``(alpha (n,), rho, iterations)``: the dual coefficients ``alpha_i - alpha_i*`` and
@@ -409,6 +416,8 @@ def solve_epsilon_svr(
     iterations = 0
     counter = min(l2, 1000) + 1
     while True:
+        if max_iter >= 0 and iterations >= max_iter:  # scikit-learn's cap, checked first
+            break
         counter -= 1
         if counter == 0:
             counter = min(l2, 1000)

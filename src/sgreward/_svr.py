@@ -11,13 +11,12 @@ calls the same :func:`sgreward._smo.fit_rbf_svr_stream`.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from sgreward._smo import SCALE, fit_rbf_svr_stream
+from sgreward._types import FloatArray
 
 __all__ = ["SVRModel", "fit_rbf_svr"]
 
-FloatArray = NDArray[np.float64]
 SVRModel = tuple[FloatArray, FloatArray, float, float]
 
 

@@ -1,16 +1,23 @@
-"""Validation helpers shared by the frozen config dataclasses.
+"""Validation shared by the whole package: config fields and sensor readings.
 
-Each raises :class:`~sgreward.errors.ConfigError` with a message of the form
-``"<owner>: <field> must be > 0, got -1"``.
+Config checks raise :class:`~sgreward.errors.ConfigError` with a message of the form
+``"<owner>: <field> must be > 0, got -1"``; :class:`ReadingRules` is the one path through
+which both engines accept sensor input, raising :class:`~sgreward.errors.SensorInputError`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
 
-from sgreward.errors import ConfigError
+import numpy as np
 
-__all__ = ["check_integer", "check_number", "config_error"]
+from sgreward._types import BoolArray, FloatArray, IntArray
+from sgreward.errors import ConfigError, SensorInputError
+
+__all__ = ["ReadingRules", "check_integer", "check_number", "config_error", "real_array"]
 
 
 def config_error(owner: str, field: str, detail: str) -> ConfigError:
@@ -18,8 +25,9 @@ def config_error(owner: str, field: str, detail: str) -> ConfigError:
     return ConfigError(f"{owner}: {detail}", field=field, detail=detail)
 
 
-def _fail(owner: str, field: str, condition: str, value: object) -> ConfigError:
-    return config_error(owner, field, f"{field} must be {condition}, got {value!r}")
+def _fail(owner: str, field: str, condition: str, value: object, why: str = "") -> ConfigError:
+    reason = f" ({why})" if why else ""
+    return config_error(owner, field, f"{field} must be {condition}, got {value!r}{reason}")
 
 
 def check_number(
@@ -31,6 +39,7 @@ def check_number(
     ge: float | None = None,
     lt: float | None = None,
     le: float | None = None,
+    why: str = "",
 ) -> float:
     """Check that ``value`` is a finite real number within the given bounds.
 
@@ -42,6 +51,7 @@ def check_number(
         ge: Inclusive lower bound.
         lt: Exclusive upper bound.
         le: Inclusive upper bound.
+        why: Why the bounds are what they are, appended to the message.
 
     Returns:
         The value as a float.
@@ -54,24 +64,228 @@ def check_number(
     if not math.isfinite(value):
         raise _fail(owner, field, "finite", value)
     if gt is not None and not value > gt:
-        raise _fail(owner, field, f"> {gt:g}", value)
+        raise _fail(owner, field, f"> {gt:g}", value, why)
     if ge is not None and not value >= ge:
-        raise _fail(owner, field, f">= {ge:g}", value)
+        raise _fail(owner, field, f">= {ge:g}", value, why)
     if lt is not None and not value < lt:
-        raise _fail(owner, field, f"< {lt:g}", value)
+        raise _fail(owner, field, f"< {lt:g}", value, why)
     if le is not None and not value <= le:
-        raise _fail(owner, field, f"<= {le:g}", value)
+        raise _fail(owner, field, f"<= {le:g}", value, why)
     return float(value)
 
 
-def check_integer(owner: str, field: str, value: object, *, ge: int) -> int:
-    """Check that ``value`` is an integer ``>= ge`` (booleans are refused).
+def check_integer(
+    owner: str, field: str, value: object, *, ge: int, le: int | None = None, why: str = ""
+) -> int:
+    """Check that ``value`` is an integer in ``[ge, le]`` (booleans are refused).
 
     Raises:
-        ConfigError: If the value is not an integer or is below ``ge``.
+        ConfigError: If the value is not an integer or is out of bounds.
     """
     if isinstance(value, bool) or not isinstance(value, int):
         raise _fail(owner, field, "an integer", value)
     if value < ge:
-        raise _fail(owner, field, f">= {ge}", value)
+        raise _fail(owner, field, f">= {ge}", value, why)
+    if le is not None and value > le:
+        raise _fail(owner, field, f"<= {le}", value, why)
     return value
+
+
+# ---------------------------------------------------------------------- sensor readings
+class _RangedSensor(Protocol):
+    @property
+    def name(self) -> str: ...
+    @property
+    def min(self) -> float: ...
+    @property
+    def max(self) -> float: ...
+    @property
+    def out_of_range(self) -> str: ...
+
+
+@dataclass(frozen=True)
+class ReadingRules:
+    """What both engines accept as sensor input, and how they read it (one shared path).
+
+    Accepted: real numbers (integer or floating dtypes, Python ints and floats), finite,
+    in a block ``(n_inputs, n_sensors)``, a reading ``(n_sensors,)`` or a mapping
+    ``{name: values}``. Refused with :class:`~sgreward.errors.SensorInputError`, before any
+    state changes: NaN or inf, booleans, complex numbers, dates, strings and bytes, masked
+    arrays, unknown or missing sensors, wrong shapes, no inputs. A reading outside a
+    sensor's ``[min, max]`` is clipped to it and counted, or refused if that sensor's
+    ``out_of_range`` is ``"error"``.
+
+    Attributes:
+        names: Sensor names, in column order.
+        lo: Each sensor's ``min``, shape ``(n_sensors,)``.
+        hi: Each sensor's ``max``, shape ``(n_sensors,)``.
+        strict: Whether each sensor refuses out-of-range readings, shape ``(n_sensors,)``.
+    """
+
+    names: tuple[str, ...]
+    lo: FloatArray
+    hi: FloatArray
+    strict: BoolArray
+
+    @classmethod
+    def from_specs(cls, specs: Sequence[_RangedSensor]) -> ReadingRules:
+        """Rules for sensors with ``name``, ``min``, ``max`` and ``out_of_range``."""
+        return cls(
+            tuple(s.name for s in specs),
+            np.array([s.min for s in specs], dtype=np.float64),
+            np.array([s.max for s in specs], dtype=np.float64),
+            np.array([s.out_of_range == "error" for s in specs], dtype=np.bool_),
+        )
+
+    def check(self, readings: object, single: bool) -> tuple[FloatArray, IntArray]:
+        """Validate readings; returns the block ``(n_inputs, n_sensors)`` and clip counts.
+
+        Args:
+            readings: A block, a single reading, or a mapping of either by sensor name.
+            single: One input per sensor (``observe``) rather than a block.
+
+        Returns:
+            ``(block, clipped)``: float64 block within every sensor's range, and how many
+            inputs of each sensor were clipped, shape ``(n_sensors,)``.
+
+        Raises:
+            SensorInputError: Naming the sensor and the input where one can be named.
+        """
+        block = self._as_block(readings, single)
+        what = "reading" if single else "block"
+        if block.shape[0] == 0:
+            raise SensorInputError(f"{what} holds no inputs; an action needs at least one")
+        bad = ~np.isfinite(block)
+        if bad.any():
+            index, column = (int(i) for i in np.argwhere(bad)[0])
+            raise self._error(
+                column,
+                None if single else index,
+                f"is {float(block[index, column])}; readings must be finite numbers (drop or "
+                "impute missing samples before passing them)",
+            )
+        outside = (block < self.lo) | (block > self.hi)
+        clipped = outside.sum(axis=0).astype(np.int64)
+        if clipped.any():
+            refused = outside & self.strict
+            if refused.any():
+                index, column = (int(i) for i in np.argwhere(refused)[0])
+                raise self._error(
+                    column,
+                    None if single else index,
+                    f"is {float(block[index, column])!r}, outside its range "
+                    f"[{self.lo[column]!r}, {self.hi[column]!r}] (out_of_range = 'error'; "
+                    "set out_of_range = 'clip' to saturate such readings)",
+                )
+            block = np.clip(block, self.lo, self.hi)
+        return block, clipped
+
+    def _error(self, column: int, index: int | None, detail: str) -> SensorInputError:
+        name = self.names[column]
+        where = "" if index is None else f" input {index}"
+        return SensorInputError(f"sensor {name!r}{where} {detail}", sensor=name, index=index)
+
+    def _as_block(self, readings: object, single: bool) -> FloatArray:
+        what = "reading" if single else "block"
+        n = len(self.names)
+        if isinstance(readings, Mapping):
+            unknown = [k for k in readings if k not in self.names]
+            if unknown:
+                raise SensorInputError(
+                    f"unknown sensor {unknown[0]!r}; this generator's sensors are "
+                    f"{list(self.names)}",
+                    sensor=str(unknown[0]),
+                )
+            missing = [name for name in self.names if name not in readings]
+            if missing:
+                raise SensorInputError(
+                    f"{what} has no value for sensor {missing[0]!r}", sensor=missing[0]
+                )
+            columns = []
+            for name in self.names:
+                label = f"sensor {name!r}"
+                array = real_array(readings[name], label, name)
+                if single and array.ndim != 0:
+                    raise SensorInputError(
+                        f"{label} must be one number, got shape {array.shape}", sensor=name
+                    )
+                if not single and array.ndim != 1:
+                    raise SensorInputError(
+                        f"{label} must be 1-D, got shape {array.shape}", sensor=name
+                    )
+                columns.append(array.reshape(-1))
+            lengths = {c.shape[0] for c in columns}
+            if len(lengths) > 1:
+                sizes = ", ".join(
+                    f"{name}={c.shape[0]}" for name, c in zip(self.names, columns, strict=True)
+                )
+                raise SensorInputError(f"{what} columns differ in length: {sizes}")
+            return np.stack(columns, axis=-1)
+        array = real_array(readings, "readings", None)
+        if single:
+            if array.ndim != 1 or array.shape[0] != n:
+                raise SensorInputError(
+                    f"reading has shape {array.shape}, expected ({n},) for sensors "
+                    f"{list(self.names)}"
+                )
+            return array.reshape(1, n)
+        if array.ndim != 2 or array.shape[1] != n:
+            raise SensorInputError(
+                f"block has shape {array.shape}, expected (n_inputs, {n}) for sensors "
+                f"{list(self.names)}"
+            )
+        return array
+
+
+def _has_bool(values: list[Any] | tuple[Any, ...]) -> bool:
+    stack: list[Any] = [values]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, bool | np.bool_):
+            return True
+        if isinstance(item, list | tuple):
+            stack.extend(item)
+    return False
+
+
+def real_array(values: object, label: str, sensor: str | None) -> FloatArray:
+    """``values`` as a float64 array, if they are real numbers; no silent coercion.
+
+    Raises:
+        SensorInputError: For strings, bytes, booleans, complex numbers, dates, objects
+            and masked arrays, saying what to pass instead.
+    """
+    if isinstance(values, str | bytes | bytearray):
+        raise SensorInputError(
+            f"{label} must be numbers, got {type(values).__name__} {values!r:.40}; "
+            "convert text with float() first",
+            sensor=sensor,
+        )
+    if isinstance(values, np.ma.MaskedArray):
+        raise SensorInputError(
+            f"{label} is a masked array; drop or fill the masked samples first "
+            "(values.compressed() or values.filled(...))",
+            sensor=sensor,
+        )
+    if isinstance(values, list | tuple) and _has_bool(values):
+        raise SensorInputError(
+            f"{label} contain booleans; pass numbers (e.g. 1.0 and 0.0)", sensor=sensor
+        )
+    try:
+        array = np.asarray(values)
+    except (TypeError, ValueError) as exc:
+        raise SensorInputError(f"{label} are not numbers: {exc}", sensor=sensor) from None
+    kind = array.dtype.kind
+    if kind not in "iuf":
+        hint = {
+            "b": "booleans; pass numbers (e.g. 1.0 and 0.0)",
+            "c": "complex numbers; pass the real part explicitly if that is what you mean",
+            "M": "dates; pass numbers",
+            "m": "time spans; pass numbers",
+            "U": "text; convert it with float() first",
+            "S": "bytes; convert them with float() first",
+            "O": "objects (None, a number too large for float64, or mixed types)",
+        }.get(kind, f"dtype {array.dtype}")
+        raise SensorInputError(f"{label} must be real numbers, got {hint}", sensor=sensor)
+    with np.errstate(over="ignore"):  # e.g. float128 beyond float64: inf, refused later
+        return np.asarray(array, dtype=np.float64)

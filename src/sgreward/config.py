@@ -92,8 +92,8 @@ class SGRConfig:
         for name in names:
             if names.count(name) > 1:
                 raise config_error("SGRConfig", "name", f"sensor name {name!r} appears twice")
-        check_number("SGRConfig", "gamma_e", self.gamma_e, gt=0, le=1)
-        if self.integration not in INTEGRATIONS:
+        check_number("SGRConfig", "gamma_e", self.gamma_e, gt=0, le=1, why="Eq. 12's rate")
+        if not isinstance(self.integration, str) or self.integration not in INTEGRATIONS:
             raise config_error(
                 "SGRConfig",
                 "method",

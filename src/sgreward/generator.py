@@ -32,8 +32,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sgreward._kernels import TRACE_FIELDS
-from sgreward._validation import check_number, config_error
-from sgreward.errors import ActionStateError, SensorInputError
+from sgreward._types import FloatArray, IntArray
+from sgreward._validation import ReadingRules, check_number, config_error
+from sgreward.errors import ActionStateError
 from sgreward.indicators import NEUTRAL_EVALUATION
 from sgreward.integration import Integration, LogarithmicIntegration
 from sgreward.sensor import SensorBlock, SensorSpec, SensorState
@@ -43,7 +44,6 @@ if TYPE_CHECKING:
 
 __all__ = ["DEFAULT_GAMMA_E", "ActionEvaluation", "ActionTrace", "RewardGenerator"]
 
-FloatArray = NDArray[np.float64]
 
 #: Default discount rate of Eq. 12; see the README ("Reconstruction choices").
 DEFAULT_GAMMA_E = 0.02
@@ -103,6 +103,8 @@ class ActionEvaluation:
         active: Whether each sensor indicated danger at some input, shape ``(n_sensors,)``.
         sensor_names: Names of the sensors, in column order.
         n_inputs: Number of inputs per sensor in the action.
+        clipped: Inputs of each sensor outside its ``[min, max]`` that were clipped to it,
+            shape ``(n_sensors,)``.
         trace: Per-input traces, when requested.
     """
 
@@ -111,6 +113,7 @@ class ActionEvaluation:
     active: NDArray[np.bool_]
     sensor_names: tuple[str, ...]
     n_inputs: int
+    clipped: IntArray
     trace: ActionTrace | None = None
 
     def as_dict(self) -> dict[str, float]:
@@ -152,8 +155,10 @@ class RewardGenerator:
         self.specs = specs
         self.sensor_names = tuple(names)
         self.sensors = [SensorState(s) for s in specs]
+        self._rules = ReadingRules.from_specs(specs)
         self._in_action = False
         self._carry: list[tuple[float, int, float, bool]] = []
+        self._clipped: IntArray = np.zeros(len(specs), dtype=np.int64)
         self._chunks: list[list[SensorBlock]] | None = None
 
     @classmethod
@@ -177,75 +182,6 @@ class RewardGenerator:
         """Whether a streaming action is open (between begin_action and end_action)."""
         return self._in_action
 
-    # ------------------------------------------------------------------ validation
-    def _as_block(self, readings: SensorReadings, single: bool) -> FloatArray:
-        """Validate readings and return a float block of shape (n_inputs, n_sensors)."""
-        what = "reading" if single else "block"
-        if isinstance(readings, Mapping):
-            unknown = [k for k in readings if k not in self.sensor_names]
-            if unknown:
-                raise SensorInputError(
-                    f"unknown sensor {unknown[0]!r}; this generator's sensors are "
-                    f"{list(self.sensor_names)}",
-                    sensor=str(unknown[0]),
-                )
-            missing = [n for n in self.sensor_names if n not in readings]
-            if missing:
-                raise SensorInputError(
-                    f"{what} has no value for sensor {missing[0]!r}", sensor=missing[0]
-                )
-            columns = [self._as_array(readings[n], n, single) for n in self.sensor_names]
-            lengths = {c.shape[0] for c in columns}
-            if len(lengths) > 1:
-                raise SensorInputError(
-                    f"{what} columns differ in length: "
-                    + ", ".join(
-                        f"{n}={c.shape[0]}" for n, c in zip(self.sensor_names, columns, strict=True)
-                    )
-                )
-            block = np.stack(columns, axis=-1)
-        else:
-            block = self._as_array(readings, None, single)
-            expected = f"({self.n_sensors},)" if single else f"(n_inputs, {self.n_sensors})"
-            if block.ndim != 2 or block.shape[1] != self.n_sensors:
-                shape = block.shape[1:] if single else block.shape
-                raise SensorInputError(
-                    f"{what} has shape {shape}, expected {expected} for sensors "
-                    f"{list(self.sensor_names)}"
-                )
-        if block.shape[0] == 0:
-            raise SensorInputError(f"{what} holds no inputs; an action needs at least one")
-        bad = ~np.isfinite(block)
-        if bad.any():
-            index, column = (int(i) for i in np.argwhere(bad)[0])
-            name = self.sensor_names[column]
-            where = "" if single else f" input {index}"
-            raise SensorInputError(
-                f"sensor {name!r}{where} is {float(block[index, column])}; readings must be finite "
-                "numbers (drop or impute missing samples before passing them)",
-                sensor=name,
-                index=None if single else index,
-            )
-        return block
-
-    def _as_array(self, values: ArrayLike, name: str | None, single: bool) -> FloatArray:
-        label = f"sensor {name!r}" if name is not None else "readings"
-        try:
-            array = np.asarray(values, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise SensorInputError(f"{label} are not numbers: {exc}", sensor=name) from None
-        if single:
-            if name is not None:
-                if array.ndim != 0:
-                    raise SensorInputError(
-                        f"{label} must be one number, got shape {array.shape}", sensor=name
-                    )
-                return array.reshape(1)
-            return array.reshape(1, -1) if array.ndim == 1 else array.reshape((1, *array.shape))
-        if name is not None and array.ndim != 1:
-            raise SensorInputError(f"{label} must be 1-D, got shape {array.shape}", sensor=name)
-        return array
-
     # ------------------------------------------------------------------ evaluation
     def _evaluate(self, block: FloatArray, trace: bool) -> list[SensorBlock]:
         """Evaluate every sensor on ``block`` and commit; nothing changes if any fails."""
@@ -263,7 +199,9 @@ class RewardGenerator:
         evaluations = np.array([c[2] for c in self._carry])
         active = np.array([c[3] for c in self._carry], dtype=bool)
         reward = float(self.integration(evaluations, active))
-        return ActionEvaluation(reward, evaluations, active, self.sensor_names, n_inputs, trace)
+        return ActionEvaluation(
+            reward, evaluations, active, self.sensor_names, n_inputs, self._clipped.copy(), trace
+        )
 
     def begin_action(self, trace: bool = False) -> None:
         """Start an action: refit the predictors and reset ``M_E`` to 0.5 (Eq. 12).
@@ -279,6 +217,7 @@ class RewardGenerator:
         for sensor in self.sensors:
             sensor.begin_action()
         self._carry = [(0.0, 0, NEUTRAL_EVALUATION, False)] * self.n_sensors
+        self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._chunks = [] if trace else None
         self._in_action = True
 
@@ -295,7 +234,9 @@ class RewardGenerator:
         """
         if not self._in_action:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
-        blocks = self._evaluate(self._as_block(readings, single=True), self._chunks is not None)
+        block, clipped = self._rules.check(readings, single=True)
+        blocks = self._evaluate(block, self._chunks is not None)
+        self._clipped += clipped
         if self._chunks is not None:
             self._chunks.append(blocks)
 
@@ -303,13 +244,19 @@ class RewardGenerator:
         """Close the action and integrate its sensor evaluations (Eqs. 13-17).
 
         Raises:
-            ActionStateError: If no action is open.
+            ActionStateError: If no action is open, or no input was observed in it (the
+                action then stays open: observe at least one reading, then end it).
         """
         if not self._in_action:
             raise ActionStateError(
                 "end_action() called outside an action; call begin_action() first"
             )
         n_inputs = self._carry[0][1]
+        if n_inputs == 0:
+            raise ActionStateError(
+                "end_action() called before any observe(); an action needs at least one "
+                "input (the action stays open)"
+            )
         trace = ActionTrace.from_blocks(self._chunks) if self._chunks else None
         result = self._result(n_inputs, trace)
         self._in_action = False
@@ -323,12 +270,13 @@ class RewardGenerator:
             block: Shape ``(n_inputs, n_sensors)``, or ``{name: (n_inputs,)}``.
 
         Returns:
-            The block as float64, shape ``(n_inputs, n_sensors)`` in sensor order.
+            The block as float64, shape ``(n_inputs, n_sensors)`` in sensor order, clipped
+            to the sensors' ranges (:class:`sgreward._validation.ReadingRules`).
 
         Raises:
-            SensorInputError: On a NaN, inf, wrong shape or unknown or missing sensor.
+            SensorInputError: On input the generator refuses (see ``ReadingRules``).
         """
-        return self._as_block(block, single=False)
+        return self._rules.check(block, single=False)[0]
 
     def evaluate_action(self, block: SensorReadings, trace: bool = False) -> ActionEvaluation:
         """Evaluate one whole action's inputs at once (batch API).
@@ -347,12 +295,13 @@ class RewardGenerator:
             raise ActionStateError(
                 "evaluate_action() called inside a streaming action; call end_action() first"
             )
-        data = self._as_block(block, single=False)
+        data, clipped = self._rules.check(block, single=False)
         self.begin_action()
         try:
             blocks = self._evaluate(data, trace)
         finally:
             self._in_action = False
+        self._clipped = clipped
         return self._result(data.shape[0], ActionTrace.from_blocks([blocks]) if trace else None)
 
     # ------------------------------------------------------------------ state
@@ -361,6 +310,7 @@ class RewardGenerator:
         self.sensors = [SensorState(s) for s in self.specs]
         self._in_action = False
         self._carry = []
+        self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._chunks = None
 
     def copy(self) -> RewardGenerator:

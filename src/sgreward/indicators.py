@@ -1,10 +1,15 @@
 """Evaluation indicators (section 2.2, Eqs. 1, 4, 7) and their combination (Eqs. 9-11).
 
-All functions broadcast over numpy arrays, return ``float64`` arrays (0-d for scalar
-input), lie in ``[0, 1]`` for any finite or infinite input and never emit floating-point
-warnings: the sigmoid of Eq. 1 is evaluated with :func:`scipy.special.expit`, and
-overflowing intermediates are allowed to saturate to ``inf``, which the exponentials map
-to the correct limit (0 or 1).
+The public functions broadcast over numpy arrays and return ``float64`` arrays (0-d for
+scalar input). Each wraps the compiled scalar kernel that the generator's per-sensor pass
+runs (:mod:`sgreward._kernels`), so there is one implementation of every equation.
+
+Contract: every result lies in ``[0, 1]`` for every accepted argument, with no
+floating-point warning and no NaN. Accepted are: any value but NaN for ``mu``, the error
+``D`` and the counter ``d`` (infinities give the limits, e.g. ``E_M(mu = inf) = 0``);
+finite ``delta`` and ``max``; finite constants ``N``, ``S``, ``k`` > 0; a counter
+``d >= 0``. Anything else raises :class:`~sgreward.errors.SensorInputError` (a value) or
+:class:`~sgreward.errors.ConfigError` (a constant), naming the argument.
 
 Every indicator targets displeasure: a value below 0.5 indicates danger.
 """
@@ -13,7 +18,11 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import expit
+
+from sgreward._kernels import combine_many, indicators_many
+from sgreward._types import FloatArray
+from sgreward._validation import config_error
+from sgreward.errors import SensorInputError
 
 __all__ = [
     "DANGER_THRESHOLD",
@@ -30,7 +39,44 @@ DANGER_THRESHOLD = 0.5
 #: The sensor evaluation when no indicator indicates danger (Eq. 9, m = 0).
 NEUTRAL_EVALUATION = 0.5
 
-FloatArray = NDArray[np.float64]
+_MAGNITUDE, _PREDICTABILITY, _NO_INPUT = 0, 1, 2
+
+
+def _real(name: str, value: ArrayLike, owner: str) -> FloatArray:
+    """``value`` as float64, refusing non-real dtypes (complex, bool, strings, dates)."""
+    array = np.asarray(value)
+    if array.dtype.kind not in "iuf":
+        raise SensorInputError(
+            f"{owner}: {name} must be real numbers, got dtype {array.dtype}", sensor=None
+        )
+    return np.asarray(array, dtype=np.float64)
+
+
+def _no_nan(name: str, array: FloatArray, owner: str) -> None:
+    if np.isnan(array).any():
+        raise SensorInputError(f"{owner}: {name} contains NaN; pass numbers (inf is allowed)")
+
+
+def _finite(name: str, array: FloatArray, owner: str) -> None:
+    if not np.isfinite(array).all():
+        raise SensorInputError(f"{owner}: {name} must be finite, got {array[~np.isfinite(array)]}")
+
+
+def _constant(name: str, array: FloatArray, owner: str) -> None:
+    if not (np.isfinite(array) & (array > 0)).all():
+        bad = array[~(np.isfinite(array) & (array > 0))].ravel()[0]
+        raise config_error(owner, name, f"{name} must be finite and > 0, got {bad!r}")
+
+
+def _apply(kind: int, *arrays: FloatArray) -> FloatArray:
+    shaped = np.broadcast_arrays(*arrays)
+    shape = shaped[0].shape
+    flat = [np.ascontiguousarray(a, dtype=np.float64).reshape(-1) for a in shaped]
+    while len(flat) < 4:
+        flat.append(flat[0])
+    out = np.empty(flat[0].shape[0])
+    indicators_many(kind, flat[0], flat[1], flat[2], flat[3], out)
+    return out.reshape(shape)
 
 
 def magnitude(mu: ArrayLike, delta: ArrayLike, max_value: ArrayLike, n: ArrayLike) -> FloatArray:
@@ -39,27 +85,27 @@ def magnitude(mu: ArrayLike, delta: ArrayLike, max_value: ArrayLike, n: ArrayLik
     ``E_M = 1 / (1 + exp((mu - (max + delta) / 2) / (n * (max - delta))))``
 
     Args:
-        mu: Mean of the action's inputs so far (Eq. 2), sensor units.
-        delta: Adaptive threshold (Eq. 3), sensor units.
-        max_value: The sensor's maximum input value ``max_i``, sensor units.
-        n: Steepness constant ``N_i`` (> 0), dimensionless.
+        mu: Mean of the action's inputs so far (Eq. 2), sensor units; not NaN.
+        delta: Adaptive threshold (Eq. 3), sensor units; finite.
+        max_value: The sensor's maximum input value ``max_i``, sensor units; finite.
+        n: Steepness constant ``N_i``, dimensionless; finite and > 0.
 
     Returns:
         ``E_M`` in ``[0, 1]``, broadcast shape of the arguments. Where ``delta == max``
         the sigmoid degenerates to a step at ``mu = max`` (0.5 exactly on the step).
+
+    Raises:
+        SensorInputError: If ``mu`` is NaN or ``delta`` / ``max_value`` is not finite.
+        ConfigError: If ``n`` is not finite and > 0.
     """
-    mu_a = np.asarray(mu, dtype=np.float64)
-    delta_a = np.asarray(delta, dtype=np.float64)
-    max_a = np.asarray(max_value, dtype=np.float64)
-    n_a = np.asarray(n, dtype=np.float64)
-    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        num = mu_a - (max_a + delta_a) / 2.0
-        den = n_a * (max_a - delta_a)
-        z = num / den
-        # 0/0 (mu exactly on a degenerate step) is the sigmoid's midpoint.
-        z = np.where(np.isnan(z) & (num == 0), 0.0, z)
-        out = expit(-z)
-    return np.asarray(out, dtype=np.float64)
+    owner = "magnitude"
+    mu_a, delta_a = _real("mu", mu, owner), _real("delta", delta, owner)
+    max_a, n_a = _real("max_value", max_value, owner), _real("n", n, owner)
+    _no_nan("mu", mu_a, owner)
+    _finite("delta", delta_a, owner)
+    _finite("max_value", max_a, owner)
+    _constant("n", n_a, owner)
+    return _apply(_MAGNITUDE, mu_a, delta_a, max_a, n_a)
 
 
 def predictability(error: ArrayLike, s: ArrayLike) -> FloatArray:
@@ -68,17 +114,21 @@ def predictability(error: ArrayLike, s: ArrayLike) -> FloatArray:
     ``E_P = exp(-D^2 / S)``
 
     Args:
-        error: Prediction error ``D_i = |input - f_i|`` (Eq. 5), sensor units.
-        s: Tolerance constant ``S_i`` (> 0), squared sensor units.
+        error: Prediction error ``D_i = |input - f_i|`` (Eq. 5), sensor units; not NaN.
+        s: Tolerance constant ``S_i``, squared sensor units; finite and > 0.
 
     Returns:
         ``E_P`` in ``[0, 1]``, broadcast shape of the arguments.
+
+    Raises:
+        SensorInputError: If ``error`` is NaN.
+        ConfigError: If ``s`` is not finite and > 0.
     """
-    d = np.asarray(error, dtype=np.float64)
-    s_a = np.asarray(s, dtype=np.float64)
-    with np.errstate(over="ignore"):
-        out = np.exp(-(d * d) / s_a)
-    return np.asarray(out, dtype=np.float64)
+    owner = "predictability"
+    d, s_a = _real("error", error, owner), _real("s", s, owner)
+    _no_nan("error", d, owner)
+    _constant("s", s_a, owner)
+    return _apply(_PREDICTABILITY, d, s_a)
 
 
 def no_input(d: ArrayLike, k: ArrayLike) -> FloatArray:
@@ -87,17 +137,23 @@ def no_input(d: ArrayLike, k: ArrayLike) -> FloatArray:
     ``E_T = exp(-d / k)``
 
     Args:
-        d: No-input counter ``d_i`` (Eq. 8), >= 0, in inputs.
-        k: Time constant ``k_i`` (> 0), in inputs.
+        d: No-input counter ``d_i`` (Eq. 8), in inputs; >= 0 (inf allowed).
+        k: Time constant ``k_i``, in inputs; finite and > 0.
 
     Returns:
         ``E_T`` in ``[0, 1]``, broadcast shape of the arguments.
+
+    Raises:
+        SensorInputError: If ``d`` is NaN or negative.
+        ConfigError: If ``k`` is not finite and > 0.
     """
-    d_a = np.asarray(d, dtype=np.float64)
-    k_a = np.asarray(k, dtype=np.float64)
-    with np.errstate(over="ignore"):
-        out = np.exp(-np.maximum(d_a, 0.0) / k_a)
-    return np.asarray(out, dtype=np.float64)
+    owner = "no_input"
+    d_a, k_a = _real("d", d, owner), _real("k", k, owner)
+    _no_nan("d", d_a, owner)
+    if (d_a < 0).any():
+        raise SensorInputError(f"{owner}: d counts zero inputs and must be >= 0, got {d_a.min()}")
+    _constant("k", k_a, owner)
+    return _apply(_NO_INPUT, d_a, k_a)
 
 
 def combine(e_m: ArrayLike, e_p: ArrayLike, e_t: ArrayLike) -> FloatArray:
@@ -113,6 +169,9 @@ def combine(e_m: ArrayLike, e_p: ArrayLike, e_t: ArrayLike) -> FloatArray:
 
     Returns:
         The sensor evaluation ``E_i`` in ``[0, 1]``, of the broadcast shape of the arguments.
+
+    Raises:
+        SensorInputError: If an indicator is NaN or outside ``[0, 1]``.
     """
     return combine_with_count(e_m, e_p, e_t)[0]
 
@@ -126,12 +185,15 @@ def combine_with_count(
         ``(E, m)``: the sensor evaluation and the number of indicators below 0.5; a sensor
         whose ``m`` is 0 at every input of an action is left out of the integration.
     """
-    arrays = np.broadcast_arrays(*(np.asarray(e, dtype=np.float64) for e in (e_m, e_p, e_t)))
-    stack = np.stack(arrays)
-    weights = stack < DANGER_THRESHOLD
-    m = weights.sum(axis=0)
-    with np.errstate(divide="ignore"):
-        logs = np.where(weights, np.log(np.where(weights, stack, 1.0)), 0.0)
-    mean_log = logs.sum(axis=0) / np.maximum(m, 1)
-    e = np.where(m > 0, np.exp(mean_log), NEUTRAL_EVALUATION)
-    return np.asarray(e, dtype=np.float64), m.astype(np.int64)
+    arrays = []
+    for name, value in (("e_m", e_m), ("e_p", e_p), ("e_t", e_t)):
+        array = _real(name, value, "combine")
+        if not ((array >= 0.0) & (array <= 1.0)).all():
+            raise SensorInputError(f"combine: {name} must lie in [0, 1] (NaN is not allowed)")
+        arrays.append(array)
+    shaped = np.broadcast_arrays(*arrays)
+    flat = [np.ascontiguousarray(a).reshape(-1) for a in shaped]
+    e = np.empty(flat[0].shape[0])
+    m = np.empty(flat[0].shape[0], dtype=np.int64)
+    combine_many(flat[0], flat[1], flat[2], e, m)
+    return e.reshape(shaped[0].shape), m.reshape(shaped[0].shape)

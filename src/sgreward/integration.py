@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sgreward._kernels import log_integration, weighted_average
+from sgreward._types import FloatArray
 from sgreward._validation import check_number, config_error
 from sgreward.errors import SensorInputError
 from sgreward.indicators import NEUTRAL_EVALUATION
@@ -34,7 +35,6 @@ __all__ = [
     "active_mask",
 ]
 
-FloatArray = NDArray[np.float64]
 IntegrationName = Literal["logarithmic", "weighted_average"]
 
 
@@ -108,7 +108,14 @@ class LogarithmicIntegration:
     name: ClassVar[str] = "logarithmic"
 
     def __post_init__(self) -> None:
-        check_number("LogarithmicIntegration", "rho", self.rho, gt=0)
+        check_number(
+            "LogarithmicIntegration",
+            "rho",
+            self.rho,
+            gt=0,
+            le=1e6,
+            why="Eq. 16's scale of the summed danger",
+        )
 
     def __call__(self, evaluations: ArrayLike, active: ArrayLike | None = None) -> FloatArray:
         """Eqs. 16-17 over the last axis.
@@ -156,10 +163,16 @@ class WeightedAverageIntegration:
     name: ClassVar[str] = "weighted_average"
 
     def __post_init__(self) -> None:
-        for field in ("x1", "x2", "x3", "x4"):
-            check_number("WeightedAverageIntegration", field, getattr(self, field))
-        if self.x4 == 0:
-            raise config_error("WeightedAverageIntegration", "x4", "x4 must be non-zero, got 0")
+        owner = "WeightedAverageIntegration"
+        why = "so that Eq. 15's weights stay finite"
+        check_number(owner, "x1", self.x1, ge=-100, le=100, why=why)
+        check_number(owner, "x2", self.x2, ge=-1e3, le=1e3, why=why)
+        check_number(owner, "x3", self.x3, ge=-1e3, le=1e3, why=why)
+        check_number(owner, "x4", self.x4, ge=-1e6, le=1e6, why=why)
+        if abs(self.x4) < 1e-6:
+            raise config_error(
+                owner, "x4", f"x4 must be non-zero with |x4| >= 1e-06, got {self.x4!r} ({why})"
+            )
 
     def weight(self, m_prime: ArrayLike) -> FloatArray:
         """Eq. 15: the weight of a range-changed evaluation ``M'`` in ``[-1, 1]``."""

@@ -27,10 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sgreward._kernels import rbf_predict, rbf_predict_stream
+from sgreward._smo import MAX_SVR_ITERATIONS
 from sgreward._svr import SVRModel, fit_rbf_svr
+from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
 
 __all__ = [
+    "MAX_SVR_ITERATIONS",
     "PREDICTORS",
     "LastValuePredictor",
     "LinearARPredictor",
@@ -41,7 +44,6 @@ __all__ = [
     "training_pairs",
 ]
 
-FloatArray = NDArray[np.float64]
 PredictorKind = Literal["svr", "linear", "last"]
 
 
@@ -233,7 +235,9 @@ class LinearARPredictor:
         x_mean, y_mean = x.mean(axis=0), y.mean()
         xc, yc = x - x_mean, y - y_mean
         gram = xc.T @ xc + self.ridge * np.eye(self._window)
-        self._coef = np.linalg.solve(gram, xc.T @ yc)
+        # Least squares rather than a plain solve: with ridge = 0 and a constant stream the
+        # normal equations are singular, and the minimum-norm solution is the right one.
+        self._coef = np.linalg.lstsq(gram, xc.T @ yc, rcond=None)[0]
         self._intercept = float(y_mean - x_mean @ self._coef)
         self._fitted = True
 
@@ -272,6 +276,8 @@ class LastValuePredictor:
 
 
 PREDICTORS: tuple[str, ...] = ("svr", "linear", "last")
+#: Largest ``history``: the SVR solver holds a ``history x history`` kernel matrix.
+MAX_HISTORY = 2000
 
 
 @dataclass(frozen=True)
@@ -303,17 +309,23 @@ class PredictorSpec:
             raise config_error(
                 owner, "kind", f"kind must be one of {', '.join(PREDICTORS)}, got {self.kind!r}"
             )
-        check_integer(owner, "window", self.window, ge=1)
-        check_integer(owner, "history", self.history, ge=1)
+        check_integer(owner, "window", self.window, ge=1, le=1000, why="features per sample")
+        check_integer(
+            owner, "history", self.history, ge=1, le=MAX_HISTORY, why="the SVR's kernel is H x H"
+        )
         if self.history <= self.window:
             raise config_error(
                 owner, "history", f"history must be > window ({self.window}), got {self.history}"
             )
-        check_number(owner, "c", self.c, gt=0)
-        check_number(owner, "epsilon", self.epsilon, ge=0)
+        check_number(owner, "c", self.c, gt=0, le=1e6, why="the solver's iterations grow with C")
+        check_number(owner, "epsilon", self.epsilon, ge=0, le=1e12, why="the tube's width")
         if self.gamma != "scale":
-            check_number(owner, "gamma", self.gamma, gt=0)
-        check_number(owner, "ridge", self.ridge, ge=0)
+            if isinstance(self.gamma, str):
+                raise config_error(
+                    owner, "gamma", f"gamma must be a number or 'scale', got {self.gamma!r}"
+                )
+            check_number(owner, "gamma", self.gamma, gt=0, le=1e12, why="the RBF coefficient")
+        check_number(owner, "ridge", self.ridge, ge=0, le=1e12, why="the L2 penalty")
 
     def build(self) -> Predictor:
         """A fresh, unfitted predictor with these settings."""

@@ -17,10 +17,12 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
-from sgreward.errors import SensorInputError
+from sgreward._validation import ReadingRules
+from sgreward.errors import ActionStateError, ConfigError
 from sgreward.generator import ActionEvaluation
+from sgreward.predictors import MAX_SVR_ITERATIONS
 from sgreward.sensor import SensorSpec
 
 if TYPE_CHECKING:
@@ -84,11 +86,18 @@ class _Sensor:
 class ReferenceGenerator:
     """Literal per-input SGR with the streaming API of :class:`~sgreward.RewardGenerator`.
 
+    It accepts and refuses exactly what the fast engine does (the same
+    :class:`~sgreward._validation.ReadingRules` and call-order rules), implements only the
+    paper's SVR predictor and refuses other predictor kinds.
+
     Args:
         sensors: Sensor specs (only SVR predictors are supported here).
         integration: ``"logarithmic"`` or ``"weighted_average"``.
         gamma_e: Discount rate of Eq. 12.
         rho: Eq. 16's constant. x: Eq. 15's ``(x1, x2, x3, x4)``.
+
+    Raises:
+        ConfigError: If a sensor's predictor is not an SVR.
     """
 
     def __init__(
@@ -99,36 +108,73 @@ class ReferenceGenerator:
         rho: float = 1.0,
         x: tuple[float, float, float, float] = (2.0, 2.4, 0.5, 1.1),
     ):
+        for spec in sensors:
+            if spec.predictor.kind != "svr":
+                raise ConfigError(
+                    f"sensor {spec.name!r}: the reference engine implements only the paper's "
+                    f"SVR predictor, not kind = {spec.predictor.kind!r}; use engine='fast'",
+                    field="kind",
+                )
         self.sensors = [_Sensor(s, float(s.delta0)) for s in sensors]
+        self._rules = ReadingRules.from_specs(sensors)
         self.integration = integration
         self.gamma_e = gamma_e
         self.rho = rho
         self.x = x
+        self._in_action = False
+        self._clipped = np.zeros(len(self.sensors), dtype=np.int64)
 
     def begin_action(self) -> None:
-        """Refit every sensor's SVR on its last H inputs; M_E <- 0.5."""
+        """Refit every sensor's SVR on its last H inputs; M_E <- 0.5.
+
+        Raises:
+            ActionStateError: If an action is already open.
+        """
         from sklearn.svm import SVR
 
+        if self._in_action:
+            raise ActionStateError("begin_action() called twice; call end_action() first")
         for s in self.sensors:
             p = s.spec.predictor
             scaled = [(v - s.spec.min) / (s.spec.max - s.spec.min) for v in s.history]
             xs = [scaled[j : j + p.window] for j in range(len(scaled) - p.window)]
             ys = [scaled[j + p.window] for j in range(len(scaled) - p.window)]
             if ys:
-                s.model = SVR(kernel="rbf", C=p.c, epsilon=p.epsilon, gamma=p.gamma).fit(xs, ys)
+                s.model = SVR(
+                    kernel="rbf",
+                    C=p.c,
+                    epsilon=p.epsilon,
+                    gamma=p.gamma,
+                    max_iter=MAX_SVR_ITERATIONS,
+                ).fit(xs, ys)
             s.total, s.count, s.m_e, s.active = 0.0, 0, 0.5, False
+        self._clipped = np.zeros(len(self.sensors), dtype=np.int64)
+        self._in_action = True
 
-    def observe(self, readings: Sequence[float]) -> None:
-        """One input per sensor, Eqs. 1-12 literally."""
-        for s, value in zip(self.sensors, readings, strict=True):
+    def observe(self, readings: object) -> None:
+        """One input per sensor, Eqs. 1-12 literally.
+
+        Raises:
+            ActionStateError: If no action is open.
+            SensorInputError: On a reading the fast engine refuses too; nothing changes.
+        """
+        if not self._in_action:
+            raise ActionStateError("observe() called outside an action; call begin_action() first")
+        block, clipped = self._rules.check(readings, single=True)
+        self._clipped += clipped
+        for s, value in zip(self.sensors, block[0].tolist(), strict=True):
             spec = s.spec
             x = float(value)
             # Eq. 2: mean of the action's inputs so far.
             s.total += x
             s.count += 1
             mu = s.total / s.count
-            # Eq. 1 with the threshold before this input's update, then Eq. 3.
-            z = (mu - (spec.max + s.delta) / 2.0) / (spec.n * (spec.max - s.delta))
+            # Eq. 1 with the threshold before this input's update (a step where delta = max),
+            # then Eq. 3.
+            num = mu - (spec.max + s.delta) / 2.0
+            den = spec.n * (spec.max - s.delta)
+            step = math.copysign(math.inf, num) if num != 0.0 else 0.0
+            z = num / den if den != 0.0 else step
             e_m = 1.0 / (1.0 + math.exp(z)) if z < 700 else 0.0
             s.delta = s.delta + spec.beta * (mu - s.delta)
             # Eqs. 4-6: predict from the L inputs before this one.
@@ -154,7 +200,21 @@ class ReferenceGenerator:
             del s.history[: -spec.predictor.history]
 
     def end_action(self) -> ActionEvaluation:
-        """The action's ``M*``, ``M_E`` and active mask (Eqs. 13-17)."""
+        """The action's ``M*``, ``M_E`` and active mask (Eqs. 13-17).
+
+        Raises:
+            ActionStateError: If no action is open, or no input was observed in it.
+        """
+        if not self._in_action:
+            raise ActionStateError(
+                "end_action() called outside an action; call begin_action() first"
+            )
+        if self.sensors[0].count == 0:
+            raise ActionStateError(
+                "end_action() called before any observe(); an action needs at least one "
+                "input (the action stays open)"
+            )
+        self._in_action = False
         evaluations = [s.m_e for s in self.sensors]
         active = [s.active for s in self.sensors]
         if self.integration == "logarithmic":
@@ -167,38 +227,33 @@ class ReferenceGenerator:
             active=np.array(active, dtype=bool),
             sensor_names=self.sensor_names,
             n_inputs=self.sensors[0].count,
+            clipped=self._clipped.copy(),
         )
 
-    def check_block(self, block: ArrayLike) -> NDArray[np.float64]:
+    def check_block(self, block: object) -> NDArray[np.float64]:
         """Validate a block of shape (n_inputs, n_sensors) without changing anything.
 
         Raises:
-            SensorInputError: If the block is not finite or has the wrong shape.
+            SensorInputError: As the fast engine's ``check_block``.
         """
-        data: NDArray[np.float64] = np.asarray(block, dtype=np.float64)
-        if data.ndim != 2 or data.shape[1] != len(self.sensors) or data.shape[0] == 0:
-            raise SensorInputError(
-                f"block has shape {data.shape}, expected (n_inputs, {len(self.sensors)})"
-            )
-        if not np.isfinite(data).all():
-            index, column = (int(i) for i in np.argwhere(~np.isfinite(data))[0])
-            name = self.sensor_names[column]
-            raise SensorInputError(
-                f"sensor {name!r} input {index} is {data[index, column]}", sensor=name, index=index
-            )
-        return data
+        return self._rules.check(block, single=False)[0]
 
-    def evaluate_action(self, block: ArrayLike) -> ActionEvaluation:
+    def evaluate_action(self, block: object) -> ActionEvaluation:
         """One action's block of shape (n_inputs, n_sensors), input by input.
 
         Raises:
-            SensorInputError: If the block is not finite or has the wrong shape (checked
-                before anything changes, as in the fast engine).
+            ActionStateError: If a streaming action is open.
+            SensorInputError: If the fast engine would refuse the block (checked before
+                anything changes).
         """
+        if self._in_action:
+            raise ActionStateError(
+                "evaluate_action() called inside a streaming action; call end_action() first"
+            )
         data = self.check_block(block)
         self.begin_action()
         for row in data:
-            self.observe(row.tolist())
+            self.observe(row)
         return self.end_action()
 
     @property
@@ -213,6 +268,7 @@ class ReferenceGenerator:
     def reset(self) -> None:
         """Forget everything learned."""
         self.sensors = [_Sensor(s.spec, float(s.spec.delta0)) for s in self.sensors]
+        self._in_action = False
 
     @classmethod
     def from_config(cls, config: SGRConfig, integration: str | None = None) -> ReferenceGenerator:

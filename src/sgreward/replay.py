@@ -37,7 +37,6 @@ from pathlib import Path
 from typing import IO
 
 import numpy as np
-from numpy.typing import NDArray
 
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
@@ -49,7 +48,6 @@ __all__ = [
     "evaluate_log",
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: Rows of one action held in memory before the replay switches to the streaming API.
 CHUNK_ROWS = 10_000

@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from sgreward._io import TempFiles, check_writable
+from sgreward._types import FloatArray
 from sgreward.config import SGRConfig, dump_config, load_config
 from sgreward.engines import ENGINES, SGRGenerator, make_generator
 from sgreward.errors import SensorInputError
@@ -31,7 +31,6 @@ from sgreward.replay import LogReplay, evaluate_log
 
 __all__ = ["add_evaluate_parser", "run_evaluate", "write_results"]
 
-FloatArray = NDArray[np.float64]
 
 #: Most points a plot series keeps; longer logs are averaged into buckets.
 PLOT_POINTS = 2000

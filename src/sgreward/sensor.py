@@ -22,17 +22,22 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from sgreward._kernels import TRACE_FIELDS, sensor_pass
+from sgreward._types import FloatArray
 from sgreward._validation import check_number, config_error
 from sgreward.predictors import Predictor, PredictorSpec, SVRPredictor, sliding_windows
 
-__all__ = ["SensorBlock", "SensorSpec", "SensorState"]
+__all__ = ["OUT_OF_RANGE", "RANGE_LIMIT", "SensorBlock", "SensorSpec", "SensorState"]
 
-FloatArray = NDArray[np.float64]
+#: Largest magnitude of a sensor's ``min`` and ``max``.
+RANGE_LIMIT = 1e12
+#: What a reading outside ``[min, max]`` does.
+OUT_OF_RANGE: tuple[str, ...] = ("clip", "error")
+OutOfRange = Literal["clip", "error"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +54,10 @@ class SensorSpec:
         s: Tolerance ``S_i`` of the prediction error (Eq. 4), squared sensor units, > 0.
         k: Time constant ``k_i`` of the no-input indicator (Eq. 7), inputs, > 0.
         gamma_t: Attenuation ``gamma_i`` of the no-input counter (Eq. 8), in [0, 1].
+        out_of_range: What a reading outside ``[min, max]`` does: ``"clip"`` (default)
+            saturates it to the range, as a sensor's converter would, and counts it in
+            :attr:`~sgreward.ActionEvaluation.clipped`; ``"error"`` rejects the reading
+            with :class:`~sgreward.errors.SensorInputError`.
         predictor: Settings of the input predictor (Eqs. 5-6).
     """
 
@@ -61,6 +70,7 @@ class SensorSpec:
     s: float = 20.0
     k: float = 250.0
     gamma_t: float = 0.9
+    out_of_range: OutOfRange = "clip"
     predictor: PredictorSpec = field(default_factory=PredictorSpec)
 
     def __post_init__(self) -> None:
@@ -69,14 +79,23 @@ class SensorSpec:
                 "SensorSpec", "name", f"name must be a non-empty string, got {self.name!r}"
             )
         owner = f"SensorSpec {self.name!r}"
-        check_number(owner, "min", self.min)
-        check_number(owner, "max", self.max, gt=self.min)
-        check_number(owner, "n", self.n, gt=0)
-        check_number(owner, "delta0", self.delta0, lt=self.max)
-        check_number(owner, "beta", self.beta, gt=0, le=1)
-        check_number(owner, "s", self.s, gt=0)
-        check_number(owner, "k", self.k, gt=0)
-        check_number(owner, "gamma_t", self.gamma_t, ge=0, le=1)
+        span = "readings are clipped to [min, max] and summed by Eq. 2; this keeps sums finite"
+        check_number(owner, "min", self.min, ge=-RANGE_LIMIT, le=RANGE_LIMIT, why=span)
+        check_number(owner, "max", self.max, gt=self.min, le=RANGE_LIMIT, why=span)
+        check_number(owner, "n", self.n, gt=0, le=1e6, why="Eq. 1's sigmoid is flat beyond")
+        check_number(
+            owner, "delta0", self.delta0, ge=self.min, lt=self.max, why="a threshold in range"
+        )
+        check_number(owner, "beta", self.beta, gt=0, le=1, why="Eq. 3's learning rate")
+        check_number(owner, "s", self.s, gt=0, le=1e30, why="Eq. 4's tolerance, squared units")
+        check_number(owner, "k", self.k, gt=0, le=1e15, why="Eq. 7's time constant, in inputs")
+        check_number(owner, "gamma_t", self.gamma_t, ge=0, le=1, why="Eq. 8's attenuation")
+        if self.out_of_range not in OUT_OF_RANGE:
+            raise config_error(
+                owner,
+                "out_of_range",
+                f"out_of_range must be one of {', '.join(OUT_OF_RANGE)}, got {self.out_of_range!r}",
+            )
         if not isinstance(self.predictor, PredictorSpec):
             raise config_error(owner, "predictor", "predictor must be a PredictorSpec")
 

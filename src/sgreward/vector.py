@@ -38,6 +38,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from numpy.typing import NDArray
 
+from sgreward._types import BoolArray, FloatArray
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.generator import ActionEvaluation
@@ -45,8 +46,6 @@ from sgreward.wrappers import Mode, check_generator, check_mode, combine_reward,
 
 __all__ = ["GeneratorSource", "SGRVectorReward", "batch_sgr_info"]
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 GeneratorSource = Sequence[SGRGenerator] | Callable[[], SGRGenerator]
 """One generator per sub-environment, or a factory called ``num_envs`` times."""
