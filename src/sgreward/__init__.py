@@ -7,31 +7,52 @@ Transformation of Multiple Sensor Evaluations", Artificial Life and Robotics 28(
 The package follows the paper's system diagram: indicators (:mod:`sgreward.indicators`,
 Eqs. 1-11) -> sensor evaluation (:mod:`sgreward.sensor`, Eqs. 2-12) -> integration
 (:mod:`sgreward.integration`, Eqs. 13-17) -> reward (:mod:`sgreward.generator`).
+
+Public names are imported on first use (PEP 562), so ``import sgreward`` and the command
+line start in milliseconds; ``import sgreward.envs`` registers the Gymnasium environments.
 """
 
-from sgreward import envs
-from sgreward.config import SGRConfig, dump_config, load_config, paper_config
-from sgreward.engines import ENGINES, SGRGenerator, make_generator
-from sgreward.errors import (
-    ActionStateError,
-    ConfigError,
-    MapError,
-    SensorInputError,
-    SGRError,
-)
-from sgreward.generator import DEFAULT_GAMMA_E, ActionEvaluation, ActionTrace, RewardGenerator
-from sgreward.indicators import combine, magnitude, no_input, predictability
-from sgreward.integration import Integration, LogarithmicIntegration, WeightedAverageIntegration
-from sgreward.predictors import (
-    LastValuePredictor,
-    LinearARPredictor,
-    Predictor,
-    PredictorSpec,
-    SVRPredictor,
-)
-from sgreward.sensor import SensorSpec, SensorState
+from __future__ import annotations
 
-__version__ = "0.1.0"
+import importlib
+from typing import TYPE_CHECKING, Any
+
+__version__ = "0.2.0"
+
+#: Where each public name lives.
+_EXPORTS: dict[str, str] = {
+    "DEFAULT_GAMMA_E": "sgreward.generator",
+    "ENGINES": "sgreward.engines",
+    "ActionEvaluation": "sgreward.generator",
+    "ActionStateError": "sgreward.errors",
+    "ActionTrace": "sgreward.generator",
+    "ConfigError": "sgreward.errors",
+    "Integration": "sgreward.integration",
+    "LastValuePredictor": "sgreward.predictors",
+    "LinearARPredictor": "sgreward.predictors",
+    "LogarithmicIntegration": "sgreward.integration",
+    "MapError": "sgreward.errors",
+    "Predictor": "sgreward.predictors",
+    "PredictorSpec": "sgreward.predictors",
+    "RewardGenerator": "sgreward.generator",
+    "SGRConfig": "sgreward.config",
+    "SGRError": "sgreward.errors",
+    "SGRGenerator": "sgreward.engines",
+    "SVRPredictor": "sgreward.predictors",
+    "SensorInputError": "sgreward.errors",
+    "SensorSpec": "sgreward.sensor",
+    "SensorState": "sgreward.sensor",
+    "WeightedAverageIntegration": "sgreward.integration",
+    "combine": "sgreward.indicators",
+    "dump_config": "sgreward.config",
+    "load_config": "sgreward.config",
+    "magnitude": "sgreward.indicators",
+    "make_generator": "sgreward.engines",
+    "no_input": "sgreward.indicators",
+    "paper_config": "sgreward.config",
+    "predictability": "sgreward.indicators",
+}
+_SUBMODULES = ("envs",)
 
 __all__ = [
     "DEFAULT_GAMMA_E",
@@ -67,3 +88,46 @@ __all__ = [
     "paper_config",
     "predictability",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module(f"sgreward.{name}")
+    else:
+        raise AttributeError(f"module 'sgreward' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
+
+
+if TYPE_CHECKING:  # the names as mypy and IDEs see them
+    from sgreward import envs
+    from sgreward.config import SGRConfig, dump_config, load_config, paper_config
+    from sgreward.engines import ENGINES, SGRGenerator, make_generator
+    from sgreward.errors import (
+        ActionStateError,
+        ConfigError,
+        MapError,
+        SensorInputError,
+        SGRError,
+    )
+    from sgreward.generator import DEFAULT_GAMMA_E, ActionEvaluation, ActionTrace, RewardGenerator
+    from sgreward.indicators import combine, magnitude, no_input, predictability
+    from sgreward.integration import (
+        Integration,
+        LogarithmicIntegration,
+        WeightedAverageIntegration,
+    )
+    from sgreward.predictors import (
+        LastValuePredictor,
+        LinearARPredictor,
+        Predictor,
+        PredictorSpec,
+        SVRPredictor,
+    )
+    from sgreward.sensor import SensorSpec, SensorState

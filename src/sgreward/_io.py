@@ -1,19 +1,28 @@
-"""Output helpers shared by the command lines: a writability check and atomic file sets.
+"""Output helpers shared by the command lines: output folders and atomic file sets.
 
 Results are first written under temporary names in their final folder and renamed into
-place only when every file is complete, so an error or Ctrl-C leaves no partial result.
+place only when every file is complete, so an error, Ctrl-C or SIGTERM leaves no partial
+result. A temporary name carries the writing process's id
+(``.NAME.<pid>.<random>.tmp``); a later run removes those whose process is gone (killed
+with SIGKILL, say), and an output folder that a failed run created is removed again if
+it stayed empty.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import re
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
 from sgreward.errors import ConfigError
 
-__all__ = ["TempFiles", "check_writable"]
+__all__ = ["TempFiles", "check_writable", "output_folder", "remove_stale_temp_files"]
+
+_TEMP = re.compile(r"^\..+\.(\d+)\.[^.]+\.tmp$")
 
 
 def _umask() -> int:
@@ -22,19 +31,51 @@ def _umask() -> int:
     return mask
 
 
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True  # exists (another user's), or the platform cannot tell: keep the file
+    return True
+
+
+def remove_stale_temp_files(out: Path) -> int:
+    """Delete temporary files of this package's naming whose writer is no longer running.
+
+    Returns:
+        How many files were removed.
+    """
+    removed = 0
+    if not out.is_dir():
+        return 0
+    for path in out.iterdir():
+        match = _TEMP.match(path.name)
+        if match and not _alive(int(match.group(1))):
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+                removed += 1
+    return removed
+
+
 class TempFiles:
     """Files written under temporary names in their final directory, renamed on commit.
 
     Files are renamed in the order they were created, so the last one created (e.g. a
-    summary) appears last.
+    summary) appears last. Creating the set removes stale temporary files left in ``out``
+    by runs that were killed (:func:`remove_stale_temp_files`).
     """
 
     def __init__(self, out: Path):
         self.out = out
         self.pending: list[tuple[Path, Path]] = []
+        remove_stale_temp_files(out)
 
     def new(self, name: str) -> tuple[Path, IO[str]]:
-        fd, tmp = tempfile.mkstemp(dir=self.out, prefix=f".{name}.", suffix=".tmp")
+        fd, tmp = tempfile.mkstemp(dir=self.out, prefix=f".{name}.{os.getpid()}.", suffix=".tmp")
         self.pending.append((Path(tmp), self.out / name))
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results are ordinary files
         return Path(tmp), os.fdopen(fd, "w", newline="", encoding="utf-8")
@@ -65,3 +106,28 @@ def check_writable(out: Path) -> None:
         raise ConfigError(
             f"--out {out}: cannot write results there: {exc.strerror or exc}", field="out"
         ) from None
+
+
+@contextlib.contextmanager
+def output_folder(out: Path) -> Iterator[Path]:
+    """``out``, created and checked writable; removed again if the run fails and left it empty.
+
+    Every folder this creates (``out`` and missing parents) that is still empty when the
+    ``with`` block raises is removed, so an early error leaves no empty ``--out`` behind.
+
+    Raises:
+        ConfigError: If ``out`` cannot be created or written.
+    """
+    created: list[Path] = []
+    probe = out.absolute()
+    while not probe.exists() and probe != probe.parent:
+        created.append(probe)
+        probe = probe.parent
+    try:
+        check_writable(out)
+        yield out
+    except BaseException:
+        for folder in created:  # deepest first
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only if empty
+        raise

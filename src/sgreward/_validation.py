@@ -17,7 +17,36 @@ import numpy as np
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.errors import ConfigError, SensorInputError
 
-__all__ = ["ReadingRules", "check_integer", "check_number", "config_error", "real_array"]
+__all__ = [
+    "ReadingRules",
+    "check_integer",
+    "check_number",
+    "config_error",
+    "decode_text",
+    "real_array",
+]
+
+
+def decode_text(data: bytes) -> str:
+    """UTF-8 text of a config or map file; a leading UTF-8 byte-order mark is accepted.
+
+    Raises:
+        ValueError: ``"line L, column C: byte 0xXX is not UTF-8"`` for the first bad byte
+            (the caller prefixes the file and raises its own error type).
+    """
+    bom = b"\xef\xbb\xbf"
+    body = data[len(bom) :] if data.startswith(bom) else data
+    try:
+        return body.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        at = exc.start + len(data) - len(body)  # offset in the file
+        before = data[:at]
+        line = before.count(b"\n") + 1
+        column = at - (before.rfind(b"\n") + 1) + 1
+        raise ValueError(
+            f"line {line}, column {column}: byte 0x{data[at]:02x} is not UTF-8 "
+            "(save the file as UTF-8)"
+        ) from None
 
 
 def config_error(owner: str, field: str, detail: str) -> ConfigError:

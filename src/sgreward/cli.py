@@ -4,16 +4,23 @@ Sub-commands register themselves from their own modules:
 
 * ``sgreward reproduce``: the paper's path-learning experiment (:mod:`sgreward.experiment.cli`);
 * ``sgreward evaluate``: replay of a recorded sensor log (:mod:`sgreward.replay_cli`).
+
+Exit status: 0 done; 2 bad input or an unwritable output (a one-line message, no
+traceback); 130 interrupted (Ctrl-C, SIGINT); 143 terminated (SIGTERM). Either signal
+stops every worker process and leaves no partial result and no temporary file.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
+from types import FrameType
+from typing import Any
 
 from sgreward import __version__
-from sgreward.errors import SGRError
+from sgreward.errors import SGRError, Terminated
 
 __all__ = ["build_parser", "main"]
 
@@ -37,21 +44,43 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    raise Terminated
+
+
+def _command(argv: Sequence[str] | None) -> str:
+    args = list(sys.argv[1:] if argv is None else argv)
+    return next((a for a in args if not a.startswith("-")), "")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the command line; returns the exit status (see the module docstring)."""
+    name = f"sgreward {_command(argv)}".rstrip()
+    previous: Any = None
     try:
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not the main thread (e.g. called from a test runner's thread)
+        previous = None
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
         status: int = args.func(args)
     except SGRError as exc:
-        print(f"sgreward {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. the disk filled up while results were being written
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"{name}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(
-            f"sgreward {args.command}: interrupted; no partial results were written",
-            file=sys.stderr,
-        )
+        print(f"{name}: interrupted; no partial results were written", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"{name}: terminated; no partial results were written", file=sys.stderr)
+        return 143
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return status
 
 

@@ -45,7 +45,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
-from sgreward._validation import check_number, config_error
+from sgreward._validation import check_number, config_error, decode_text
 from sgreward.errors import ConfigError
 from sgreward.generator import DEFAULT_GAMMA_E
 from sgreward.integration import (
@@ -212,18 +212,22 @@ def load_config(path: str | Path) -> SGRConfig:
         path: A TOML file laid out as in the module docstring.
 
     Raises:
-        ConfigError: If the file is missing, is not TOML, or any field is invalid; the
-            message starts with the file's path.
+        ConfigError: If the file is missing, is not UTF-8 (a byte-order mark is fine), is
+            not TOML, or any field is invalid; the message starts with the file's path.
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = p.read_bytes()
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read config: {exc.strerror}", file=str(p)) from None
     try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(decode_text(raw))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}", file=str(p)) from None
+    except RecursionError:
+        raise ConfigError(f"{p}: not valid TOML: nested too deeply", file=str(p)) from None
+    except ValueError as exc:  # not UTF-8
+        raise ConfigError(f"{p}: {exc}", file=str(p)) from None
     try:
         return config_from_dict(data, source=str(p))
     except ConfigError as exc:

@@ -13,6 +13,7 @@ __all__ = [
     "MapError",
     "SGRError",
     "SensorInputError",
+    "Terminated",
 ]
 
 
@@ -69,3 +70,11 @@ class MapError(SGRError, ValueError):
 
 class ActionStateError(SGRError, RuntimeError):
     """The streaming API was called out of order (e.g. ``observe`` before ``begin_action``)."""
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived; raised in the main thread by the command line's signal handler.
+
+    Like :class:`KeyboardInterrupt` it derives from :class:`BaseException`, so that only
+    code that cleans up (``finally``, ``except BaseException: ...; raise``) sees it.
+    """

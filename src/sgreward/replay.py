@@ -31,6 +31,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import re
 from collections.abc import Generator, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +52,12 @@ __all__ = [
 
 #: Rows of one action held in memory before the replay switches to the streaming API.
 CHUNK_ROWS = 10_000
+#: A number as a log may hold it: ASCII digits only (``float()`` would also take ``1_0``
+#: and other scripts' digits, which a sensor log never means).
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+_SPECIAL = re.compile(r"[+-]?(?:nan|inf|infinity)", re.ASCII | re.IGNORECASE)
+#: What undecodable bytes become (surrogate escapes), so they can be found in a row.
+_ESCAPED = re.compile("[\udc80-\udcff]")
 #: Most skipped-row messages kept for the report (the count itself is exact).
 MAX_SKIPPED_EXAMPLES = 20
 
@@ -219,16 +226,19 @@ class LogReplay(Iterator[ActionRecord]):
         return where[0]
 
     def _number(self, row: list[str], j: int, name: str, line: int) -> float:
-        cell = row[j]
-        try:
-            value = float(cell)
-        except ValueError:
-            what = "empty cell" if not cell.strip() else f"{cell!r} is not a number"
-            raise _BadRow(f"{self.path}:{line}: column {name!r}: {what}", name) from None
-        if not math.isfinite(value):
+        cell = row[j].strip()
+        if not _NUMBER.fullmatch(cell):
+            if not cell:
+                what = "empty cell"
+            elif _SPECIAL.fullmatch(cell):
+                what = f"{cell!r} is not a finite number"
+            else:
+                what = f"{cell!r} is not a number (plain decimal digits, '.', 'e' and a sign)"
+            raise _BadRow(f"{self.path}:{line}: column {name!r}: {what}", name)
+        value = float(cell)
+        if not math.isfinite(value):  # e.g. 1e999
             raise _BadRow(
-                f"{self.path}:{line}: column {name!r}: {cell.strip()!r} is not a finite number",
-                name,
+                f"{self.path}:{line}: column {name!r}: {cell!r} is not a finite number", name
             )
         return value
 
@@ -264,10 +274,26 @@ class LogReplay(Iterator[ActionRecord]):
         return record
 
     def _open(self) -> IO[str]:
+        # Bytes that are not UTF-8 decode to surrogate escapes instead of failing a whole
+        # decode chunk, so each is reported (or skipped) on its own line (_undecodable).
         try:
-            return open(self.path, newline="", encoding="utf-8-sig")
+            return open(self.path, newline="", encoding="utf-8-sig", errors="surrogateescape")
         except OSError as exc:
             raise SensorInputError(f"{self.path}: cannot read the log: {exc.strerror}") from None
+
+    def _undecodable(self, row: list[str], line: int) -> _BadRow | None:
+        for j, cell in enumerate(row):
+            found = _ESCAPED.search(cell)
+            if found:
+                byte = ord(found.group()) - 0xDC00
+                column = self.header[j] if self.header and j < len(self.header) else None
+                where = f"column {column!r}: " if column else f"field {j + 1}: "
+                return _BadRow(
+                    f"{self.path}:{line}: {where}byte 0x{byte:02x} is not UTF-8 "
+                    "(save the log as UTF-8)",
+                    column,
+                )
+        return None
 
     def _run(self) -> Generator[ActionRecord, None, None]:
         names = self.generator.sensor_names
@@ -280,8 +306,11 @@ class LogReplay(Iterator[ActionRecord]):
                     f"{self.path}:1: the file is empty; expected a header row naming the "
                     f"sensor columns {list(names)}"
                 ) from None
-            except (csv.Error, UnicodeDecodeError) as exc:
+            except csv.Error as exc:
                 raise SensorInputError(f"{self.path}:1: cannot parse the header: {exc}") from None
+            bad_header = self._undecodable(header, reader.line_num)
+            if bad_header is not None:
+                raise SensorInputError(f"{bad_header} in the header") from None
             self.header = tuple(header)
             sensor_idx = [self._column_index(header, n, "sensor of the config") for n in names]
             act_idx = (
@@ -303,7 +332,7 @@ class LogReplay(Iterator[ActionRecord]):
                     row = next(reader)
                 except StopIteration:
                     break
-                except (csv.Error, UnicodeDecodeError) as exc:
+                except csv.Error as exc:
                     line = reader.line_num
                     self.rows += 1
                     self._bad(_BadRow(f"{self.path}:{line}: cannot parse the row: {exc}", None))
@@ -313,6 +342,9 @@ class LogReplay(Iterator[ActionRecord]):
                 self.rows += 1
                 line = reader.line_num
                 try:
+                    undecodable = self._undecodable(row, line)
+                    if undecodable is not None:
+                        raise undecodable
                     if len(row) != width:
                         if len(row) < width:
                             missing = header[len(row)]

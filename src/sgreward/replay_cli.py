@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from sgreward._io import TempFiles, check_writable
+from sgreward._io import TempFiles, check_writable, output_folder
 from sgreward._types import FloatArray
 from sgreward.config import SGRConfig, dump_config, load_config
 from sgreward.engines import ENGINES, SGRGenerator, make_generator
@@ -299,17 +299,17 @@ def run_evaluate(args: argparse.Namespace) -> int:
     log = Path(args.log)
     out = Path(args.out) if args.out else Path.cwd() / f"{log.stem}-sgr"
     config = load_config(args.config)
-    check_writable(out)
     generator = make_generator(config, args.integration, args.engine)
-    replay = evaluate_log(
-        log,
-        generator,
-        inputs_per_action=args.inputs_per_action,
-        action_column=args.action_column,
-        skip_bad=args.skip_bad,
-        time_column=args.time_column,
-    )
-    summary = write_results(replay, out, config, plot=not args.no_plot)
+    with output_folder(out):  # checked before reading; removed if the run fails and it is empty
+        replay = evaluate_log(
+            log,
+            generator,
+            inputs_per_action=args.inputs_per_action,
+            action_column=args.action_column,
+            skip_bad=args.skip_bad,
+            time_column=args.time_column,
+        )
+        summary = write_results(replay, out, config, plot=not args.no_plot)
     if summary["skipped"]:
         print(
             f"sgreward evaluate: skipped {summary['skipped']} bad rows; first: "

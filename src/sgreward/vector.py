@@ -247,6 +247,12 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
                     }
                 else:
                     blocks[i] = np.asarray(batch)[i]
+                if blocks[i] is None:  # a sub-env put None there: an error, as in SGRReward
+                    raise SensorInputError(
+                        f"{self._where(int(i))}: info[{self.key!r}] is None for this sub-env; "
+                        f"each sub-env must put its block of shape "
+                        f"(n_inputs, {len(self.sensor_names)}) there"
+                    )
         return blocks
 
     def _evaluate_batch(

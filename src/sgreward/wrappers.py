@@ -220,16 +220,22 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
 
     def _block(self, obs: Any, info: Mapping[str, Any]) -> Any:
         if self.sensors is not None:
-            block = self.sensors(obs, dict(info))
+            try:
+                block = self.sensors(obs, dict(info))
+            except Exception as exc:  # the user's function: say where it failed
+                raise SensorInputError(
+                    f"{self._where()}: sensors(obs, info) raised {type(exc).__name__}: {exc}"
+                ) from exc
             if block is None:
                 raise SensorInputError(
                     f"{self._where()}: sensors(obs, info) returned None; it must return the "
                     f"step's block, shape (n_inputs, {len(self.generator.sensor_names)})"
                 )
             return block
-        if "sensors" not in info:
+        if info.get("sensors") is None:
             raise SensorInputError(
-                f"{self._where()}: no info['sensors'] (info keys: {sorted(info)}); make the "
+                f"{self._where()}: no info['sensors'] (info keys: {sorted(info)}, "
+                f"info['sensors'] = {info.get('sensors')!r}); make the "
                 f"env put its block of shape (n_inputs, {len(self.generator.sensor_names)}) there, "
                 "or pass sensors=callable(obs, info)"
             )

@@ -32,6 +32,7 @@ from importlib import resources
 from itertools import pairwise
 from pathlib import Path
 
+from sgreward._validation import decode_text
 from sgreward.errors import MapError
 
 __all__ = [
@@ -382,13 +383,18 @@ def load_map(path: str | Path) -> GridMap:
     """Read and validate a map file (see the module docstring for the format).
 
     Raises:
-        MapError: If the file cannot be read or is malformed.
+        MapError: If the file cannot be read, is not UTF-8 (a byte-order mark is fine) or
+            is malformed.
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapError(f"{path}:1:1: cannot read map file: {exc}") from exc
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise MapError(f"{path}:1:1: cannot read map file: {exc.strerror or exc}") from None
+    try:
+        text = decode_text(raw)
+    except ValueError as exc:
+        raise MapError(f"{path}: {exc}") from None
     return parse_map(text, source=str(path), name=path.stem)
 
 

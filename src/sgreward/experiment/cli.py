@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import resource
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from sgreward._io import check_writable
+from sgreward._io import output_folder
 from sgreward.config import load_config, paper_config
 from sgreward.engines import ENGINES
 from sgreward.envs.maps import default_map, load_map
@@ -87,26 +86,35 @@ def reproduce(args: argparse.Namespace) -> int:
     )
     config = paper_config() if args.config is None else load_config(args.config)
     grid = default_map() if args.map is None else load_map(args.map)
-    check_writable(args.out)  # before any work
     jobs = default_jobs() if args.jobs is None else max(1, args.jobs)
-    start = time.perf_counter()
-    result = run_experiment(
-        settings, config, grid, jobs=jobs, progress=not args.no_progress and None
-    )
-    wall = time.perf_counter() - start
-    peak_mb = _peak_rss_mb()
-    extra = {
-        "wall_time_s": round(wall, 2),
-        "jobs": jobs,
-        "engine": args.engine,
-        "peak_rss_mb": round(peak_mb, 1),
-    }
-    summary = write_results(result, args.out, extra)
+    with output_folder(args.out):  # checked before any work; removed if left empty
+        start = time.perf_counter()
+        result = run_experiment(
+            settings, config, grid, jobs=jobs, progress=not args.no_progress and None
+        )
+        wall = time.perf_counter() - start
+        peak_mb = peak_rss_mb()
+        extra = {
+            "wall_time_s": round(wall, 2),
+            "jobs": jobs,
+            "engine": args.engine,
+            "peak_rss_mb": None if peak_mb is None else round(peak_mb, 1),
+        }
+        summary = write_results(result, args.out, extra)
     _print_overview(summary, args.out, wall)
     return 0
 
 
-def _peak_rss_mb() -> float:
+def peak_rss_mb() -> float | None:
+    """Peak resident memory of this process and its finished workers, in MB (POSIX only).
+
+    Returns:
+        The larger of the two, or None where the platform has no ``resource`` module.
+    """
+    try:
+        import resource
+    except ImportError:  # Windows
+        return None
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     return max(own, children) / 1024.0

@@ -45,7 +45,10 @@ from sgreward.envs.path_grid import (
 from sgreward.generator import RewardGenerator
 from sgreward.integration import LogarithmicIntegration, WeightedAverageIntegration
 
-__all__ = ["supports_compiled", "train_sgr_compiled"]
+__all__ = ["TRIALS_PER_CALL", "supports_compiled", "train_sgr_compiled"]
+
+#: Trials per call of the compiled loop (the latency of Ctrl-C and SIGTERM in a run).
+TRIALS_PER_CALL = 10
 
 
 def supports_compiled(generator: object) -> TypeGuard[RewardGenerator]:
@@ -377,14 +380,34 @@ def train_sgr_compiled(
     grid = env.grid
     next_state, collide, vib, temp = _grid_arrays(grid)
     sgr = _sgr_state(generator, env.inputs_per_action)
-    actions, returns = _train(
-        next_state, collide, vib, temp,
-        grid.start[0] * grid.n_cols + grid.start[1],
-        grid.goal[0] * grid.n_cols + grid.goal[1],
-        agent.q, np.ascontiguousarray(epsilons, dtype=np.float64),
-        agent.alpha, agent.gamma, env.max_steps, env.step_reward, env.goal_reward,
-        env.inputs_per_action, env.np_random, agent.rng, sgr,
-    )  # fmt: skip
+    eps = np.ascontiguousarray(epsilons, dtype=np.float64)
+    parts = []
+    # A few trials per compiled call: Ctrl-C and SIGTERM are handled between calls, so a
+    # run stops within one chunk's time (compiled code cannot be interrupted).
+    for first in range(0, eps.shape[0], TRIALS_PER_CALL):
+        parts.append(
+            _train(
+                next_state,
+                collide,
+                vib,
+                temp,
+                grid.start[0] * grid.n_cols + grid.start[1],
+                grid.goal[0] * grid.n_cols + grid.goal[1],
+                agent.q,
+                eps[first : first + TRIALS_PER_CALL],
+                agent.alpha,
+                agent.gamma,
+                env.max_steps,
+                env.step_reward,
+                env.goal_reward,
+                env.inputs_per_action,
+                env.np_random,
+                agent.rng,
+                sgr,
+            )
+        )
+    actions = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, dtype=np.int64)
+    returns = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
     for i, sensor in enumerate(generator.sensors):
         sensor.delta = float(sgr.delta[i])
         sensor.d = float(sgr.d[i])

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
 from tqdm.auto import tqdm
 
+from sgreward._parallel import map_unordered
 from sgreward.config import SGRConfig
 from sgreward.envs.maps import GridMap
 from sgreward.experiment.runner import RunResult, run_one
@@ -54,7 +54,8 @@ def run_experiment(
         settings: Methods, seeds and learning settings.
         config: The SGR configuration of PrevSGR and PropSGR.
         grid: The map.
-        jobs: Worker processes (1 runs in this process). Results do not depend on it.
+        jobs: Worker processes (1 runs in this process). Results do not depend on it;
+            an exception or a signal stops every worker.
         progress: Show a progress bar (None: only on a terminal).
         on_result: Called with each run as it finishes.
 
@@ -70,16 +71,9 @@ def run_experiment(
         if jobs <= 1:
             for task in tasks:
                 _collect(_task(task), results, bar, on_result)
-        else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = [pool.submit(_task, t) for t in _interleave(tasks)]
-                try:
-                    for fut in as_completed(futures):
-                        _collect(fut.result(), results, bar, on_result)
-                except BaseException:
-                    for fut in futures:
-                        fut.cancel()
-                    raise
+        else:  # workers are stopped whatever ends the loop (sgreward._parallel)
+            for run in map_unordered(_task, _interleave(tasks), jobs):
+                _collect(run, results, bar, on_result)
     finally:
         bar.close()
     ordered = tuple(results[(m, s)] for m, s, *_ in tasks)

@@ -1,0 +1,78 @@
+"""Worker processes that never outlive their parent, for runs over many seeds.
+
+:func:`map_unordered` runs a picklable function over tasks in a
+:class:`multiprocessing.pool.Pool` and yields results as they finish. Whatever ends the
+loop early (an error, Ctrl-C, SIGTERM turned into :class:`~sgreward.errors.Terminated`)
+terminates every worker before it propagates. Workers ignore SIGINT (the parent handles
+Ctrl-C for the whole process group and then stops them) and die with their parent even if
+it is killed with SIGKILL: on Linux through ``PR_SET_PDEATHSIG``, elsewhere through a
+watchdog thread that polls the parent's process id.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from typing import TypeVar
+
+__all__ = ["map_unordered", "worker_init"]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)
+        time.sleep(0.5)
+
+
+def worker_init(parent: int) -> None:
+    """Set up a worker process: default SIGTERM, ignored SIGINT, die with ``parent``."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    armed = False
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL) == 0
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+    if not armed:
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def map_unordered(fn: Callable[[T], R], tasks: Iterable[T], jobs: int) -> Iterator[R]:
+    """``fn`` over ``tasks`` in ``jobs`` worker processes, results in completion order.
+
+    Args:
+        fn: A module-level (picklable) function.
+        tasks: Picklable arguments, one call each.
+        jobs: Worker processes (>= 1).
+
+    Yields:
+        Each call's result as soon as it is ready. An exception of a call is raised here.
+    """
+    items = list(tasks)
+    if not items:
+        return
+    ctx = multiprocessing.get_context()
+    pool = ctx.Pool(min(jobs, len(items)), initializer=worker_init, initargs=(os.getpid(),))
+    try:
+        yield from pool.imap_unordered(fn, items)
+        pool.close()
+        pool.join()
+    finally:
+        pool.terminate()  # no-op after a clean join; stops every worker on the way out
+        pool.join()
