@@ -10,6 +10,7 @@ before any test runs (:func:`pytest_sessionstart`), so no test's time includes c
 from __future__ import annotations
 
 import os
+import sys
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,15 @@ settings.register_profile(
 )
 settings.register_profile("dev", deadline=None, max_examples=1000)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+def pytest_terminal_summary(terminalreporter: Any) -> None:
+    """Print the fuzz suite's case count (tests/test_fuzz.py), when it ran."""
+    fuzz = sys.modules.get("test_fuzz")
+    counts = getattr(fuzz, "COUNTS", None)
+    if counts:
+        detail = ", ".join(f"{k}: {v}" for k, v in counts.items())
+        terminalreporter.write_line(f"fuzz suite: {sum(counts.values())} cases ({detail})")
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

@@ -62,7 +62,9 @@ def magnitude_exponent(mu: float, delta: float, vmax: float, n: float) -> float:
         big = max(abs(delta), abs(vmax))
         if math.isfinite(mu):
             big = max(big, abs(mu))
-        scale = math.ldexp(1.0, -math.frexp(big)[1] - 2) if big > 0.0 else 1.0
+        # A power of two (exact) that brings the finite arguments below 1/4; arguments
+        # already below 1 need none (and scaling them up could overflow).
+        scale = math.ldexp(1.0, -math.frexp(big)[1] - 2) if big > 1.0 else 1.0
         num = mu * scale - (vmax * scale + delta * scale) / 2.0
         diff = vmax * scale - delta * scale
         if diff != 0.0:

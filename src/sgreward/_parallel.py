@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import multiprocessing.pool
 import os
 import signal
 import sys
@@ -29,26 +30,41 @@ R = TypeVar("R")
 _PR_SET_PDEATHSIG = 1
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # it exists but is not ours to signal, or the platform cannot tell
+    return True
+
+
 def _watch_parent(parent: int) -> None:
     while True:
-        if os.getppid() != parent:
+        if not _alive(parent):
             os._exit(1)
         time.sleep(0.5)
 
 
 def worker_init(parent: int) -> None:
-    """Set up a worker process: default SIGTERM, ignored SIGINT, die with ``parent``."""
+    """Set up a worker process: default SIGTERM, ignored SIGINT, die with ``parent``.
+
+    Where the worker is the parent's own child on Linux (the ``fork`` and ``spawn`` start
+    methods), the kernel kills it when the parent dies (``PR_SET_PDEATHSIG``); otherwise
+    (``forkserver``, other systems) a watchdog thread polls whether ``parent`` is alive.
+    """
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     armed = False
-    if sys.platform.startswith("linux"):
+    if sys.platform.startswith("linux") and os.getppid() == parent:
         with contextlib.suppress(OSError, AttributeError):
             import ctypes
 
             libc = ctypes.CDLL(None, use_errno=True)
             armed = libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL) == 0
-    if os.getppid() != parent:  # the parent died before the signal was armed
-        os._exit(1)
+        if os.getppid() != parent:  # the parent died before the signal was armed
+            os._exit(1)
     if not armed:
         threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
@@ -74,5 +90,17 @@ def map_unordered(fn: Callable[[T], R], tasks: Iterable[T], jobs: int) -> Iterat
         pool.close()
         pool.join()
     finally:
-        pool.terminate()  # no-op after a clean join; stops every worker on the way out
+        _stop(pool)
+
+
+def _stop(pool: multiprocessing.pool.Pool) -> None:
+    """Terminate every worker; a second Ctrl-C or SIGTERM cannot interrupt the cleanup."""
+    blockable = hasattr(signal, "pthread_sigmask")
+    if blockable:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        pool.terminate()  # a no-op after a clean join
         pool.join()
+    finally:
+        if blockable:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)

@@ -11,6 +11,7 @@ documented in :mod:`sgreward.sensor` are followed.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -250,11 +251,11 @@ class ReferenceGenerator:
             raise ActionStateError(
                 "evaluate_action() called inside a streaming action; call end_action() first"
             )
-        data = self.check_block(block)
+        data, clipped = self._rules.check(block, single=False)
         self.begin_action()
         for row in data:
             self.observe(row)
-        return self.end_action()
+        return dataclasses.replace(self.end_action(), clipped=clipped)
 
     @property
     def sensor_names(self) -> tuple[str, ...]:

@@ -1,0 +1,120 @@
+"""Signals against ``sgreward reproduce`` in a subprocess (Linux: the tests read /proc).
+
+Whatever moment a signal arrives at, the contract is the same: SIGINT exits 130 and
+SIGTERM 143 with a one-line message and no traceback, every worker stops, no temporary
+file and no partial result is left; after SIGKILL of the parent the workers die too, and
+the next run removes the temporary files the killed one left.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+
+LONG_RUN = ["--trials", "1000", "--seeds", "8", "--jobs", "2", "--no-progress"]
+
+
+def _children(pid: int) -> set[int]:
+    found = set()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.add(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _start(out: Path, *extra: str) -> subprocess.Popen[str]:
+    cmd = [sys.executable, "-m", "sgreward.cli", "reproduce", "--out", str(out), *extra]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_workers(proc: subprocess.Popen[str], n: int = 2) -> set[int]:
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        workers = _children(proc.pid)
+        if len(workers) >= n:
+            return workers
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    raise AssertionError("the workers never started")
+
+
+def _wait_gone(pids: set[int], seconds: float = 20.0) -> set[int]:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.05)
+    return {p for p in pids if _alive(p)}
+
+
+def _temp_files(out: Path) -> list[Path]:
+    return sorted(out.glob(".*.tmp")) if out.exists() else []
+
+
+@pytest.mark.parametrize(
+    ("signum", "status", "word"),
+    [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")],
+)
+def test_a_signal_stops_the_run_its_workers_and_leaves_nothing(tmp_path, signum, status, word):
+    out = tmp_path / "out"
+    proc = _start(out, *LONG_RUN)
+    workers = _wait_for_workers(proc)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == status, err
+    assert word in err, err
+    assert "Traceback" not in err, err
+    assert _wait_gone(workers) == set()
+    assert _temp_files(out) == []
+    assert not (out / "summary.json").exists()
+    assert not out.exists()  # the run created it and it stayed empty
+
+
+def test_sigint_during_start_up_prints_no_traceback(tmp_path):
+    proc = _start(tmp_path / "out", *LONG_RUN)
+    time.sleep(0.05)  # still importing, or just started
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode in (130, -signal.SIGINT), err
+    assert "Traceback" not in err, err
+
+
+def test_workers_die_with_a_killed_parent_and_stale_temp_files_are_removed(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    stale = out / ".summary.json.999999999.abcdef.tmp"  # a writer that no longer exists
+    stale.write_text("{")
+    proc = _start(out, *LONG_RUN)
+    workers = _wait_for_workers(proc)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert _wait_gone(workers) == set()
+    done = subprocess.run(
+        [sys.executable, "-m", "sgreward.cli", "reproduce", "--out", str(out),
+         "--trials", "3", "--seeds", "1", "--methods", "Manual1", "--jobs", "1", "--no-progress"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert _temp_files(out) == []
+    assert (out / "summary.json").exists()
