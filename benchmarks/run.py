@@ -29,7 +29,7 @@ import sgreward
 from sgreward import PredictorSpec, RewardGenerator, SensorSpec
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_experiment, run_one
-from sgreward.reference import ReferenceGenerator
+from sgreward.testing.reference import ReferenceGenerator
 
 
 def paper_like_blocks(

@@ -3,7 +3,7 @@
 FrozenLake's own reward is 1 at the goal and 0 everywhere else, holes included: falling
 in just ends the episode. Here the agent carries one extra sensor, a *depth probe* that
 reads the water depth under the square it steps on (high on a hole, a little higher next
-to one, low on thick ice, with noise). :class:`sgreward.wrappers.SGRReward` turns those
+to one, low on thick ice, with noise). :class:`sgreward.gym.reward.SGRReward` turns those
 readings into ``M*`` (Eqs. 1-17) and the agent learns from ``r = r_env + M*`` (Eq. 31):
 the only notion of "hole = bad" is what SGR generates from the probe. Nobody wrote a hole
 penalty.
@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from sgreward import PredictorSpec, RewardGenerator, SensorSpec
 from sgreward.agents import QLearningAgent
-from sgreward.wrappers import SGRReward
+from sgreward.gym import SGRReward
 
 MAP = "4x4"
 #: Depth readings (arbitrary units on [0, 1]): hole, ice next to a hole, thick ice.

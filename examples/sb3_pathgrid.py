@@ -1,6 +1,6 @@
 """Train a Stable-Baselines3 agent on ``sgreward/PathGrid-v0`` with the SGR reward.
 
-The paper's path-learning grid (section 4) wrapped in :class:`sgreward.wrappers.SGRReward`:
+The paper's path-learning grid (section 4) wrapped in :class:`sgreward.gym.reward.SGRReward`:
 the agent learns from ``r = r_EX + M*`` (Eq. 31), ``r_EX`` being the env's step and goal
 reward (Eq. 29) and ``M*`` what SGR makes of the vibration, temperature and collision
 sensors (Eqs. 1-17). Needs the optional extra: ``pip install torch==2.13.0`` (the CPU
@@ -28,7 +28,7 @@ import numpy as np
 import sgreward.envs  # noqa: F401  (registers sgreward/PathGrid-v0)
 from sgreward import RewardGenerator, paper_config
 from sgreward.envs import square_name
-from sgreward.wrappers import SGRReward
+from sgreward.gym import SGRReward
 
 ENV_ID = "sgreward/PathGrid-v0"
 

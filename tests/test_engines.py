@@ -8,12 +8,12 @@ import pytest
 import sgreward
 from conftest import random_blocks
 from sgreward import ConfigError, make_generator
-from sgreward._smo import solve_epsilon_svr
-from sgreward._svr import fit_rbf_svr
+from sgreward.core.predictors import training_pairs
+from sgreward.core.svr import solve_epsilon_svr
+from sgreward.core.svr_fit import fit_rbf_svr
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_one
-from sgreward.predictors import training_pairs
-from sgreward.reference import ReferenceGenerator
+from sgreward.testing.reference import ReferenceGenerator
 
 CONFIG = sgreward.paper_config()
 

@@ -49,7 +49,7 @@ def test_frozenlake_sgr_reaches_goal(frozenlake: ModuleType) -> None:
 
 def test_frozenlake_uses_no_hole_penalty(frozenlake: ModuleType) -> None:
     """Only SGR makes holes bad: the env's own reward there is 0, the probe's M* < 0."""
-    from sgreward.wrappers import SGRReward
+    from sgreward.gym import SGRReward
 
     env = frozenlake.make_env()
     probe = frozenlake.DepthProbe(env.unwrapped.desc, np.random.default_rng(0))
@@ -83,7 +83,7 @@ def test_frozenlake_main_runs() -> None:
 
 def test_sb3_not_imported_by_sgreward() -> None:
     code = (
-        "import sys, sgreward, sgreward.wrappers, sgreward.vector, sgreward.replay, "
+        "import sys, sgreward, sgreward.gym.reward, sgreward.gym.vector, sgreward.replay, "
         "sgreward.envs, sgreward.cli; "
         "print(sorted(m for m in ('stable_baselines3', 'torch') if m in sys.modules))"
     )

@@ -34,8 +34,8 @@ from sgreward import (
 )
 from sgreward.config import config_from_dict, dump_config
 from sgreward.envs import PathGridEnv, parse_map
+from sgreward.gym import SGRReward
 from sgreward.replay import evaluate_log
-from sgreward.wrappers import SGRReward
 
 SEED = 20261213
 CONFIG = sgreward.paper_config()

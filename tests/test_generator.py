@@ -20,7 +20,7 @@ from sgreward import (
     SensorInputError,
     SensorSpec,
 )
-from sgreward.reference import ReferenceGenerator
+from sgreward.testing.reference import ReferenceGenerator
 
 
 def run_streaming(gen: RewardGenerator, block: np.ndarray, trace: bool = False):

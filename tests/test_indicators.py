@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sgreward import combine, magnitude, no_input, predictability
-from sgreward.indicators import combine_with_count
+from sgreward.core.indicators import combine_with_count
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
 anyfloat = st.floats(allow_nan=False)

@@ -9,7 +9,7 @@ import pytest
 from sklearn.svm import SVR
 
 from sgreward import LastValuePredictor, LinearARPredictor, PredictorSpec, SVRPredictor
-from sgreward.predictors import training_pairs
+from sgreward.core.predictors import training_pairs
 
 
 def _stream(seed: int = 0, n: int = 100) -> np.ndarray:
@@ -103,7 +103,7 @@ def test_spec_builds(kind, cls):
 
 
 def test_compiled_stream_path_equals_window_path():
-    from sgreward.predictors import sliding_windows
+    from sgreward.core.predictors import sliding_windows
 
     pred = SVRPredictor()
     pred.fit(_stream())

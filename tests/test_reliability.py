@@ -27,11 +27,11 @@ from sgreward import (
     WeightedAverageIntegration,
     make_generator,
 )
-from sgreward._smo import solve_epsilon_svr
 from sgreward.cli import main
-from sgreward.predictors import LinearARPredictor, training_pairs
+from sgreward.core.predictors import LinearARPredictor, training_pairs
+from sgreward.core.svr import solve_epsilon_svr
+from sgreward.gym import SGRReward
 from sgreward.replay import evaluate_log
-from sgreward.wrappers import SGRReward
 
 CONFIG = sgreward.paper_config()
 PAVED = np.column_stack([np.full(100, 2.0), np.full(100, 20.0), np.zeros(100)])
@@ -364,7 +364,7 @@ def test_9_a_failing_sensor_function_is_named_with_env_episode_and_step():
 def test_9_vector_wrapper_refuses_a_missing_block_like_the_single_wrapper():
     from gymnasium.vector import SyncVectorEnv
 
-    from sgreward.vector import SGRVectorReward
+    from sgreward.gym import SGRVectorReward
 
     class NoSensors(gym.Wrapper):
         def step(self, action):

@@ -14,7 +14,7 @@ from conftest import random_blocks
 from sgreward import ConfigError, RewardGenerator, SensorInputError, dump_config, paper_config
 from sgreward.cli import main
 from sgreward.replay import LogReplay, evaluate_log
-from sgreward.replay_cli import _Downsampler
+from sgreward.replay.report import _Downsampler
 
 NAMES = ("vibration", "temperature", "collision")
 

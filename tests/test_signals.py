@@ -46,7 +46,7 @@ def _alive(pid: int) -> bool:
 
 
 def _start(out: Path, *extra: str) -> subprocess.Popen[str]:
-    cmd = [sys.executable, "-m", "sgreward.cli", "reproduce", "--out", str(out), *extra]
+    cmd = [sys.executable, "-m", "sgreward", "reproduce", "--out", str(out), *extra]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -111,7 +111,7 @@ def test_workers_die_with_a_killed_parent_and_stale_temp_files_are_removed(tmp_p
     proc.communicate(timeout=60)
     assert _wait_gone(workers) == set()
     done = subprocess.run(
-        [sys.executable, "-m", "sgreward.cli", "reproduce", "--out", str(out),
+        [sys.executable, "-m", "sgreward", "reproduce", "--out", str(out),
          "--trials", "3", "--seeds", "1", "--methods", "Manual1", "--jobs", "1", "--no-progress"],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip

@@ -14,8 +14,7 @@ from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 import sgreward.envs
 from conftest import assert_state_equal
 from sgreward import ConfigError, RewardGenerator, SensorInputError, paper_config
-from sgreward.vector import SGRVectorReward
-from sgreward.wrappers import SGRReward, make_sgr_env
+from sgreward.gym import SGRReward, SGRVectorReward, make_sgr_env
 
 ENV_ID = sgreward.envs.ENV_ID
 N_ENVS = 3

@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 
 import sgreward.envs
 from sgreward import ConfigError, RewardGenerator, SensorInputError, paper_config
-from sgreward.wrappers import SGRReward, make_sgr_env, sgr_info
+from sgreward.gym import SGRReward, make_sgr_env, sgr_info
 
 ENV_ID = sgreward.envs.ENV_ID
 SGR_KEYS = {"reward", "evaluations", "active", "env_reward", "n_inputs"}

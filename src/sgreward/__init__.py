@@ -4,9 +4,9 @@ The reference implementation of SGR with the logarithmic integration of multiple
 evaluations (Ono, Kurashige et al., "Self-Generation of Reward by Logarithmic
 Transformation of Multiple Sensor Evaluations", Artificial Life and Robotics 28(2), 2023).
 
-The package follows the paper's system diagram: indicators (:mod:`sgreward.indicators`,
-Eqs. 1-11) -> sensor evaluation (:mod:`sgreward.sensor`, Eqs. 2-12) -> integration
-(:mod:`sgreward.integration`, Eqs. 13-17) -> reward (:mod:`sgreward.generator`).
+The package follows the paper's system diagram: indicators (:mod:`sgreward.core.indicators`,
+Eqs. 1-11) -> sensor evaluation (:mod:`sgreward.core.sensor`, Eqs. 2-12) -> integration
+(:mod:`sgreward.core.integration`, Eqs. 13-17) -> reward (:mod:`sgreward.core.generator`).
 
 Public names are imported on first use (PEP 562), so ``import sgreward`` and the command
 line start in milliseconds; ``import sgreward.envs`` registers the Gymnasium environments.
@@ -21,36 +21,36 @@ __version__ = "0.2.0"
 
 #: Where each public name lives.
 _EXPORTS: dict[str, str] = {
-    "DEFAULT_GAMMA_E": "sgreward.generator",
+    "DEFAULT_GAMMA_E": "sgreward.core.generator",
     "ENGINES": "sgreward.engines",
-    "ActionEvaluation": "sgreward.generator",
+    "ActionEvaluation": "sgreward.core.generator",
     "ActionStateError": "sgreward.errors",
-    "ActionTrace": "sgreward.generator",
+    "ActionTrace": "sgreward.core.generator",
     "ConfigError": "sgreward.errors",
-    "Integration": "sgreward.integration",
-    "LastValuePredictor": "sgreward.predictors",
-    "LinearARPredictor": "sgreward.predictors",
-    "LogarithmicIntegration": "sgreward.integration",
+    "Integration": "sgreward.core.integration",
+    "LastValuePredictor": "sgreward.core.predictors",
+    "LinearARPredictor": "sgreward.core.predictors",
+    "LogarithmicIntegration": "sgreward.core.integration",
     "MapError": "sgreward.errors",
-    "Predictor": "sgreward.predictors",
-    "PredictorSpec": "sgreward.predictors",
-    "RewardGenerator": "sgreward.generator",
+    "Predictor": "sgreward.core.predictors",
+    "PredictorSpec": "sgreward.core.predictors",
+    "RewardGenerator": "sgreward.core.generator",
     "SGRConfig": "sgreward.config",
     "SGRError": "sgreward.errors",
     "SGRGenerator": "sgreward.engines",
-    "SVRPredictor": "sgreward.predictors",
+    "SVRPredictor": "sgreward.core.predictors",
     "SensorInputError": "sgreward.errors",
-    "SensorSpec": "sgreward.sensor",
-    "SensorState": "sgreward.sensor",
-    "WeightedAverageIntegration": "sgreward.integration",
-    "combine": "sgreward.indicators",
+    "SensorSpec": "sgreward.core.sensor",
+    "SensorState": "sgreward.core.sensor",
+    "WeightedAverageIntegration": "sgreward.core.integration",
+    "combine": "sgreward.core.indicators",
     "dump_config": "sgreward.config",
     "load_config": "sgreward.config",
-    "magnitude": "sgreward.indicators",
+    "magnitude": "sgreward.core.indicators",
     "make_generator": "sgreward.engines",
-    "no_input": "sgreward.indicators",
+    "no_input": "sgreward.core.indicators",
     "paper_config": "sgreward.config",
-    "predictability": "sgreward.indicators",
+    "predictability": "sgreward.core.indicators",
 }
 _SUBMODULES = ("envs",)
 
@@ -108,6 +108,26 @@ def __dir__() -> list[str]:
 if TYPE_CHECKING:  # the names as mypy and IDEs see them
     from sgreward import envs
     from sgreward.config import SGRConfig, dump_config, load_config, paper_config
+    from sgreward.core.generator import (
+        DEFAULT_GAMMA_E,
+        ActionEvaluation,
+        ActionTrace,
+        RewardGenerator,
+    )
+    from sgreward.core.indicators import combine, magnitude, no_input, predictability
+    from sgreward.core.integration import (
+        Integration,
+        LogarithmicIntegration,
+        WeightedAverageIntegration,
+    )
+    from sgreward.core.predictors import (
+        LastValuePredictor,
+        LinearARPredictor,
+        Predictor,
+        PredictorSpec,
+        SVRPredictor,
+    )
+    from sgreward.core.sensor import SensorSpec, SensorState
     from sgreward.engines import ENGINES, SGRGenerator, make_generator
     from sgreward.errors import (
         ActionStateError,
@@ -116,18 +136,3 @@ if TYPE_CHECKING:  # the names as mypy and IDEs see them
         SensorInputError,
         SGRError,
     )
-    from sgreward.generator import DEFAULT_GAMMA_E, ActionEvaluation, ActionTrace, RewardGenerator
-    from sgreward.indicators import combine, magnitude, no_input, predictability
-    from sgreward.integration import (
-        Integration,
-        LogarithmicIntegration,
-        WeightedAverageIntegration,
-    )
-    from sgreward.predictors import (
-        LastValuePredictor,
-        LinearARPredictor,
-        Predictor,
-        PredictorSpec,
-        SVRPredictor,
-    )
-    from sgreward.sensor import SensorSpec, SensorState

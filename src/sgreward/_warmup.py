@@ -20,10 +20,10 @@ def warm_up() -> float:
     start = time.perf_counter()
     from sgreward.agents.qlearning import QLearningAgent
     from sgreward.config import paper_config
+    from sgreward.core.generator import RewardGenerator
+    from sgreward.core.indicators import combine, magnitude, no_input, predictability
     from sgreward.envs.path_grid import PathGridEnv
     from sgreward.experiment.compiled import train_sgr_compiled
-    from sgreward.generator import RewardGenerator
-    from sgreward.indicators import combine, magnitude, no_input, predictability
 
     config = paper_config()
     rng = np.random.default_rng(0)

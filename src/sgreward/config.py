@@ -46,16 +46,16 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from sgreward._validation import check_number, config_error, decode_text
-from sgreward.errors import ConfigError
-from sgreward.generator import DEFAULT_GAMMA_E
-from sgreward.integration import (
+from sgreward.core.generator import DEFAULT_GAMMA_E
+from sgreward.core.integration import (
     INTEGRATIONS,
     Integration,
     LogarithmicIntegration,
     WeightedAverageIntegration,
 )
-from sgreward.predictors import PredictorSpec
-from sgreward.sensor import SensorSpec
+from sgreward.core.predictors import PredictorSpec
+from sgreward.core.sensor import SensorSpec
+from sgreward.errors import ConfigError
 
 __all__ = ["SGRConfig", "dump_config", "load_config", "paper_config"]
 

@@ -1,10 +1,10 @@
 """Evaluation engines: one API, two implementations.
 
 * ``"fast"``: :class:`~sgreward.RewardGenerator`, compiled per-sensor passes
-  (:mod:`sgreward._kernels`) and a compiled transcription of libsvm's SVR solver
-  (:mod:`sgreward._smo`); the experiment trains its SGR designs in one compiled loop
+  (:mod:`sgreward.core.kernels`) and a compiled transcription of libsvm's SVR solver
+  (:mod:`sgreward.core.svr`); the experiment trains its SGR designs in one compiled loop
   (:mod:`sgreward.experiment.compiled`);
-* ``"reference"``: :class:`~sgreward.reference.ReferenceGenerator`, the literal per-input
+* ``"reference"``: :class:`~sgreward.testing.reference.ReferenceGenerator`, the literal per-input
   loop with one scikit-learn call per prediction.
 
 Both satisfy :class:`SGRGenerator`, which is what the wrappers, the replay and the
@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, Protocol
 
 from sgreward._validation import config_error
-from sgreward.generator import ActionEvaluation, RewardGenerator
+from sgreward.core.generator import ActionEvaluation, RewardGenerator
 
 if TYPE_CHECKING:
     from sgreward.config import SGRConfig
@@ -74,7 +74,7 @@ def make_generator(
         config: A validated config.
         integration: Override of the config's integration method.
         engine: ``"fast"`` (:class:`RewardGenerator`, compiled per-sensor passes) or
-            ``"reference"`` (:class:`sgreward.reference.ReferenceGenerator`, the literal
+            ``"reference"`` (:class:`sgreward.testing.reference.ReferenceGenerator`, the literal
             per-input loop with one scikit-learn call per prediction); same API, same
             numbers to 1e-9.
 
@@ -84,7 +84,7 @@ def make_generator(
     if engine == "fast":
         return RewardGenerator.from_config(config, integration)
     if engine == "reference":
-        from sgreward.reference import ReferenceGenerator
+        from sgreward.testing.reference import ReferenceGenerator
 
         return ReferenceGenerator.from_config(config, integration)
     raise config_error(

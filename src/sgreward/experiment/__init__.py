@@ -1,7 +1,6 @@
 """The paper's path-learning experiment (section 4): designs, runs, report, figures."""
 
-from sgreward.experiment.run import ExperimentResult, run_experiment
-from sgreward.experiment.runner import RunResult, run_one
+from sgreward.experiment.runner import ExperimentResult, RunResult, run_experiment, run_one
 from sgreward.experiment.settings import METHODS, PAPER_BRANCHES, ExperimentSettings
 
 __all__ = [

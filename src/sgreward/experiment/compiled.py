@@ -1,6 +1,6 @@
 """The training loop of an SGR design, compiled: env, SGR and Q-learning in one numba loop.
 
-Through :class:`~sgreward.envs.PathGridEnv`, :class:`~sgreward.wrappers.SGRReward` and
+Through :class:`~sgreward.envs.PathGridEnv`, :class:`~sgreward.gym.reward.SGRReward` and
 :class:`~sgreward.agents.QLearningAgent` an action costs several Python calls, 4-6 times
 the action itself (``make bench``), and an SGR design that never settles on the path takes
 ~200,000 actions per seed. :func:`train_sgr_compiled`
@@ -8,7 +8,7 @@ runs the same loop in compiled code: the same grid transitions, the same draws f
 same generators in the same order (numba shares NumPy's bit generators and reproduces
 ``uniform``, ``random`` and ``integers``; ``rng.choice(best)`` is
 ``best[rng.integers(0, len(best))]``), the same per-sensor kernels of the fast engine
-(:mod:`sgreward._kernels`), the same SVR solver (:mod:`sgreward._smo`) and the same
+(:mod:`sgreward.core.kernels`), the same SVR solver (:mod:`sgreward.core.svr`) and the same
 integration kernels. Its actions, returns, Q-table and final SGR state are bit-identical
 to the Python loop's (``tests/test_compiled.py`` compares them), so it is an
 implementation detail of the fast engine, used whenever the design's config allows it
@@ -23,15 +23,17 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from sgreward._kernels import (
+from sgreward.agents.qlearning import QLearningAgent
+from sgreward.core.generator import RewardGenerator
+from sgreward.core.integration import LogarithmicIntegration, WeightedAverageIntegration
+from sgreward.core.kernels import (
     TRACE_FIELDS,
     log_integration_row,
     rbf_predict_stream,
     sensor_pass,
     weighted_average_row,
 )
-from sgreward._smo import SCALE, fit_rbf_svr_stream
-from sgreward.agents.qlearning import QLearningAgent
+from sgreward.core.svr import SCALE, fit_rbf_svr_stream
 from sgreward.envs.maps import MOVES, GridMap
 from sgreward.envs.path_grid import (
     SENSOR_NAMES,
@@ -42,8 +44,6 @@ from sgreward.envs.path_grid import (
     VIBRATION_UNEVEN,
     PathGridEnv,
 )
-from sgreward.generator import RewardGenerator
-from sgreward.integration import LogarithmicIntegration, WeightedAverageIntegration
 
 __all__ = ["TRIALS_PER_CALL", "supports_compiled", "train_sgr_compiled"]
 
@@ -130,7 +130,7 @@ class _SGR(NamedTuple):
     """A :class:`RewardGenerator` in arrays, for compiled code.
 
     Constants: ``par[i]`` is sensor ``i``'s ``(min, span, max, N, beta, S, k, gamma_t, C,
-    epsilon, gamma)`` (``gamma`` is :data:`sgreward._smo.SCALE` for ``"scale"``), ``ipar[i]``
+    epsilon, gamma)`` (``gamma`` is :data:`sgreward.core.svr.SCALE` for ``"scale"``), ``ipar[i]``
     its ``(L, H)``; ``kind`` 0 (logarithmic, ``ipars = (rho, 0, 0, 0)``) or 1 (weighted
     average, ``ipars = (x1, x2, x3, x4)``); ``gamma_e``. Learned state: ``hist (n_sensors,
     H)`` with ``hist_len``, ``delta``, ``d``. The last action's ``m_e`` and ``active``; an

@@ -14,7 +14,7 @@ from matplotlib.patches import Patch, Rectangle
 from scipy import stats
 
 from sgreward.envs.maps import column_letters, parse_square
-from sgreward.experiment.run import ExperimentResult
+from sgreward.experiment.runner import ExperimentResult
 
 __all__ = ["plot_actions", "plot_paths"]
 

@@ -20,7 +20,7 @@ from sgreward._io import TempFiles
 from sgreward.config import dump_config
 from sgreward.envs.maps import parse_square
 from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS, manual2_noise_free
-from sgreward.experiment.run import ExperimentResult
+from sgreward.experiment.runner import ExperimentResult
 
 __all__ = ["summarize", "write_results"]
 

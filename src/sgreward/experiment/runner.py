@@ -1,8 +1,11 @@
-"""One run of the path-learning experiment: a reward design, a seed, 1000 trials.
+"""Runs of the path-learning experiment: one reward design and seed, or all of them.
+
+:func:`run_one` is one run (a design, a seed, 1000 trials); :func:`run_experiment` runs every
+(design, seed) of the settings, in worker processes, with a progress bar.
 
 The four designs all wrap :class:`~sgreward.envs.PathGridEnv`: Manual1 and Manual2 with
 :class:`~sgreward.manual.ManualReward`, PrevSGR and PropSGR with
-:class:`~sgreward.wrappers.SGRReward` around a :class:`~sgreward.RewardGenerator` using the
+:class:`~sgreward.gym.reward.SGRReward` around a :class:`~sgreward.RewardGenerator` using the
 weighted average (Eq. 30) or the logarithmic integration (Eq. 31). The SGR state persists
 across trials, as a robot's would.
 
@@ -15,12 +18,16 @@ evaluates the branch action with fresh sensor noise.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from tqdm.auto import tqdm
 
+from sgreward._parallel import map_unordered
 from sgreward.agents.qlearning import QLearningAgent, epsilon_schedule
 from sgreward.config import SGRConfig
 from sgreward.engines import make_generator
@@ -29,10 +36,20 @@ from sgreward.envs.path_grid import PathGridEnv, sensor_block
 from sgreward.errors import ConfigError
 from sgreward.experiment.compiled import supports_compiled, train_sgr_compiled
 from sgreward.experiment.settings import ExperimentSettings
+from sgreward.gym.reward import SGRReward
 from sgreward.manual import ManualReward, manual_reward
-from sgreward.wrappers import SGRReward
 
-__all__ = ["BranchProbe", "RunResult", "branch_transition", "greedy_path", "make_env", "run_one"]
+__all__ = [
+    "BranchProbe",
+    "ExperimentResult",
+    "RunResult",
+    "branch_transition",
+    "default_jobs",
+    "greedy_path",
+    "make_env",
+    "run_experiment",
+    "run_one",
+]
 
 
 @dataclass(frozen=True)
@@ -276,3 +293,90 @@ def run_one(
         probes=probes,
         sensor_names=names,
     )
+
+
+@dataclass(frozen=True)
+class ExperimentResult:
+    """All runs of an experiment, ordered by method then seed (whatever ``jobs`` was)."""
+
+    settings: ExperimentSettings
+    config: SGRConfig
+    grid: GridMap
+    runs: tuple[RunResult, ...]
+
+    def by_method(self, method: str) -> list[RunResult]:
+        """The runs of one method, in seed order."""
+        return [r for r in self.runs if r.method == method]
+
+
+def default_jobs() -> int:
+    """One worker per available core."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def _task(args: tuple[str, int, ExperimentSettings, SGRConfig, GridMap]) -> RunResult:
+    return run_one(*args)
+
+
+def run_experiment(
+    settings: ExperimentSettings,
+    config: SGRConfig,
+    grid: GridMap,
+    jobs: int = 1,
+    progress: bool | None = None,
+    on_result: Callable[[RunResult], None] | None = None,
+) -> ExperimentResult:
+    """Run every (method, seed) of ``settings``.
+
+    Args:
+        settings: Methods, seeds and learning settings.
+        config: The SGR configuration of PrevSGR and PropSGR.
+        grid: The map.
+        jobs: Worker processes (1 runs in this process). Results do not depend on it;
+            an exception or a signal stops every worker.
+        progress: Show a progress bar (None: only on a terminal).
+        on_result: Called with each run as it finishes.
+
+    Returns:
+        The runs, ordered by method (as in ``settings.methods``) then seed.
+    """
+    tasks = [(m, s, settings, config, grid) for m in settings.methods for s in settings.seeds]
+    results: dict[tuple[str, int], RunResult] = {}
+    bar = tqdm(
+        total=len(tasks), desc="runs (method x seed)", unit="run", disable=_disable(progress)
+    )
+    try:
+        if jobs <= 1:
+            for task in tasks:
+                _collect(_task(task), results, bar, on_result)
+        else:  # workers are stopped whatever ends the loop (sgreward._parallel)
+            for run in map_unordered(_task, _interleave(tasks), jobs):
+                _collect(run, results, bar, on_result)
+    finally:
+        bar.close()
+    ordered = tuple(results[(m, s)] for m, s, *_ in tasks)
+    return ExperimentResult(settings, config, grid, ordered)
+
+
+def _disable(progress: bool | None) -> bool | None:
+    return None if progress is None else not progress
+
+
+def _collect(
+    run: RunResult,
+    results: dict[tuple[str, int], RunResult],
+    bar: tqdm,
+    on_result: Callable[[RunResult], None] | None,
+) -> None:
+    results[(run.method, run.seed)] = run
+    bar.set_postfix_str(f"{run.method} seed {run.seed}: {'ideal' if run.ideal else 'not ideal'}")
+    bar.update(1)
+    if on_result is not None:
+        on_result(run)
+
+
+def _interleave(
+    tasks: Sequence[tuple[str, int, ExperimentSettings, SGRConfig, GridMap]],
+) -> list[tuple[str, int, ExperimentSettings, SGRConfig, GridMap]]:
+    """Start the slow SGR runs first so the pool does not end on a long tail."""
+    return sorted(tasks, key=lambda t: t[0] not in ("PrevSGR", "PropSGR"))

@@ -21,11 +21,11 @@ from typing import ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sgreward._kernels import log_integration, weighted_average
 from sgreward._types import FloatArray
 from sgreward._validation import check_number, config_error
+from sgreward.core.indicators import NEUTRAL_EVALUATION
+from sgreward.core.kernels import log_integration, weighted_average
 from sgreward.errors import SensorInputError
-from sgreward.indicators import NEUTRAL_EVALUATION
 
 __all__ = [
     "INTEGRATIONS",

@@ -2,7 +2,7 @@
 
 The public functions broadcast over numpy arrays and return ``float64`` arrays (0-d for
 scalar input). Each wraps the compiled scalar kernel that the generator's per-sensor pass
-runs (:mod:`sgreward._kernels`), so there is one implementation of every equation.
+runs (:mod:`sgreward.core.kernels`), so there is one implementation of every equation.
 
 Contract: every result lies in ``[0, 1]`` for every accepted argument, with no
 floating-point warning and no NaN. Accepted are: any value but NaN for ``mu``, the error
@@ -19,9 +19,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sgreward._kernels import combine_many, indicators_many
 from sgreward._types import FloatArray
 from sgreward._validation import config_error
+from sgreward.core.kernels import combine_many, indicators_many
 from sgreward.errors import SensorInputError
 
 __all__ = [

@@ -1,16 +1,15 @@
-"""``sgreward evaluate``: write the replay of a sensor log as files and a plot.
+"""The results of a sensor-log replay as files and a plot (``sgreward evaluate``).
 
-The command line (:func:`add_evaluate_parser`) writes ``actions.csv`` (one row per action),
+:func:`write_results` writes ``actions.csv`` (one row per action),
 ``evaluations.png`` (every sensor's ``M_E`` and the reward over the log), ``config.toml``
 (the resolved config) and ``summary.json`` into ``--out``; every file is written to a
 temporary file in the same directory and renamed into place only when the whole log has
 been evaluated, so an error leaves no partial result. The reading itself is
-:mod:`sgreward.replay`.
+:mod:`sgreward.replay.log`; the command line is :mod:`sgreward.cli.evaluate`.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
@@ -22,14 +21,14 @@ from typing import Any
 
 import numpy as np
 
-from sgreward._io import TempFiles, check_writable, output_folder
+from sgreward._io import TempFiles, check_writable
 from sgreward._types import FloatArray
-from sgreward.config import SGRConfig, dump_config, load_config
-from sgreward.engines import ENGINES, SGRGenerator, make_generator
+from sgreward.config import SGRConfig, dump_config
+from sgreward.engines import SGRGenerator
 from sgreward.errors import SensorInputError
-from sgreward.replay import LogReplay, evaluate_log
+from sgreward.replay import LogReplay
 
-__all__ = ["add_evaluate_parser", "run_evaluate", "write_results"]
+__all__ = ["write_results"]
 
 
 #: Most points a plot series keeps; longer logs are averaged into buckets.
@@ -248,77 +247,3 @@ def write_results(
         files.discard()
         raise
     return summary
-
-
-# ---------------------------------------------------------------------- command line
-def add_evaluate_parser(
-    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
-) -> argparse.ArgumentParser:
-    """Register ``sgreward evaluate`` (its ``func`` is :func:`run_evaluate`)."""
-    p = subparsers.add_parser(
-        "evaluate",
-        help="replay a recorded sensor log (CSV) through SGR",
-        description=(
-            "Evaluate every action of a recorded sensor log with SGR. The CSV has a header "
-            "row and a column per sensor named as in the config (other columns are ignored). "
-            "Writes actions.csv, evaluations.png, config.toml and summary.json into --out."
-        ),
-    )
-    p.add_argument("log", metavar="LOG.csv", help="the sensor log")
-    p.add_argument("--config", required=True, metavar="FILE", help="the SGR config (TOML)")
-    group = p.add_mutually_exclusive_group(required=True)
-    group.add_argument(
-        "--inputs-per-action", type=int, metavar="N", help="a fixed number of rows per action"
-    )
-    group.add_argument(
-        "--action-column",
-        metavar="NAME",
-        help="a column labelling the action; a new action starts where the label changes",
-    )
-    p.add_argument("--time-column", metavar="NAME", help="a column of times, reported per action")
-    p.add_argument(
-        "--integration",
-        choices=("logarithmic", "weighted_average"),
-        help="override the config's integration method (Eq. 16 or Eq. 15)",
-    )
-    p.add_argument(
-        "--engine",
-        choices=ENGINES,
-        default="fast",
-        help="evaluation engine (default: fast; reference: the literal per-input loop)",
-    )
-    p.add_argument("--out", metavar="DIR", help="output directory (default: ./<log name>-sgr)")
-    p.add_argument("--skip-bad", action="store_true", help="skip malformed rows and count them")
-    p.add_argument("--no-plot", action="store_true", help="do not draw evaluations.png")
-    p.set_defaults(func=run_evaluate)
-    return p
-
-
-def run_evaluate(args: argparse.Namespace) -> int:
-    """``sgreward evaluate``: returns 0; raises :class:`~sgreward.SGRError` on bad input."""
-    log = Path(args.log)
-    out = Path(args.out) if args.out else Path.cwd() / f"{log.stem}-sgr"
-    config = load_config(args.config)
-    generator = make_generator(config, args.integration, args.engine)
-    with output_folder(out):  # checked before reading; removed if the run fails and it is empty
-        replay = evaluate_log(
-            log,
-            generator,
-            inputs_per_action=args.inputs_per_action,
-            action_column=args.action_column,
-            skip_bad=args.skip_bad,
-            time_column=args.time_column,
-        )
-        summary = write_results(replay, out, config, plot=not args.no_plot)
-    if summary["skipped"]:
-        print(
-            f"sgreward evaluate: skipped {summary['skipped']} bad rows; first: "
-            + "; ".join(summary["skipped_examples"][:3]),
-            file=sys.stderr,
-        )
-    print(
-        f"evaluated {summary['actions']} actions from {summary['rows']} rows "
-        f"({summary['skipped']} skipped) in {summary['seconds']:.2f} s "
-        f"({summary['rows_per_second']} rows/s) -> {out}"
-    )
-    return 0

@@ -4,7 +4,7 @@
 holds what a sensor learns while the robot runs: the adaptive threshold ``delta``
 (Eq. 3), the no-input counter ``d`` (Eq. 8), the recent input history and the fitted
 input predictor (Eqs. 5-6). :meth:`SensorState.evaluate` runs Eqs. 1-12 over a block of
-inputs in one compiled pass (:mod:`sgreward._kernels`) and returns the result *without*
+inputs in one compiled pass (:mod:`sgreward.core.kernels`) and returns the result *without*
 changing the state; :meth:`SensorState.commit` applies it. That split is what lets a
 generator validate and evaluate every sensor before it changes any of them.
 
@@ -26,10 +26,10 @@ from typing import Literal
 
 import numpy as np
 
-from sgreward._kernels import TRACE_FIELDS, sensor_pass
 from sgreward._types import FloatArray
 from sgreward._validation import check_number, config_error
-from sgreward.predictors import Predictor, PredictorSpec, SVRPredictor, sliding_windows
+from sgreward.core.kernels import TRACE_FIELDS, sensor_pass
+from sgreward.core.predictors import Predictor, PredictorSpec, SVRPredictor, sliding_windows
 
 __all__ = ["OUT_OF_RANGE", "RANGE_LIMIT", "SensorBlock", "SensorSpec", "SensorState"]
 
@@ -118,7 +118,7 @@ class SensorBlock:
         d: No-input counter after the block (Eq. 8).
         history: The sensor's most recent inputs after the block, oldest first.
         trace: Per-input traces, shape ``(9, n_inputs)``, rows
-            :data:`sgreward._kernels.TRACE_FIELDS` (Eqs. 2, 3, 6, 1, 4, 7, 9, 11, 12),
+            :data:`sgreward.core.kernels.TRACE_FIELDS` (Eqs. 2, 3, 6, 1, 4, 7, 9, 11, 12),
             or None when not requested.
     """
 

@@ -2,18 +2,18 @@
 
 ``sklearn.svm.SVR.fit`` spends most of its ~0.6 ms on input validation for the paper's tiny
 problems (95 samples of 5 features). :func:`fit_rbf_svr` runs the compiled transcription of
-libsvm's solver in :mod:`sgreward._smo` instead, with ``SVR``'s defaults (``tol = 1e-3``,
+libsvm's solver in :mod:`sgreward.core.svr` instead, with ``SVR``'s defaults (``tol = 1e-3``,
 shrinking) and ``gamma="scale"`` computed as scikit-learn computes it; the tests compare it
 with ``SVR`` on 400 problems (``tests/test_engines.py``). The compiled experiment loop
-calls the same :func:`sgreward._smo.fit_rbf_svr_stream`.
+calls the same :func:`sgreward.core.svr.fit_rbf_svr_stream`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sgreward._smo import SCALE, fit_rbf_svr_stream
 from sgreward._types import FloatArray
+from sgreward.core.svr import SCALE, fit_rbf_svr_stream
 
 __all__ = ["SVRModel", "fit_rbf_svr"]
 
@@ -27,7 +27,7 @@ def fit_rbf_svr(
 
     Args:
         stream: Range-scaled inputs, oldest first, shape ``(n,)`` with ``n > window``; the
-            pairs are those of :func:`sgreward.predictors.training_pairs`.
+            pairs are those of :func:`sgreward.core.predictors.training_pairs`.
         window: ``L``.
         c: Regularisation ``C``.
         epsilon: Tube width.

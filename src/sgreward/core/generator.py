@@ -12,10 +12,10 @@ and a simulator or a log replay calls the batch API on a whole action's inputs::
 
     result = gen.evaluate_action(block)   # block: shape (n_inputs, n_sensors)
 
-Both run the same array code (:meth:`~sgreward.sensor.SensorState.evaluate`), so they
+Both run the same array code (:meth:`~sgreward.core.sensor.SensorState.evaluate`), so they
 give identical numbers. ``result.reward`` is the evaluation for learning ``M*`` (Eq. 17
 or Eq. 14); add the external reward ``r_EX`` yourself (Eqs. 30-31) or let
-:class:`sgreward.wrappers.SGRReward` do it.
+:class:`sgreward.gym.reward.SGRReward` do it.
 
 Malformed input raises :class:`~sgreward.errors.SensorInputError` before any state is
 touched: every sensor is validated and evaluated first, and only then committed.
@@ -31,13 +31,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sgreward._kernels import TRACE_FIELDS
 from sgreward._types import FloatArray, IntArray
 from sgreward._validation import ReadingRules, check_number, config_error
+from sgreward.core.indicators import NEUTRAL_EVALUATION
+from sgreward.core.integration import Integration, LogarithmicIntegration
+from sgreward.core.kernels import TRACE_FIELDS
+from sgreward.core.sensor import SensorBlock, SensorSpec, SensorState
 from sgreward.errors import ActionStateError
-from sgreward.indicators import NEUTRAL_EVALUATION
-from sgreward.integration import Integration, LogarithmicIntegration
-from sgreward.sensor import SensorBlock, SensorSpec, SensorState
 
 if TYPE_CHECKING:
     from sgreward.config import SGRConfig
@@ -127,8 +127,8 @@ class RewardGenerator:
     Args:
         sensors: One spec per sensor, in the column order of the inputs; names unique.
         integration: How sensor evaluations become one evaluation: the proposed
-            :class:`~sgreward.integration.LogarithmicIntegration` (default) or the prior
-            :class:`~sgreward.integration.WeightedAverageIntegration`.
+            :class:`~sgreward.core.integration.LogarithmicIntegration` (default) or the prior
+            :class:`~sgreward.core.integration.WeightedAverageIntegration`.
         gamma_e: Discount rate of Eq. 12, in (0, 1].
 
     Raises:

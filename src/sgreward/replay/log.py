@@ -23,7 +23,7 @@ a ragged row) raises :class:`~sgreward.errors.SensorInputError` with a
 counted. ``reward`` is the evaluation for learning ``M*`` (Eq. 17 or 14): a log has no
 external reward, add ``r_EX`` yourself for Eqs. 30-31.
 
-The command line ``sgreward evaluate`` is :mod:`sgreward.replay_cli`.
+The command line ``sgreward evaluate`` is :mod:`sgreward.replay.report`.
 """
 
 from __future__ import annotations
@@ -39,9 +39,9 @@ from typing import IO
 
 import numpy as np
 
+from sgreward.core.generator import ActionEvaluation
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.generator import ActionEvaluation
 
 __all__ = [
     "ActionRecord",

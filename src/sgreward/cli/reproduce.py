@@ -13,7 +13,7 @@ from sgreward.config import load_config, paper_config
 from sgreward.engines import ENGINES
 from sgreward.envs.maps import default_map, load_map
 from sgreward.experiment.report import write_results
-from sgreward.experiment.run import default_jobs, run_experiment
+from sgreward.experiment.runner import default_jobs, run_experiment
 from sgreward.experiment.settings import METHODS, ExperimentSettings
 
 __all__ = ["add_reproduce_parser", "reproduce"]

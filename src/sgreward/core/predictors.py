@@ -3,7 +3,7 @@
 A predictor forecasts a sensor's next input from the ``window`` inputs before it. It is
 refit at the start of every action on the (window, next input) pairs of the sensor's last
 ``history`` inputs, then predicts a batch of windows. Predictors work on range-scaled
-values (``(x - min) / (max - min)``, see :class:`~sgreward.sensor.SensorState`), so their
+values (``(x - min) / (max - min)``, see :class:`~sgreward.core.sensor.SensorState`), so their
 hyper-parameters do not depend on a sensor's units.
 
 * :class:`SVRPredictor`: the paper's, epsilon-SVR with an RBF kernel (Eq. 6:
@@ -26,11 +26,11 @@ from typing import Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from sgreward._kernels import rbf_predict, rbf_predict_stream
-from sgreward._smo import MAX_SVR_ITERATIONS
-from sgreward._svr import SVRModel, fit_rbf_svr
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
+from sgreward.core.kernels import rbf_predict, rbf_predict_stream
+from sgreward.core.svr import MAX_SVR_ITERATIONS
+from sgreward.core.svr_fit import SVRModel, fit_rbf_svr
 
 __all__ = [
     "MAX_SVR_ITERATIONS",
@@ -108,7 +108,7 @@ class SVRPredictor:
     """The paper's predictor: epsilon-SVR with an RBF kernel (Eqs. 5-6).
 
     Fitting runs a compiled transcription of libsvm's solver with ``SVR``'s defaults
-    (:mod:`sgreward._smo`, tested against ``sklearn.svm.SVR``); a fit whose training data
+    (:mod:`sgreward.core.svr`, tested against ``sklearn.svm.SVR``); a fit whose training data
     equal one of the last ``cache_size`` fits' reuses that model, since the solution is
     deterministic (a sensor whose inputs repeat, like the
     paper's temperature and collision sensors, rarely needs a new fit). Prediction

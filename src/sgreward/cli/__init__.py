@@ -2,8 +2,8 @@
 
 Sub-commands register themselves from their own modules:
 
-* ``sgreward reproduce``: the paper's path-learning experiment (:mod:`sgreward.experiment.cli`);
-* ``sgreward evaluate``: replay of a recorded sensor log (:mod:`sgreward.replay_cli`).
+* ``sgreward reproduce``: the paper's path-learning experiment (:mod:`sgreward.cli.reproduce`);
+* ``sgreward evaluate``: replay of a recorded sensor log (:mod:`sgreward.replay.report`).
 
 Exit status: 0 done; 2 bad input or an unwritable output (a one-line message, no
 traceback); 130 interrupted (Ctrl-C, SIGINT); 143 terminated (SIGTERM). Either signal
@@ -36,8 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"sgreward {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    from sgreward.experiment.cli import add_reproduce_parser
-    from sgreward.replay_cli import add_evaluate_parser
+    from sgreward.cli.evaluate import add_evaluate_parser
+    from sgreward.cli.reproduce import add_reproduce_parser
 
     add_reproduce_parser(sub)
     add_evaluate_parser(sub)
