@@ -1,7 +1,7 @@
 """Evaluation engines: one API, two implementations.
 
 * ``"fast"``: :class:`~sgreward.RewardGenerator`, compiled per-sensor passes
-  (:mod:`sgreward.core.kernels`) and a compiled transcription of libsvm's SVR solver
+  (:mod:`sgreward.core.sensor`) and a compiled transcription of libsvm's SVR solver
   (:mod:`sgreward.core.svr`); the experiment trains its SGR designs in one compiled loop
   (:mod:`sgreward.experiment.compiled`);
 * ``"reference"``: :class:`~sgreward.testing.reference.ReferenceGenerator`, the literal per-input

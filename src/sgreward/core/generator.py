@@ -35,8 +35,7 @@ from sgreward._types import FloatArray, IntArray
 from sgreward._validation import ReadingRules, check_number, config_error
 from sgreward.core.indicators import NEUTRAL_EVALUATION
 from sgreward.core.integration import Integration, LogarithmicIntegration
-from sgreward.core.kernels import TRACE_FIELDS
-from sgreward.core.sensor import SensorBlock, SensorSpec, SensorState
+from sgreward.core.sensor import TRACE_FIELDS, SensorBlock, SensorSpec, SensorState
 from sgreward.errors import ActionStateError
 
 if TYPE_CHECKING:

@@ -1,8 +1,10 @@
 """Evaluation indicators (section 2.2, Eqs. 1, 4, 7) and their combination (Eqs. 9-11).
 
-The public functions broadcast over numpy arrays and return ``float64`` arrays (0-d for
-scalar input). Each wraps the compiled scalar kernel that the generator's per-sensor pass
-runs (:mod:`sgreward.core.kernels`), so there is one implementation of every equation.
+The compiled scalar kernels here (:func:`magnitude_exponent`, :func:`logistic`,
+:func:`predictability_exponent`, :func:`no_input_exponent`, :func:`combine_indicators`)
+are the one implementation of each equation: the sensor pass
+(:func:`sgreward.core.sensor.sensor_pass`) calls them, and the public functions, which
+broadcast over numpy arrays and return ``float64`` arrays (0-d for scalar input), wrap them.
 
 Contract: every result lies in ``[0, 1]`` for every accepted argument, with no
 floating-point warning and no NaN. Accepted are: any value but NaN for ``mu``, the error
@@ -16,22 +18,29 @@ Every indicator targets displeasure: a value below 0.5 indicates danger.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import config_error
-from sgreward.core.kernels import combine_many, indicators_many
 from sgreward.errors import SensorInputError
 
 __all__ = [
     "DANGER_THRESHOLD",
     "NEUTRAL_EVALUATION",
     "combine",
+    "combine_indicators",
     "combine_with_count",
+    "logistic",
     "magnitude",
+    "magnitude_exponent",
     "no_input",
+    "no_input_exponent",
     "predictability",
+    "predictability_exponent",
 ]
 
 #: Indicators strictly below this value indicate danger (Eq. 10).
@@ -40,6 +49,126 @@ DANGER_THRESHOLD = 0.5
 NEUTRAL_EVALUATION = 0.5
 
 _MAGNITUDE, _PREDICTABILITY, _NO_INPUT = 0, 1, 2
+
+
+# ---------------------------------------------------------------------- the kernels
+@jit
+def magnitude_exponent(mu: float, delta: float, vmax: float, n: float) -> float:
+    """The exponent ``z`` of Eq. 1, ``E_M = 1 / (1 + exp(z))``; defined for every argument.
+
+    ``z = (mu - (max + delta) / 2) / (N (max - delta))``. Where ``delta == max`` the sigmoid
+    is a step at ``mu = max`` (``z = +-inf``, or 0 exactly on the step). Where the formula's
+    intermediates overflow (arguments near the float64 limit) or ``mu`` is infinite, the
+    same ratio is taken on the arguments scaled by a power of two, so the result is the
+    correct value or limit, never NaN.
+
+    Args:
+        mu: Mean of the action's inputs so far (Eq. 2); finite or +-inf, not NaN.
+        delta: Threshold (Eq. 3), finite.
+        vmax: ``max_i``, finite.
+        n: ``N_i``, finite and > 0.
+    """
+    num = mu - (vmax + delta) / 2.0
+    den = n * (vmax - delta)
+    if not (math.isfinite(num) and math.isfinite(den)):
+        big = max(abs(delta), abs(vmax))
+        if math.isfinite(mu):
+            big = max(big, abs(mu))
+        # A power of two (exact) that brings the finite arguments below 1/4; arguments
+        # already below 1 need none (and scaling them up could overflow).
+        scale = math.ldexp(1.0, -math.frexp(big)[1] - 2) if big > 1.0 else 1.0
+        num = mu * scale - (vmax * scale + delta * scale) / 2.0
+        diff = vmax * scale - delta * scale
+        if diff != 0.0:
+            return (num / diff) / n
+        den = 0.0
+    if den != 0.0:
+        return num / den
+    if num > 0.0:
+        return math.inf
+    if num < 0.0:
+        return -math.inf
+    return 0.0
+
+
+@jit
+def logistic(z: float) -> float:
+    """``1 / (1 + exp(z))`` without overflow, for any ``z`` (Eq. 1's sigmoid); in [0, 1]."""
+    if z > 0.0:
+        ez = math.exp(-z)
+        return ez / (1.0 + ez)
+    if z == 0.0:
+        return 0.5
+    return 1.0 / (1.0 + math.exp(z))
+
+
+@jit
+def predictability_exponent(error: float, s: float) -> float:
+    """The exponent of Eq. 4, ``D^2 / S`` (``E_P = exp(-D^2 / S)``); ``inf`` on overflow."""
+    return (error * error) / s
+
+
+@jit
+def no_input_exponent(d: float, k: float) -> float:
+    """The exponent of Eq. 7, ``d / k`` (``E_T = exp(-d / k)``)."""
+    return d / k
+
+
+@jit
+def combine_indicators(e_m: float, e_p: float, e_t: float) -> tuple[float, int]:
+    """Eqs. 9-11: the geometric mean of the indicators below 0.5, and their number ``m``.
+
+    Returns:
+        ``(E, m)``; ``E = 0.5`` when ``m = 0``, and 0 when an indicator is exactly 0.
+    """
+    m = 0
+    log_sum = 0.0
+    for v in (e_m, e_p, e_t):
+        if v < 0.5:  # Eq. 10
+            m += 1
+            log_sum += math.log(v) if v > 0.0 else -math.inf
+    if m == 0:
+        return 0.5, 0
+    return math.exp(log_sum / m), m  # Eq. 9 with Eq. 11's m
+
+
+@jit
+def indicators_many(
+    kind: int,
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    d: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    """Eqs. 1, 4 or 7 elementwise over flat arrays, into ``out``.
+
+    ``kind`` 0: Eq. 1 with ``a..d`` = mu, delta, max, N; 1: Eq. 4 with ``a, b`` = D, S;
+    2: Eq. 7 with ``a, b`` = d, k (``c`` and ``d`` unused).
+    """
+    for i in range(out.shape[0]):
+        if kind == 0:
+            out[i] = logistic(magnitude_exponent(a[i], b[i], c[i], d[i]))
+        elif kind == 1:
+            out[i] = math.exp(-predictability_exponent(a[i], b[i]))
+        else:
+            out[i] = math.exp(-no_input_exponent(a[i], b[i]))
+
+
+@jit
+def combine_many(
+    e_m: NDArray[np.float64],
+    e_p: NDArray[np.float64],
+    e_t: NDArray[np.float64],
+    e: NDArray[np.float64],
+    m: NDArray[np.int64],
+) -> None:
+    """:func:`combine_indicators` elementwise over flat arrays, into ``e`` and ``m``."""
+    for i in range(e.shape[0]):
+        e[i], m[i] = combine_indicators(e_m[i], e_p[i], e_t[i])
+
+
+# ---------------------------------------------------------------------- public functions
 
 
 def _real(name: str, value: ArrayLike, owner: str) -> FloatArray:

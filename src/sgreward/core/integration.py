@@ -21,10 +21,10 @@ from typing import ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_number, config_error
 from sgreward.core.indicators import NEUTRAL_EVALUATION
-from sgreward.core.kernels import log_integration, weighted_average
 from sgreward.errors import SensorInputError
 
 __all__ = [
@@ -33,9 +33,101 @@ __all__ = [
     "LogarithmicIntegration",
     "WeightedAverageIntegration",
     "active_mask",
+    "log_integration",
+    "log_integration_row",
+    "weighted_average",
+    "weighted_average_row",
 ]
 
 IntegrationName = Literal["logarithmic", "weighted_average"]
+
+
+@jit
+def log_integration_row(ev: NDArray[np.float64], mask: NDArray[np.bool_], rho: float) -> float:
+    """Eqs. 16-17 for one action: ``-ln(1 + rho * sum_active(1 - M_E))``.
+
+    Args:
+        ev: ``M_E`` per sensor, shape ``(n_sensors,)``.
+        mask: Active sensors, shape ``(n_sensors,)``.
+        rho: Eq. 16's constant.
+    """
+    danger = 0.0
+    for i in range(ev.shape[0]):
+        if mask[i]:
+            danger += 1.0 - ev[i]
+    return 0.0 - math.log1p(rho * danger)
+
+
+@jit
+def weighted_average_row(
+    ev: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    x1: float,
+    x2: float,
+    x3: float,
+    x4: float,
+) -> float:
+    """Eqs. 13-15 for one action.
+
+    Where the weights cancel (``|sum w| <= 1e-12 sum |w|``, including an exact zero) Eq. 14
+    is undefined or pure rounding error, and the plain mean of the active ``M'`` is
+    returned instead; so the result is finite for every accepted ``x1..x4``.
+
+    Args:
+        ev: ``M_E`` per sensor, shape ``(n_sensors,)``.
+        mask: Active sensors, shape ``(n_sensors,)``.
+        x1: Eq. 15's decay.
+        x2: Eq. 15's angular frequency.
+        x3: Eq. 15's phase.
+        x4: Eq. 15's normaliser (non-zero).
+    """
+    num = 0.0
+    den = 0.0
+    size = 0.0
+    plain = 0.0
+    count = 0
+    for i in range(ev.shape[0]):
+        if mask[i]:
+            m_prime = 2.0 * ev[i] - 1.0  # Eq. 13
+            u = m_prime + 1.0
+            w = math.exp(-x1 * u) * math.cos(x2 * u + x3) / x4  # Eq. 15
+            num += w * m_prime
+            den += w
+            size += abs(w)
+            plain += m_prime
+            count += 1
+    if count == 0:
+        return 0.0
+    if abs(den) <= 1e-12 * size:
+        return plain / count
+    return num / den  # Eq. 14
+
+
+@jit
+def log_integration(
+    ev: NDArray[np.float64], mask: NDArray[np.bool_], rho: float
+) -> NDArray[np.float64]:
+    """:func:`log_integration_row` over the rows of ``(m, n_sensors)`` arrays -> ``(m,)``."""
+    out = np.empty(ev.shape[0])
+    for r in range(ev.shape[0]):
+        out[r] = log_integration_row(ev[r], mask[r], rho)
+    return out
+
+
+@jit
+def weighted_average(
+    ev: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    x1: float,
+    x2: float,
+    x3: float,
+    x4: float,
+) -> NDArray[np.float64]:
+    """:func:`weighted_average_row` over the rows of ``(m, n_sensors)`` arrays -> ``(m,)``."""
+    out = np.empty(ev.shape[0])
+    for r in range(ev.shape[0]):
+        out[r] = weighted_average_row(ev[r], mask[r], x1, x2, x3, x4)
+    return out
 
 
 def active_mask(evaluations: ArrayLike, active: ArrayLike | None = None) -> NDArray[np.bool_]:

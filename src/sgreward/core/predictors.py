@@ -18,6 +18,7 @@ hyper-parameters do not depend on a sensor's units.
 from __future__ import annotations
 
 import copy
+import math
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
@@ -26,9 +27,9 @@ from typing import Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
-from sgreward.core.kernels import rbf_predict, rbf_predict_stream
 from sgreward.core.svr import MAX_SVR_ITERATIONS
 from sgreward.core.svr_fit import SVRModel, fit_rbf_svr
 
@@ -40,6 +41,8 @@ __all__ = [
     "Predictor",
     "PredictorSpec",
     "SVRPredictor",
+    "rbf_predict",
+    "rbf_predict_stream",
     "sliding_windows",
     "training_pairs",
 ]
@@ -75,6 +78,89 @@ def training_pairs(stream: FloatArray, window: int) -> tuple[FloatArray, FloatAr
     if stream.shape[0] <= window:
         return np.empty((0, window)), np.empty(0)
     return sliding_windows(stream[:-1], window), stream[window:].copy()
+
+
+@jit
+def rbf_predict(
+    windows: NDArray[np.float64],
+    sv: NDArray[np.float64],
+    coef: NDArray[np.float64],
+    intercept: float,
+    gamma: float,
+) -> NDArray[np.float64]:
+    """Eq. 6 with an RBF kernel: ``sum_k coef_k exp(-gamma |w - sv_k|^2) + b`` per row.
+
+    Args:
+        windows: Shape ``(n, L)``.
+        sv: Support vectors, shape ``(n_sv, L)``.
+        coef: Dual coefficients, shape ``(n_sv,)``.
+        intercept: ``b``.
+        gamma: The RBF coefficient.
+
+    Returns:
+        Predictions, shape ``(n,)``; each row is computed independently of the others.
+    """
+    out = np.empty(windows.shape[0])
+    for i in range(windows.shape[0]):
+        acc = 0.0
+        for q in range(sv.shape[0]):
+            dist = 0.0
+            for col in range(sv.shape[1]):
+                t = windows[i, col] - sv[q, col]
+                dist += t * t
+            acc += coef[q] * math.exp(-gamma * dist)
+        out[i] = acc + intercept
+    return out
+
+
+@jit
+def rbf_predict_stream(
+    stream: NDArray[np.float64],
+    window: int,
+    lo: float,
+    span: float,
+    sv: NDArray[np.float64],
+    coef: NDArray[np.float64],
+    intercept: float,
+    gamma: float,
+    out: NDArray[np.float64],
+    first: int,
+) -> None:
+    """:func:`rbf_predict` over every window of a raw stream, scaling on the fly.
+
+    Writes ``out[first + i] = lo + span * f((stream[i : i + L] - lo) / span)``: the same
+    operations, in the same order, as scaling the windows and calling :func:`rbf_predict`.
+
+    Args:
+        stream: Raw inputs, shape ``(n,)``; window ``i`` is ``stream[i : i + L]``.
+        window: ``L``.
+        lo: The sensor's minimum (scaling offset).
+        span: The sensor's range (scaling factor).
+        sv: Support vectors, shape ``(n_sv, L)``, scaled units.
+        coef: Dual coefficients, shape ``(n_sv,)``.
+        intercept: ``b``.
+        gamma: The RBF coefficient.
+        out: Predictions, raw units, written from index ``first``.
+        first: Index in ``out`` of window 0.
+    """
+    for i in range(stream.shape[0] - window + 1):
+        if i > 0:  # a window equal to the one before has the same prediction (same ops)
+            same = True
+            for col in range(window):
+                if stream[i + col] != stream[i - 1 + col]:
+                    same = False
+                    break
+            if same:
+                out[first + i] = out[first + i - 1]
+                continue
+        acc = 0.0
+        for q in range(sv.shape[0]):
+            dist = 0.0
+            for col in range(window):
+                t = (stream[i + col] - lo) / span - sv[q, col]
+                dist += t * t
+            acc += coef[q] * math.exp(-gamma * dist)
+        out[first + i] = lo + span * (acc + intercept)
 
 
 @runtime_checkable

@@ -4,7 +4,7 @@
 holds what a sensor learns while the robot runs: the adaptive threshold ``delta``
 (Eq. 3), the no-input counter ``d`` (Eq. 8), the recent input history and the fitted
 input predictor (Eqs. 5-6). :meth:`SensorState.evaluate` runs Eqs. 1-12 over a block of
-inputs in one compiled pass (:mod:`sgreward.core.kernels`) and returns the result *without*
+inputs in one compiled pass (:func:`sensor_pass`) and returns the result *without*
 changing the state; :meth:`SensorState.commit` applies it. That split is what lets a
 generator validate and evaluate every sensor before it changes any of them.
 
@@ -21,23 +21,47 @@ Reconstruction choices (the paper leaves them open, see the README):
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
+from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_number, config_error
-from sgreward.core.kernels import TRACE_FIELDS, sensor_pass
+from sgreward.core.indicators import (
+    combine_indicators,
+    logistic,
+    magnitude_exponent,
+    no_input_exponent,
+    predictability_exponent,
+)
 from sgreward.core.predictors import Predictor, PredictorSpec, SVRPredictor, sliding_windows
 
-__all__ = ["OUT_OF_RANGE", "RANGE_LIMIT", "SensorBlock", "SensorSpec", "SensorState"]
+__all__ = [
+    "OUT_OF_RANGE",
+    "RANGE_LIMIT",
+    "TRACE_FIELDS",
+    "SensorBlock",
+    "SensorSpec",
+    "SensorState",
+    "sensor_pass",
+]
 
 #: Largest magnitude of a sensor's ``min`` and ``max``.
 RANGE_LIMIT = 1e12
 #: What a reading outside ``[min, max]`` does.
 OUT_OF_RANGE: tuple[str, ...] = ("clip", "error")
 OutOfRange = Literal["clip", "error"]
+
+
+#: An exponent below this gives ``exp(-x) > 0.50002``, no danger (0.6931 < ln 2).
+_BELOW_LN2 = 0.6931
+
+#: Rows of the trace array filled by :func:`sensor_pass`.
+TRACE_FIELDS = ("mu", "threshold", "prediction", "e_m", "e_p", "e_t", "e", "m", "m_e")
 
 
 @dataclass(frozen=True)
@@ -118,7 +142,7 @@ class SensorBlock:
         d: No-input counter after the block (Eq. 8).
         history: The sensor's most recent inputs after the block, oldest first.
         trace: Per-input traces, shape ``(9, n_inputs)``, rows
-            :data:`sgreward.core.kernels.TRACE_FIELDS` (Eqs. 2, 3, 6, 1, 4, 7, 9, 11, 12),
+            :data:`TRACE_FIELDS` (Eqs. 2, 3, 6, 1, 4, 7, 9, 11, 12),
             or None when not requested.
     """
 
@@ -240,3 +264,83 @@ class SensorState:
             f"SensorState({self.spec.name!r}, delta={self.delta:.6g}, d={self.d:.6g}, "
             f"history={self.history.shape[0]})"
         )
+
+
+@jit
+def sensor_pass(
+    x: NDArray[np.float64],
+    prediction: NDArray[np.float64],
+    total: float,
+    count: int,
+    m_e: float,
+    delta: float,
+    d: float,
+    vmax: float,
+    n: float,
+    beta: float,
+    s: float,
+    k: float,
+    gamma_t: float,
+    gamma_e: float,
+    trace: NDArray[np.float64],
+) -> tuple[float, int, float, float, float, bool]:
+    """Eqs. 1-12 over one sensor's block, input by input.
+
+    Args:
+        x: Inputs, shape ``(n_inputs,)``, sensor units, finite and within the sensor's range.
+        prediction: Eq. 6's prediction of each input, NaN where none (then ``E_P = 1``).
+        total: Sum of the action's inputs before the block (Eq. 2).
+        count: Number of the action's inputs before the block (Eq. 2).
+        m_e: ``M_E`` before the block (Eq. 12).
+        delta: Threshold before the block (Eq. 3).
+        d: No-input counter before the block (Eq. 8).
+        vmax: ``max_i`` (Eq. 1).
+        n: ``N_i`` (Eq. 1).
+        beta: ``beta_i`` (Eq. 3).
+        s: ``S_i`` (Eq. 4).
+        k: ``k_i`` (Eq. 7).
+        gamma_t: Attenuation ``gamma_i`` (Eq. 8).
+        gamma_e: Discount rate of Eq. 12.
+        trace: Output, shape ``(9, n_inputs)`` (rows :data:`TRACE_FIELDS`) or ``(9, 0)``.
+
+    Returns:
+        ``(total, count, m_e, delta, d, active)`` after the block.
+    """
+    active = False
+    keep = trace.shape[1] > 0
+    for j in range(x.shape[0]):
+        xj = x[j]
+        total += xj  # Eq. 2
+        count += 1
+        mu = total / count
+        z = magnitude_exponent(mu, delta, vmax, n)  # Eq. 1
+        # An indicator of 0.5 or more has weight 0 in Eqs. 9-11, so unless it is traced its
+        # value is not needed: where it is certainly >= 0.5 (z <= 0 in Eq. 1; an exponent
+        # below 0.6931 < ln 2 in Eqs. 4 and 7) the exp is skipped and 1.0 stands in.
+        e_m = logistic(z) if (z > 0.0 or keep) else 1.0
+        threshold = delta
+        delta = delta + beta * (mu - delta)  # Eq. 3
+        p = prediction[j]
+        e_p = 1.0
+        if not math.isnan(p):
+            q = predictability_exponent(xj - p, s)  # Eqs. 4-5
+            if keep or q >= _BELOW_LN2:
+                e_p = math.exp(-q)
+        d = d + 1.0 if xj == 0.0 else gamma_t * d  # Eq. 8
+        r = no_input_exponent(d, k)
+        e_t = math.exp(-r) if (keep or r >= _BELOW_LN2) else 1.0  # Eq. 7
+        e, m = combine_indicators(e_m, e_p, e_t)  # Eqs. 9-11
+        if m > 0:
+            active = True
+        m_e = m_e + gamma_e * (e - m_e)  # Eq. 12
+        if keep:
+            trace[0, j] = mu
+            trace[1, j] = threshold
+            trace[2, j] = p
+            trace[3, j] = e_m
+            trace[4, j] = e_p
+            trace[5, j] = e_t
+            trace[6, j] = e
+            trace[7, j] = m
+            trace[8, j] = m_e
+    return total, count, m_e, delta, d, active

@@ -21,25 +21,17 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
-__all__ = [
-    "MAX_SVR_ITERATIONS",
-    "SCALE",
-    "fit_rbf_svr_compiled",
-    "fit_rbf_svr_stream",
-    "scale_gamma",
-    "solve_epsilon_svr",
-]
+from sgreward._jit import jit
+
+__all__ = ["MAX_SVR_ITERATIONS", "solve_epsilon_svr"]
 
 _TAU = 1e-12  # libsvm's TAU
 #: Iteration cap of every fit (scikit-learn's ``max_iter``): a fit that reaches it stops
 #: with its current iterate, as libsvm does, so that no configuration can make a fit hang.
 #: Problems of the paper's size need a few hundred to a few thousand iterations.
 MAX_SVR_ITERATIONS = 100_000
-#: ``gamma`` argument of :func:`fit_rbf_svr_stream` meaning scikit-learn's ``"scale"``.
-SCALE = -1.0
 _LOWER, _UPPER, _FREE = 0, 1, 2
 
 
@@ -74,7 +66,7 @@ class _Dual(NamedTuple):
     active_set: NDArray[np.int64]
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _dot(x: NDArray[np.float64], i: int, j: int) -> float:
     s = 0.0
     for col in range(x.shape[1]):
@@ -82,7 +74,7 @@ def _dot(x: NDArray[np.float64], i: int, j: int) -> float:
     return s
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _kernel_row(k: _Kernel, real_i: int) -> None:
     """Fill ``k.rows[real_i]`` with ``K(x_i, x_j)`` as float32, once (libsvm's cache)."""
     if k.done[real_i]:
@@ -104,7 +96,7 @@ def _kernel_row(k: _Kernel, real_i: int) -> None:
     k.done[real_i] = True
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _get_q(k: _Kernel, i: int, length: int, out: NDArray[np.float32]) -> None:
     """``SVR_Q::get_Q``: the first ``length`` entries of row ``i``, into ``out``."""
     real_i = k.sample[i]
@@ -114,7 +106,7 @@ def _get_q(k: _Kernel, i: int, length: int, out: NDArray[np.float32]) -> None:
         out[j] = si * np.float32(k.sign[j]) * k.rows[real_i, k.sample[j]]
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _status(alpha: float, c: float) -> int:
     if alpha >= c:
         return _UPPER
@@ -123,7 +115,7 @@ def _status(alpha: float, c: float) -> int:
     return _FREE
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _be_shrunk(d: _Dual, i: int, gmax1: float, gmax2: float) -> bool:
     """``Solver::be_shrunk``."""
     if d.status[i] == _UPPER:
@@ -133,7 +125,7 @@ def _be_shrunk(d: _Dual, i: int, gmax1: float, gmax2: float) -> bool:
     return False
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _swap(k: _Kernel, d: _Dual, i: int, j: int) -> None:
     """``Solver::swap_index`` (with ``SVR_Q::swap_index``)."""
     for arr in (k.sign, d.y, d.status):
@@ -144,7 +136,7 @@ def _swap(k: _Kernel, d: _Dual, i: int, j: int) -> None:
         farr[i], farr[j] = farr[j], farr[i]
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _reconstruct(k: _Kernel, d: _Dual, active_size: int, buf: NDArray[np.float32]) -> int:
     """``Solver::reconstruct_gradient``; returns the new active size (all variables)."""
     l2 = int(d.g.shape[0])
@@ -173,7 +165,7 @@ def _reconstruct(k: _Kernel, d: _Dual, active_size: int, buf: NDArray[np.float32
     return l2
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _select(
     k: _Kernel, d: _Dual, active_size: int, buf: NDArray[np.float32], tol: float
 ) -> tuple[int, int]:
@@ -226,7 +218,7 @@ def _select(
     return gmax_idx, gmin_idx
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _shrink(
     k: _Kernel, d: _Dual, active_size: int, unshrink: bool, tol: float, buf: NDArray[np.float32]
 ) -> tuple[int, bool]:
@@ -261,7 +253,7 @@ def _shrink(
     return active_size, unshrink
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _rho(d: _Dual, active_size: int) -> float:
     """``Solver::calculate_rho``."""
     nr_free = 0
@@ -286,7 +278,7 @@ def _rho(d: _Dual, active_size: int) -> float:
     return float(sum_free / nr_free if nr_free > 0 else (ub + lb) / 2.0)
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _update_pair(k: _Kernel, d: _Dual, i: int, j: int, q_i: NDArray[np.float32]) -> None:
     """The two-variable step of ``Solver::Solve`` (bounds handled as libsvm does)."""
     alpha = d.alpha
@@ -338,7 +330,7 @@ def _update_pair(k: _Kernel, d: _Dual, i: int, j: int, q_i: NDArray[np.float32])
             alpha[j] = total
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _update_g_bar(k: _Kernel, d: _Dual, i: int, was_upper: bool, buf: NDArray[np.float32]) -> None:
     """``G_bar`` after variable ``i`` entered or left its upper bound."""
     l2 = d.g.shape[0]
@@ -348,7 +340,7 @@ def _update_g_bar(k: _Kernel, d: _Dual, i: int, was_upper: bool, buf: NDArray[np
         d.g_bar[t] += -c_i * np.float64(buf[t]) if was_upper else c_i * np.float64(buf[t])
 
 
-@njit(cache=True, nogil=True)
+@jit
 def solve_epsilon_svr(
     x: NDArray[np.float64],
     target: NDArray[np.float64],
@@ -455,129 +447,3 @@ def solve_epsilon_svr(
     for t in range(n):
         coef[t] = alpha_full[t] - alpha_full[t + n]
     return coef, rho, iterations
-
-
-@njit(cache=True, nogil=True)
-def _block_sum(a: NDArray[np.float64], start: int, n: int) -> float:
-    """NumPy's ``pairwise_sum_DOUBLE`` for ``n <= 128`` (eight accumulators)."""
-    if n < 8:
-        res = 0.0
-        for i in range(start, start + n):
-            res += a[i]
-        return res
-    r = np.empty(8)
-    for k in range(8):
-        r[k] = a[start + k]
-    i = 8
-    while i < n - (n % 8):
-        for k in range(8):
-            r[k] += a[start + i + k]
-        i += 8
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-    while i < n:
-        res += a[start + i]
-        i += 1
-    return float(res)
-
-
-@njit(cache=True, nogil=True)
-def _pairwise_sum(a: NDArray[np.float64]) -> float:
-    """NumPy's pairwise summation of ``a``, as ``np.add.reduce`` does it.
-
-    Blocks of up to 128 are summed by :func:`_block_sum`; larger ranges split at
-    ``n2 = n // 2 - (n // 2) % 8`` and add their halves' sums. Written with an explicit
-    stack because numba cannot cache recursive functions.
-    """
-    starts = np.empty(64, dtype=np.int64)
-    sizes = np.empty(64, dtype=np.int64)
-    stages = np.zeros(64, dtype=np.int64)
-    left = np.empty(64)
-    top = 0
-    starts[0], sizes[0], stages[0] = 0, a.shape[0], 0
-    result = 0.0
-    while top >= 0:
-        n = sizes[top]
-        half = n // 2 - (n // 2) % 8
-        if n <= 128 or stages[top] == 2:
-            value = _block_sum(a, starts[top], n) if n <= 128 else left[top] + result
-            top -= 1
-            if top >= 0 and stages[top] == 1:
-                left[top] = value
-            result = value
-            continue
-        stages[top] += 1
-        child_start = starts[top] if stages[top] == 1 else starts[top] + half
-        child_size = half if stages[top] == 1 else n - half
-        top += 1
-        starts[top], sizes[top], stages[top] = child_start, child_size, 0
-    return result
-
-
-@njit(cache=True, nogil=True)
-def scale_gamma(x: NDArray[np.float64]) -> float:
-    """scikit-learn's ``gamma="scale"``: ``1 / (L var(X))``, 1 if the variance is 0.
-
-    ``var`` follows ``numpy.var`` operation by operation (pairwise sums), so the result
-    is the one scikit-learn computes (tested bit for bit).
-    """
-    flat = np.ascontiguousarray(x).reshape(-1)
-    m = flat.shape[0]
-    mean = _pairwise_sum(flat) / m
-    dev = np.empty(m)
-    for k in range(m):
-        t = flat[k] - mean
-        dev[k] = t * t
-    var = _pairwise_sum(dev) / m
-    return float(1.0 / (x.shape[1] * var)) if var != 0.0 else 1.0
-
-
-@njit(cache=True, nogil=True)
-def fit_rbf_svr_compiled(
-    x: NDArray[np.float64], target: NDArray[np.float64], c: float, epsilon: float, gamma: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
-    """``SVR(kernel="rbf", C=c, epsilon=epsilon, gamma=gamma).fit(x, target)``, compiled.
-
-    Returns:
-        ``(support_vectors (n_sv, L), dual_coef (n_sv,), intercept)`` as scikit-learn
-        orders them (support vectors in sample order).
-    """
-    coef, rho, _ = solve_epsilon_svr(x, target, c, epsilon, gamma)
-    n_sv = 0
-    for k in range(coef.shape[0]):
-        if coef[k] != 0.0:
-            n_sv += 1
-    sv = np.empty((n_sv, x.shape[1]))
-    dual = np.empty(n_sv)
-    q = 0
-    for k in range(coef.shape[0]):
-        if coef[k] != 0.0:
-            sv[q] = x[k]
-            dual[q] = coef[k]
-            q += 1
-    return sv, dual, -rho
-
-
-@njit(cache=True, nogil=True)
-def fit_rbf_svr_stream(
-    stream: NDArray[np.float64], window: int, c: float, epsilon: float, gamma: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float]:
-    """Eqs. 5-6's fit: the SVR on the (window, next input) pairs of a stream.
-
-    Args:
-        stream: Range-scaled inputs, oldest first, shape ``(n,)`` with ``n > window``.
-        window: ``L``; pair ``r`` is ``(stream[r : r + L], stream[r + L])``.
-        c: ``C``.
-        epsilon: Tube width.
-        gamma: RBF coefficient (> 0), or :data:`SCALE` for ``1 / (L var(X))``.
-
-    Returns:
-        ``(support_vectors (n_sv, L), dual_coef (n_sv,), intercept, gamma)``.
-    """
-    n_pairs = stream.shape[0] - window
-    feats = np.empty((n_pairs, window))
-    for r in range(n_pairs):
-        feats[r] = stream[r : r + window]
-    target = stream[window:].copy()
-    g = scale_gamma(feats) if gamma == SCALE else gamma
-    sv, coef, intercept = fit_rbf_svr_compiled(feats, target, c, epsilon, g)
-    return sv, coef, intercept, g

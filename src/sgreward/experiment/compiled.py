@@ -8,7 +8,7 @@ runs the same loop in compiled code: the same grid transitions, the same draws f
 same generators in the same order (numba shares NumPy's bit generators and reproduces
 ``uniform``, ``random`` and ``integers``; ``rng.choice(best)`` is
 ``best[rng.integers(0, len(best))]``), the same per-sensor kernels of the fast engine
-(:mod:`sgreward.core.kernels`), the same SVR solver (:mod:`sgreward.core.svr`) and the same
+(:mod:`sgreward.core.sensor`), the same SVR solver (:mod:`sgreward.core.svr`) and the same
 integration kernels. Its actions, returns, Q-table and final SGR state are bit-identical
 to the Python loop's (``tests/test_compiled.py`` compares them), so it is an
 implementation detail of the fast engine, used whenever the design's config allows it
@@ -20,20 +20,20 @@ from __future__ import annotations
 from typing import Any, NamedTuple, TypeGuard
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from sgreward._jit import jit
 from sgreward.agents.qlearning import QLearningAgent
 from sgreward.core.generator import RewardGenerator
-from sgreward.core.integration import LogarithmicIntegration, WeightedAverageIntegration
-from sgreward.core.kernels import (
-    TRACE_FIELDS,
+from sgreward.core.integration import (
+    LogarithmicIntegration,
+    WeightedAverageIntegration,
     log_integration_row,
-    rbf_predict_stream,
-    sensor_pass,
     weighted_average_row,
 )
-from sgreward.core.svr import SCALE, fit_rbf_svr_stream
+from sgreward.core.predictors import rbf_predict_stream
+from sgreward.core.sensor import TRACE_FIELDS, sensor_pass
+from sgreward.core.svr_fit import SCALE, fit_rbf_svr_stream
 from sgreward.envs.maps import MOVES, GridMap
 from sgreward.envs.path_grid import (
     SENSOR_NAMES,
@@ -97,7 +97,7 @@ def _fit_cache(n_sensors: int, slots: int, history: int, window: int) -> _FitCac
     )
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _cached(hist: NDArray[np.float64], length: NDArray[np.int64], h: NDArray[np.float64]) -> int:
     """The slot whose history equals ``h``, or -1."""
     for slot in range(length.shape[0]):
@@ -153,7 +153,7 @@ class _SGR(NamedTuple):
     buf: _Buffers
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _sgr_reward(sgr: _SGR) -> float:
     """One action of :meth:`RewardGenerator.evaluate_action` (Eqs. 1-17) on ``sgr.buf.block``.
 
@@ -221,7 +221,7 @@ def _sgr_reward(sgr: _SGR) -> float:
     return weighted_average_row(m_e, active, w[0], w[1], w[2], w[3])
 
 
-@njit(cache=True, nogil=True)
+@jit
 def _train(
     next_state: NDArray[np.int64],
     collide: NDArray[np.bool_],

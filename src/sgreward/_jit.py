@@ -1,0 +1,82 @@
+"""numba compilation of the package's kernels, with an on-disk cache that cannot go stale.
+
+Every compiled function of the package is decorated with :func:`jit`
+(``numba.njit(nogil=True)`` with caching). numba keys a cached function on its own source
+file and bytecode only, so a kernel that calls a kernel of another module would keep
+running the old callee after that module changed (reproduced: editing Eq. 12 left the
+compiled experiment loop on the old equation). :func:`jit` adds a hash of the sources of
+every kernel module (:data:`KERNEL_MODULES`) to each cache key: any change to any kernel
+recompiles them all, and never loads machine code built from other sources.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar, cast
+
+import numba
+
+__all__ = ["KERNEL_MODULES", "SOURCES_HASH", "jit"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+#: The modules that define compiled kernels, relative to the package (a test checks that
+#: every module using :func:`jit` is listed).
+KERNEL_MODULES: tuple[str, ...] = (
+    "_jit.py",
+    "agents/qlearning.py",
+    "core/indicators.py",
+    "core/integration.py",
+    "core/predictors.py",
+    "core/sensor.py",
+    "core/state.py",
+    "core/svr.py",
+    "core/svr_fit.py",
+    "envs/path_grid.py",
+    "experiment/compiled.py",
+)
+
+
+def _sources_hash() -> str:
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256(numba.__version__.encode())
+    for name in KERNEL_MODULES:
+        digest.update(name.encode())
+        path = root / name
+        digest.update(path.read_bytes() if path.exists() else b"<missing>")
+    return digest.hexdigest()
+
+
+#: Hash of every kernel module's source (and numba's version), part of every cache key.
+SOURCES_HASH = _sources_hash()
+
+
+def _kernel_cache_class() -> type | None:
+    try:
+        from numba.core.caching import FunctionCache
+    except ImportError:  # pragma: no cover - a numba without this API: plain caching
+        return None
+
+    class KernelCache(FunctionCache):
+        """numba's function cache, keyed also on :data:`SOURCES_HASH`."""
+
+        def _index_key(self, sig: Any, codegen: Any) -> tuple[Any, ...]:
+            base: tuple[Any, ...] = super()._index_key(sig, codegen)  # type: ignore[no-untyped-call]
+            return (*base, SOURCES_HASH)
+
+    return KernelCache
+
+
+_KERNEL_CACHE = _kernel_cache_class()
+
+
+def jit(fn: F) -> F:
+    """``numba.njit(nogil=True)`` with an on-disk cache keyed on all kernel sources."""
+    dispatcher = numba.njit(nogil=True)(fn)
+    if _KERNEL_CACHE is not None and hasattr(dispatcher, "_cache"):
+        dispatcher._cache = _KERNEL_CACHE(fn)
+    else:  # pragma: no cover
+        dispatcher.enable_caching()
+    return cast(F, dispatcher)
