@@ -73,16 +73,15 @@ def test_supports_compiled_only_what_it_reproduces():
     assert supports_compiled(make_generator(CONFIG, "logarithmic", "fast"))
     assert supports_compiled(make_generator(CONFIG, "weighted_average", "fast"))
     assert not supports_compiled(make_generator(CONFIG, "logarithmic", "reference"))
-    linear = dataclasses.replace(CONFIG.sensors[0], predictor=PredictorSpec(kind="linear"))
-    other = CONFIG.replace(sensors=(linear, *CONFIG.sensors[1:]))
-    assert not supports_compiled(make_generator(other, "logarithmic", "fast"))
     swapped = CONFIG.replace(sensors=(CONFIG.sensors[1], CONFIG.sensors[0], CONFIG.sensors[2]))
     assert not supports_compiled(make_generator(swapped, "logarithmic", "fast"))
 
 
-def test_unsupported_configs_fall_back_to_the_python_loop():
-    linear = dataclasses.replace(CONFIG.sensors[0], predictor=PredictorSpec(kind="linear"))
-    other = CONFIG.replace(sensors=(linear, *CONFIG.sensors[1:]))
+@pytest.mark.parametrize("kind", ["linear", "last"])
+def test_every_predictor_kind_runs_compiled_with_the_python_loops_numbers(kind):
+    vib = dataclasses.replace(CONFIG.sensors[0], predictor=PredictorSpec(kind=kind, window=3))
+    other = CONFIG.replace(sensors=(vib, *CONFIG.sensors[1:]))
+    assert supports_compiled(make_generator(other, "logarithmic", "fast"))
     settings = ExperimentSettings(trials=5, probes=2)
     a = run_one("PropSGR", 0, settings, other, GRIDS["default"], compiled=True)
     b = run_one("PropSGR", 0, settings, other, GRIDS["default"], compiled=False)

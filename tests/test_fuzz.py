@@ -91,24 +91,15 @@ def _finite_state(gen: Any) -> None:
 def _fingerprint(gen: Any) -> tuple[Any, ...]:
     """Everything a call may change, as plain values (both engines)."""
     parts: list[Any] = [getattr(gen, "_in_action", None)]
-    for s in gen.sensors:
-        history = np.asarray(s.history, dtype=float).tobytes()
-        model = getattr(s, "predictor", getattr(s, "model", None))
-        fitted = (
-            None
-            if model is None
-            else tuple(
-                np.asarray(v).tobytes() if isinstance(v, np.ndarray) else repr(v)
-                for k, v in sorted(vars(model).items())
-                if k != "_cache"
-            )
-        )
-        per_action = tuple(getattr(s, k, None) for k in ("total", "count", "m_e", "active"))
-        parts.append((s.delta, s.d, history, fitted, per_action))
-    carry = getattr(gen, "_carry", None)
     clipped = getattr(gen, "_clipped", None)
-    parts.append(repr(carry))
     parts.append(None if clipped is None else np.asarray(clipped).tobytes())
+    state = getattr(gen, "state", None)
+    if state is not None:  # the fast engine: every array of its state
+        return (*parts, *(np.asarray(v).tobytes() for v in state))
+    for s in gen.sensors:  # the reference engine's per-sensor objects
+        history = np.asarray(s.history, dtype=float).tobytes()
+        per_action = tuple(getattr(s, k) for k in ("total", "count", "m_e", "active"))
+        parts.append((s.delta, s.d, history, id(s.model), per_action))
     return tuple(parts)
 
 

@@ -228,11 +228,10 @@ def test_bad_streaming_reading_is_atomic(paper_config, reading, message):
     gen = _warm(paper_config)
     gen.begin_action()
     gen.observe([2.0, 20.0, 0.0])
-    before = (gen.state_dict(), list(gen._carry))
+    before = {k: np.copy(v) for k, v in gen.state._asdict().items()}
     with pytest.raises(SensorInputError, match=message):
         gen.observe(reading)
-    assert_state_equal(before[0], gen.state_dict())
-    assert gen._carry == before[1]
+    assert_state_equal(before, {k: np.copy(v) for k, v in gen.state._asdict().items()})
     gen.observe({"vibration": 2.0, "temperature": 20.0, "collision": 0.0})  # still usable
     assert gen.end_action().n_inputs == 2
 

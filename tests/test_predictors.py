@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import pytest
 from sklearn.svm import SVR
 
+import sgreward
 from sgreward import LastValuePredictor, LinearARPredictor, PredictorSpec, SVRPredictor
 from sgreward.core.predictors import training_pairs
 
@@ -48,34 +47,31 @@ def test_svr_batch_equals_single_rows():
     np.testing.assert_array_equal(batch, singles)
 
 
-def test_svr_needs_data_and_reuses_cached_fits():
-    pred = SVRPredictor(window=5, cache_size=2)
-    pred.fit(np.arange(5.0))
-    assert not pred.fitted
-    a, b, c = _stream(), _stream(seed=3), _stream(seed=4)
-    pred.fit(a)
-    assert pred.fitted
-    sv_a = pred._sv
-    pred.fit(b)
-    sv_b = pred._sv
-    pred.fit(a.copy())  # same training data: the deterministic fit is reused
-    assert pred._sv is sv_a
-    pred.fit(c)  # evicts the least recently used, b
-    pred.fit(b)
-    assert pred._sv is not sv_b
-    np.testing.assert_array_equal(pred._sv, sv_b)  # refit: the same numbers
-
-
-def test_svr_deepcopy_is_independent():
+def test_estimators_follow_scikit_learn_conventions():
+    stream = _stream()
     pred = SVRPredictor()
-    pred.fit(_stream())
-    sv, coef, intercept = pred._sv.copy(), pred._coef.copy(), pred._intercept
-    twin = copy.deepcopy(pred)
-    twin.fit(_stream(seed=4))
-    assert twin._sv.shape != sv.shape or not np.array_equal(twin._sv, sv)  # the twin refit
-    np.testing.assert_array_equal(pred._sv, sv)  # the original did not
-    np.testing.assert_array_equal(pred._coef, coef)
-    assert pred._intercept == intercept
+    assert pred.fit(stream) is pred
+    x, y = training_pairs(stream, 5)
+    model = SVR(kernel="rbf", C=1.0, epsilon=0.1, gamma="scale").fit(x, y)
+    np.testing.assert_array_equal(pred.support_vectors_, model.support_vectors_)
+    np.testing.assert_allclose(pred.dual_coef_, model.dual_coef_[0], rtol=0, atol=1e-12)
+    assert pred.intercept_ == pytest.approx(model.intercept_[0], abs=1e-12)
+    assert pred.gamma_ == model._gamma
+    with pytest.raises(sgreward.ConfigError, match="longer than window"):
+        SVRPredictor(window=5).fit(np.arange(5.0))
+
+
+def test_the_generator_reuses_a_fit_on_a_history_it_has_seen():
+    gen = sgreward.RewardGenerator.from_config(sgreward.paper_config())
+    block = np.column_stack([np.full(100, 2.0), np.full(100, 20.0), np.zeros(100)])
+    for _ in range(3):
+        gen.evaluate_action(block)
+    fits = gen.state.cache_next.copy()
+    coef = gen.state.cache_coef.copy()
+    for _ in range(5):  # the same constant history every time: no new fit
+        gen.evaluate_action(block)
+    np.testing.assert_array_equal(gen.state.cache_next, fits)
+    np.testing.assert_array_equal(gen.state.cache_coef, coef)
 
 
 def test_linear_learns_an_autoregression():
@@ -88,7 +84,6 @@ def test_linear_learns_an_autoregression():
 
 def test_last_value():
     pred = LastValuePredictor(window=3)
-    assert pred.fitted
     assert pred.predict(np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])).tolist() == [3.0, 6.0]
 
 
@@ -102,14 +97,16 @@ def test_spec_builds(kind, cls):
     assert built.window == 3
 
 
-def test_compiled_stream_path_equals_window_path():
-    from sgreward.core.predictors import sliding_windows
+def test_stream_kernel_equals_the_window_path():
+    from sgreward.core.predictors import KIND_CODES, predict_stream, sliding_windows
 
-    pred = SVRPredictor()
-    pred.fit(_stream())
+    pred = SVRPredictor().fit(_stream())
     stream = np.random.default_rng(5).uniform(0, 10, 40)
     out = np.full(45, np.nan)
-    pred.predict_stream(stream, 0.0, 10.0, out, 5)
+    predict_stream(
+        KIND_CODES["svr"], stream, 5, 0.0, 10.0, pred.support_, pred.coef_, pred.index_,
+        pred.coef_.shape[0], pred.intercept_, pred.gamma_, out, 5,
+    )  # fmt: skip
     generic = 0.0 + 10.0 * pred.predict((sliding_windows(stream, 5) - 0.0) / 10.0)
     np.testing.assert_array_equal(out[5:41], generic)
     assert np.isnan(out[:5]).all()

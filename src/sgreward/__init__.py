@@ -41,7 +41,7 @@ _EXPORTS: dict[str, str] = {
     "SVRPredictor": "sgreward.core.predictors",
     "SensorInputError": "sgreward.errors",
     "SensorSpec": "sgreward.core.sensor",
-    "SensorState": "sgreward.core.sensor",
+    "SensorState": "sgreward.core.generator",
     "WeightedAverageIntegration": "sgreward.core.integration",
     "combine": "sgreward.core.indicators",
     "dump_config": "sgreward.config",
@@ -127,7 +127,7 @@ if TYPE_CHECKING:  # the names as mypy and IDEs see them
         PredictorSpec,
         SVRPredictor,
     )
-    from sgreward.core.sensor import SensorSpec, SensorState
+    from sgreward.core.sensor import SensorSpec
     from sgreward.engines import ENGINES, SGRGenerator, make_generator
     from sgreward.errors import (
         ActionStateError,

@@ -14,7 +14,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar, cast
+from typing import Any, TypeVar, cast, overload
 
 import numba
 
@@ -72,9 +72,33 @@ def _kernel_cache_class() -> type | None:
 _KERNEL_CACHE = _kernel_cache_class()
 
 
-def jit(fn: F) -> F:
-    """``numba.njit(nogil=True)`` with an on-disk cache keyed on all kernel sources."""
-    dispatcher = numba.njit(nogil=True)(fn)
+@overload
+def jit(fn: F) -> F: ...
+
+
+@overload
+def jit(*, inline: bool = False) -> Callable[[F], F]: ...
+
+
+def jit(fn: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
+    """``numba.njit(nogil=True)`` with an on-disk cache keyed on all kernel sources.
+
+    Args:
+        fn: The function (``@jit``), or None for ``@jit(inline=True)``.
+        inline: Inline the function into its compiled callers (numba's IR inlining), for
+            small kernels called in inner loops.
+    """
+    if fn is None:
+
+        def decorate(f: F) -> F:
+            return _compile(f, inline)
+
+        return decorate
+    return _compile(fn, inline)
+
+
+def _compile(fn: F, inline: bool) -> F:
+    dispatcher = numba.njit(nogil=True, inline="always" if inline else "never")(fn)
     if _KERNEL_CACHE is not None and hasattr(dispatcher, "_cache"):
         dispatcher._cache = _KERNEL_CACHE(fn)
     else:  # pragma: no cover

@@ -1,13 +1,65 @@
-"""Tabular Q-learning with epsilon-greedy exploration (Eqs. 18-19, Table 1)."""
+"""Tabular Q-learning with epsilon-greedy exploration (Eqs. 18-19, Table 1).
+
+The action choice and the update are compiled kernels (:func:`epsilon_greedy`,
+:func:`q_update`), so that :class:`QLearningAgent` and the compiled experiment loop
+(:mod:`sgreward.experiment.compiled`) run the same code on the same random stream.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from sgreward._jit import jit
 from sgreward._validation import check_integer, check_number
 
-__all__ = ["QLearningAgent", "epsilon_schedule"]
+__all__ = ["QLearningAgent", "epsilon_greedy", "epsilon_schedule", "greedy_action", "q_update"]
+
+
+@jit
+def greedy_action(row: NDArray[np.float64], rng: Any) -> int:
+    """The greedy action, ties broken uniformly at random (one ``integers`` draw on a tie)."""
+    best = row.max()
+    n_best = 0
+    for b in range(row.shape[0]):
+        if row[b] == best:
+            n_best += 1
+    pick = 0 if n_best == 1 else rng.integers(0, n_best)
+    for b in range(row.shape[0]):
+        if row[b] == best:
+            if pick == 0:
+                return b
+            pick -= 1
+    return -1  # unreachable: some entry equals the maximum
+
+
+@jit
+def epsilon_greedy(row: NDArray[np.float64], epsilon: float, rng: Any) -> int:
+    """A uniformly random action with probability ``epsilon``, else :func:`greedy_action`.
+
+    Draws: one ``random()``, then one ``integers(0, n_actions)`` when exploring.
+    """
+    if rng.random() < epsilon:
+        return int(rng.integers(0, row.shape[0]))
+    return greedy_action(row, rng)
+
+
+@jit
+def q_update(
+    q: NDArray[np.float64],
+    state: int,
+    action: int,
+    reward: float,
+    next_state: int,
+    terminal: bool,
+    alpha: float,
+    gamma: float,
+) -> None:
+    """Eq. 18: ``Q(s,a) += alpha [r + gamma max_b Q(s',b) - Q(s,a)]`` (no bootstrap if terminal)."""
+    target = reward if terminal else reward + gamma * q[next_state].max()
+    q[state, action] += alpha * (target - q[state, action])
 
 
 def epsilon_schedule(trial: int, start: float = 0.5, decay: float = 0.99) -> float:
@@ -48,23 +100,20 @@ class QLearningAgent:
         self.rng = rng
 
     def greedy(self, state: int) -> int:
-        """The greedy action, ties broken uniformly at random."""
-        row = self.q[state]
-        best = np.flatnonzero(row == row.max())
-        return int(best[0]) if best.shape[0] == 1 else int(self.rng.choice(best))
+        """The greedy action of ``state``, ties broken at random (:func:`greedy_action`)."""
+        return int(greedy_action(self.q[state], self.rng))
 
     def act(self, state: int, epsilon: float) -> int:
-        """Epsilon-greedy: a uniformly random action with probability ``epsilon``."""
-        if self.rng.random() < epsilon:
-            return int(self.rng.integers(self.q.shape[1]))
-        return self.greedy(state)
+        """Epsilon-greedy (:func:`epsilon_greedy`): random with probability ``epsilon``."""
+        return int(epsilon_greedy(self.q[state], float(epsilon), self.rng))
 
     def update(
         self, state: int, action: int, reward: float, next_state: int, terminal: bool
     ) -> None:
-        """Eq. 18: ``Q(s,a) += alpha [r + gamma max_b Q(s',b) - Q(s,a)]``."""
-        target = reward if terminal else reward + self.gamma * float(self.q[next_state].max())
-        self.q[state, action] += self.alpha * (target - self.q[state, action])
+        """Eq. 18 (:func:`q_update`)."""
+        q_update(
+            self.q, state, action, float(reward), next_state, bool(terminal), self.alpha, self.gamma
+        )
 
     def greedy_policy(self) -> NDArray[np.int64]:
         """The deterministic greedy action of every state (ties: the lowest index)."""

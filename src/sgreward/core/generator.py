@@ -12,13 +12,14 @@ and a simulator or a log replay calls the batch API on a whole action's inputs::
 
     result = gen.evaluate_action(block)   # block: shape (n_inputs, n_sensors)
 
-Both run the same array code (:meth:`~sgreward.core.sensor.SensorState.evaluate`), so they
-give identical numbers. ``result.reward`` is the evaluation for learning ``M*`` (Eq. 17
-or Eq. 14); add the external reward ``r_EX`` yourself (Eqs. 30-31) or let
-:class:`sgreward.gym.reward.SGRReward` do it.
+Both run the same compiled generator step (:mod:`sgreward.core.state`) on the same state,
+so they give identical numbers. ``result.reward`` is the evaluation for learning ``M*``
+(Eq. 17 or Eq. 14); add the external reward ``r_EX`` yourself (Eqs. 30-31) or let
+:class:`sgreward.gym.SGRReward` do it.
 
 Malformed input raises :class:`~sgreward.errors.SensorInputError` before any state is
-touched: every sensor is validated and evaluated first, and only then committed.
+touched: input is validated (:class:`sgreward._validation.ReadingRules`) before the step
+runs, and the step cannot fail on validated input.
 """
 
 from __future__ import annotations
@@ -33,16 +34,28 @@ from numpy.typing import ArrayLike, NDArray
 
 from sgreward._types import FloatArray, IntArray
 from sgreward._validation import ReadingRules, check_number, config_error
-from sgreward.core.indicators import NEUTRAL_EVALUATION
 from sgreward.core.integration import Integration, LogarithmicIntegration
-from sgreward.core.sensor import TRACE_FIELDS, SensorBlock, SensorSpec, SensorState
+from sgreward.core.sensor import TRACE_FIELDS, SensorSpec
+from sgreward.core.state import (
+    GeneratorState,
+    begin_action,
+    empty_trace,
+    new_state,
+    observe_block,
+    with_capacity,
+)
 from sgreward.errors import ActionStateError
 
 if TYPE_CHECKING:
     from sgreward.config import SGRConfig
 
-__all__ = ["DEFAULT_GAMMA_E", "ActionEvaluation", "ActionTrace", "RewardGenerator"]
-
+__all__ = [
+    "DEFAULT_GAMMA_E",
+    "ActionEvaluation",
+    "ActionTrace",
+    "RewardGenerator",
+    "SensorState",
+]
 
 #: Default discount rate of Eq. 12; see the README ("Reconstruction choices").
 DEFAULT_GAMMA_E = 0.02
@@ -77,18 +90,12 @@ class ActionTrace:
     m_e: FloatArray
 
     @classmethod
-    def from_blocks(cls, blocks: Sequence[Sequence[SensorBlock]]) -> ActionTrace:
-        """Stack per-sensor traces: ``blocks[k][i]`` is sensor ``i`` in chunk ``k``."""
-        chunks = []
-        for chunk in blocks:
-            traces = [b.trace for b in chunk]
-            if any(t is None for t in traces):
-                raise ValueError("ActionTrace.from_blocks needs blocks evaluated with trace=True")
-            chunks.append(np.stack([t for t in traces if t is not None], axis=-1))
-        rows = np.concatenate(chunks, axis=1)  # (9, n_inputs, n_sensors)
+    def from_arrays(cls, parts: Sequence[FloatArray]) -> ActionTrace:
+        """Join the step's trace arrays, each ``(n_sensors, 9, n_inputs_k)``, in order."""
+        rows = np.concatenate(list(parts), axis=2).transpose(1, 2, 0)  # (9, n_inputs, n)
         fields = dict(zip(TRACE_FIELDS, rows, strict=True))
         m = fields.pop("m").astype(np.int64)
-        return cls(m=m, **fields)
+        return cls(m=m, **{k: np.ascontiguousarray(v) for k, v in fields.items()})
 
 
 @dataclass(frozen=True)
@@ -120,14 +127,53 @@ class ActionEvaluation:
         return {n: float(v) for n, v in zip(self.sensor_names, self.evaluations, strict=True)}
 
 
+class SensorState:
+    """What one sensor of a generator has learned (a read-only view of its state).
+
+    Attributes:
+        spec: The sensor's constants.
+    """
+
+    def __init__(self, state: GeneratorState, index: int, spec: SensorSpec):
+        self._state = state
+        self._index = index
+        self.spec = spec
+
+    @property
+    def delta(self) -> float:
+        """The threshold ``delta`` (Eq. 3), sensor units."""
+        return float(self._state.delta[self._index])
+
+    @property
+    def d(self) -> float:
+        """The no-input counter ``d`` (Eq. 8), in inputs."""
+        return float(self._state.d[self._index])
+
+    @property
+    def history(self) -> FloatArray:
+        """The sensor's last ``H`` inputs, oldest first (a copy)."""
+        return self._state.hist[self._index, : self._state.hist_len[self._index]].copy()
+
+    @property
+    def fitted(self) -> bool:
+        """Whether the input predictor has been fitted (or needs no fit)."""
+        return self.spec.predictor.kind == "last" or bool(self._state.slot[self._index] >= 0)
+
+    def __repr__(self) -> str:
+        return (
+            f"SensorState({self.spec.name!r}, delta={self.delta:.6g}, d={self.d:.6g}, "
+            f"history={int(self._state.hist_len[self._index])})"
+        )
+
+
 class RewardGenerator:
     """Self-Generation of Reward for a set of sensors (sections 2-3 of the paper).
 
     Args:
         sensors: One spec per sensor, in the column order of the inputs; names unique.
         integration: How sensor evaluations become one evaluation: the proposed
-            :class:`~sgreward.core.integration.LogarithmicIntegration` (default) or the prior
-            :class:`~sgreward.core.integration.WeightedAverageIntegration`.
+            :class:`~sgreward.core.integration.LogarithmicIntegration` (default) or the
+            prior :class:`~sgreward.core.integration.WeightedAverageIntegration`.
         gamma_e: Discount rate of Eq. 12, in (0, 1].
 
     Raises:
@@ -153,12 +199,11 @@ class RewardGenerator:
         self.integration: Integration = integration or LogarithmicIntegration()
         self.specs = specs
         self.sensor_names = tuple(names)
-        self.sensors = [SensorState(s) for s in specs]
         self._rules = ReadingRules.from_specs(specs)
+        self._state = new_state(specs, self.gamma_e)
         self._in_action = False
-        self._carry: list[tuple[float, int, float, bool]] = []
         self._clipped: IntArray = np.zeros(len(specs), dtype=np.int64)
-        self._chunks: list[list[SensorBlock]] | None = None
+        self._traces: list[FloatArray] | None = None
 
     @classmethod
     def from_config(cls, config: SGRConfig, integration: str | None = None) -> RewardGenerator:
@@ -174,32 +219,57 @@ class RewardGenerator:
     @property
     def n_sensors(self) -> int:
         """Number of sensors."""
-        return len(self.sensors)
+        return len(self.specs)
 
     @property
     def in_action(self) -> bool:
         """Whether a streaming action is open (between begin_action and end_action)."""
         return self._in_action
 
-    # ------------------------------------------------------------------ evaluation
-    def _evaluate(self, block: FloatArray, trace: bool) -> list[SensorBlock]:
-        """Evaluate every sensor on ``block`` and commit; nothing changes if any fails."""
-        columns = np.ascontiguousarray(block.T)
-        results = [
-            sensor.evaluate(columns[i], *self._carry[i][:3], self.gamma_e, trace)
-            for i, sensor in enumerate(self.sensors)
-        ]
-        for i, (sensor, res) in enumerate(zip(self.sensors, results, strict=True)):
-            sensor.commit(res)
-            self._carry[i] = (res.total, res.count, res.m_e, self._carry[i][3] or res.active)
-        return results
+    @property
+    def state(self) -> GeneratorState:
+        """The learned state in arrays (:class:`sgreward.core.state.GeneratorState`)."""
+        return self._state
 
-    def _result(self, n_inputs: int, trace: ActionTrace | None) -> ActionEvaluation:
-        evaluations = np.array([c[2] for c in self._carry])
-        active = np.array([c[3] for c in self._carry], dtype=bool)
+    @property
+    def sensors(self) -> list[SensorState]:
+        """A view of each sensor's learned state, in column order."""
+        return [SensorState(self._state, i, s) for i, s in enumerate(self.specs)]
+
+    def prepare(self, n_inputs: int) -> None:
+        """Make room for blocks of ``n_inputs`` inputs in the state's work space.
+
+        The batch and streaming APIs do this themselves; call it before driving
+        :attr:`state` with the compiled step directly (as the experiment loop does).
+        """
+        self._state = with_capacity(self._state, n_inputs)
+
+    # ------------------------------------------------------------------ evaluation
+    def _step(self, block: FloatArray) -> None:
+        """Run the compiled step on a validated block ``(n_inputs, n_sensors)``."""
+        self._state = with_capacity(self._state, block.shape[0])
+        rows = np.ascontiguousarray(block.T)
+        if self._traces is None:
+            observe_block(self._state, rows, empty_trace(self.n_sensors))
+            return
+        trace = np.empty((self.n_sensors, len(TRACE_FIELDS), block.shape[0]))
+        observe_block(self._state, rows, trace)
+        self._traces.append(trace)
+
+    def _result(self) -> ActionEvaluation:
+        st = self._state
+        evaluations = st.m_e.copy()
+        active = st.active.copy()
         reward = float(self.integration(evaluations, active))
+        trace = ActionTrace.from_arrays(self._traces) if self._traces else None
         return ActionEvaluation(
-            reward, evaluations, active, self.sensor_names, n_inputs, self._clipped.copy(), trace
+            reward,
+            evaluations,
+            active,
+            self.sensor_names,
+            int(st.inputs[0]),
+            self._clipped.copy(),
+            trace,
         )
 
     def begin_action(self, trace: bool = False) -> None:
@@ -213,11 +283,9 @@ class RewardGenerator:
         """
         if self._in_action:
             raise ActionStateError("begin_action() called twice; call end_action() first")
-        for sensor in self.sensors:
-            sensor.begin_action()
-        self._carry = [(0.0, 0, NEUTRAL_EVALUATION, False)] * self.n_sensors
+        begin_action(self._state)
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
-        self._chunks = [] if trace else None
+        self._traces = [] if trace else None
         self._in_action = True
 
     def observe(self, readings: SensorReadings) -> None:
@@ -228,16 +296,14 @@ class RewardGenerator:
 
         Raises:
             ActionStateError: If no action is open.
-            SensorInputError: On a NaN, inf, wrong shape or unknown sensor; the generator
-                is left exactly as it was.
+            SensorInputError: On input the generator refuses (``ReadingRules``); the
+                generator is left exactly as it was.
         """
         if not self._in_action:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
         block, clipped = self._rules.check(readings, single=True)
-        blocks = self._evaluate(block, self._chunks is not None)
+        self._step(block)
         self._clipped += clipped
-        if self._chunks is not None:
-            self._chunks.append(blocks)
 
     def end_action(self) -> ActionEvaluation:
         """Close the action and integrate its sensor evaluations (Eqs. 13-17).
@@ -250,16 +316,14 @@ class RewardGenerator:
             raise ActionStateError(
                 "end_action() called outside an action; call begin_action() first"
             )
-        n_inputs = self._carry[0][1]
-        if n_inputs == 0:
+        if self._state.inputs[0] == 0:
             raise ActionStateError(
                 "end_action() called before any observe(); an action needs at least one "
                 "input (the action stays open)"
             )
-        trace = ActionTrace.from_blocks(self._chunks) if self._chunks else None
-        result = self._result(n_inputs, trace)
+        result = self._result()
         self._in_action = False
-        self._chunks = None
+        self._traces = None
         return result
 
     def check_block(self, block: SensorReadings) -> FloatArray:
@@ -295,22 +359,21 @@ class RewardGenerator:
                 "evaluate_action() called inside a streaming action; call end_action() first"
             )
         data, clipped = self._rules.check(block, single=False)
-        self.begin_action()
-        try:
-            blocks = self._evaluate(data, trace)
-        finally:
-            self._in_action = False
+        begin_action(self._state)
+        self._traces = [] if trace else None
+        self._step(data)
         self._clipped = clipped
-        return self._result(data.shape[0], ActionTrace.from_blocks([blocks]) if trace else None)
+        result = self._result()
+        self._traces = None
+        return result
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
         """Forget everything learned: thresholds, counters, histories, predictors."""
-        self.sensors = [SensorState(s) for s in self.specs]
+        self._state = new_state(self.specs, self.gamma_e)
         self._in_action = False
-        self._carry = []
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
-        self._chunks = None
+        self._traces = None
 
     def copy(self) -> RewardGenerator:
         """An independent deep copy (e.g. to probe evaluations without changing learning)."""
@@ -318,7 +381,28 @@ class RewardGenerator:
 
     def state_dict(self) -> dict[str, dict[str, object]]:
         """A copy of every sensor's learned state, keyed by sensor name."""
-        return {s.spec.name: s.state_dict() for s in self.sensors}
+        st = self._state
+        out: dict[str, dict[str, object]] = {}
+        for i, spec in enumerate(self.specs):
+            slot = int(st.slot[i])
+            fit = (
+                None
+                if slot < 0
+                else {
+                    "history": st.cache_hist[i, slot, : st.cache_len[i, slot]].copy(),
+                    "coef": st.cache_coef[i, slot, : st.cache_terms[i, slot]].copy(),
+                    "index": st.cache_index[i, slot, : st.cache_terms[i, slot]].copy(),
+                    "intercept": float(st.cache_b[i, slot, 0]),
+                    "gamma": float(st.cache_b[i, slot, 1]),
+                }
+            )
+            out[spec.name] = {
+                "delta": float(st.delta[i]),
+                "d": float(st.d[i]),
+                "history": st.hist[i, : st.hist_len[i]].copy(),
+                "predictor": fit,
+            }
+        return out
 
     def __repr__(self) -> str:
         return (

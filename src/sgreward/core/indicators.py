@@ -52,7 +52,7 @@ _MAGNITUDE, _PREDICTABILITY, _NO_INPUT = 0, 1, 2
 
 
 # ---------------------------------------------------------------------- the kernels
-@jit
+@jit(inline=True)
 def magnitude_exponent(mu: float, delta: float, vmax: float, n: float) -> float:
     """The exponent ``z`` of Eq. 1, ``E_M = 1 / (1 + exp(z))``; defined for every argument.
 
@@ -91,7 +91,7 @@ def magnitude_exponent(mu: float, delta: float, vmax: float, n: float) -> float:
     return 0.0
 
 
-@jit
+@jit(inline=True)
 def logistic(z: float) -> float:
     """``1 / (1 + exp(z))`` without overflow, for any ``z`` (Eq. 1's sigmoid); in [0, 1]."""
     if z > 0.0:
@@ -102,19 +102,19 @@ def logistic(z: float) -> float:
     return 1.0 / (1.0 + math.exp(z))
 
 
-@jit
+@jit(inline=True)
 def predictability_exponent(error: float, s: float) -> float:
     """The exponent of Eq. 4, ``D^2 / S`` (``E_P = exp(-D^2 / S)``); ``inf`` on overflow."""
     return (error * error) / s
 
 
-@jit
+@jit(inline=True)
 def no_input_exponent(d: float, k: float) -> float:
     """The exponent of Eq. 7, ``d / k`` (``E_T = exp(-d / k)``)."""
     return d / k
 
 
-@jit
+@jit(inline=True)
 def combine_indicators(e_m: float, e_p: float, e_t: float) -> tuple[float, int]:
     """Eqs. 9-11: the geometric mean of the indicators below 0.5, and their number ``m``.
 

@@ -29,10 +29,12 @@ from sgreward.errors import SensorInputError
 
 __all__ = [
     "INTEGRATIONS",
+    "INTEGRATION_CODES",
     "Integration",
     "LogarithmicIntegration",
     "WeightedAverageIntegration",
     "active_mask",
+    "integrate_row",
     "log_integration",
     "log_integration_row",
     "weighted_average",
@@ -130,6 +132,23 @@ def weighted_average(
     return out
 
 
+@jit
+def integrate_row(
+    kind: int, params: NDArray[np.float64], ev: NDArray[np.float64], mask: NDArray[np.bool_]
+) -> float:
+    """``M*`` of one action by the integration ``kind`` (:data:`INTEGRATION_CODES`).
+
+    Args:
+        kind: 0 for Eqs. 16-17 (``params[0]`` = rho), 1 for Eqs. 13-15 (``params`` = x1..x4).
+        params: The method's constants, shape ``(4,)``.
+        ev: ``M_E`` per sensor, shape ``(n_sensors,)``.
+        mask: Active sensors, shape ``(n_sensors,)``.
+    """
+    if kind == 0:
+        return log_integration_row(ev, mask, params[0])
+    return weighted_average_row(ev, mask, params[0], params[1], params[2], params[3])
+
+
 def active_mask(evaluations: ArrayLike, active: ArrayLike | None = None) -> NDArray[np.bool_]:
     """The mask of sensors to integrate.
 
@@ -199,6 +218,10 @@ class LogarithmicIntegration:
     rho: float = 1.0
     name: ClassVar[str] = "logarithmic"
 
+    def kernel_params(self) -> tuple[int, FloatArray]:
+        """``(kind, params)`` for :func:`integrate_row`."""
+        return INTEGRATION_CODES[self.name], np.array([self.rho, 0.0, 0.0, 0.0])
+
     def __post_init__(self) -> None:
         check_number(
             "LogarithmicIntegration",
@@ -254,6 +277,10 @@ class WeightedAverageIntegration:
     x4: float = 1.1
     name: ClassVar[str] = "weighted_average"
 
+    def kernel_params(self) -> tuple[int, FloatArray]:
+        """``(kind, params)`` for :func:`integrate_row`."""
+        return INTEGRATION_CODES[self.name], np.array([self.x1, self.x2, self.x3, self.x4])
+
     def __post_init__(self) -> None:
         owner = "WeightedAverageIntegration"
         why = "so that Eq. 15's weights stay finite"
@@ -289,6 +316,9 @@ class WeightedAverageIntegration:
         out = weighted_average(rows, flat_mask, self.x1, self.x2, self.x3, self.x4)
         return out.reshape(ev.shape[:-1])
 
+
+#: The methods' codes in :func:`integrate_row`.
+INTEGRATION_CODES: dict[str, int] = {"logarithmic": 0, "weighted_average": 1}
 
 #: Integration classes by their config name.
 INTEGRATIONS: dict[str, type[LogarithmicIntegration] | type[WeightedAverageIntegration]] = {

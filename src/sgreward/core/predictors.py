@@ -1,27 +1,31 @@
 """Input predictors for the predictability indicator (Eqs. 5-6).
 
-A predictor forecasts a sensor's next input from the ``window`` inputs before it. It is
-refit at the start of every action on the (window, next input) pairs of the sensor's last
-``history`` inputs, then predicts a batch of windows. Predictors work on range-scaled
-values (``(x - min) / (max - min)``, see :class:`~sgreward.core.sensor.SensorState`), so their
-hyper-parameters do not depend on a sensor's units.
+A predictor forecasts a sensor's next input from the ``window`` inputs before it. The
+generator refits it at the start of every action on the (window, next input) pairs of the
+sensor's last ``history`` inputs, then predicts every input of the action. It works on
+range-scaled values (``(x - min) / (max - min)``), so its hyper-parameters do not depend on
+a sensor's units.
 
-* :class:`SVRPredictor`: the paper's, epsilon-SVR with an RBF kernel (Eq. 6:
-  ``f = w^T phi + b``), fitted by a compiled transcription of libsvm's solver that gives
-  scikit-learn's ``SVR`` solution; its prediction evaluates the fitted RBF expansion in
-  compiled code, row by row, so a batch and a single window give bit-identical predictions.
-* :class:`LinearARPredictor`: a ridge-regularised linear autoregression, for users without
-  the compute for an SVR.
-* :class:`LastValuePredictor`: predicts the last input; needs no fit.
+Three kinds, in one pair of compiled kernels (:func:`fit_predictor`, :func:`predict_stream`)
+that the generator step (:mod:`sgreward.core.state`) and the estimators below share:
+
+* ``"svr"``, the paper's: epsilon-SVR with an RBF kernel (Eq. 6: ``f = w^T phi + b``),
+  fitted by a compiled transcription of libsvm's solver that gives scikit-learn's ``SVR``
+  solution (:mod:`sgreward.core.svr`); its support vectors are windows of the stream, so
+  a fit keeps only the stream and one dual coefficient per pair;
+* ``"linear"``: a ridge-regularised linear autoregression, for users without the compute
+  for an SVR;
+* ``"last"``: predicts the last input; needs no fit.
+
+:class:`SVRPredictor`, :class:`LinearARPredictor` and :class:`LastValuePredictor` are the
+same predictors as scikit-learn-style estimators (``fit`` returns the estimator, learned
+state in attributes with a trailing underscore).
 """
 
 from __future__ import annotations
 
-import copy
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
@@ -31,9 +35,11 @@ from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
 from sgreward.core.svr import MAX_SVR_ITERATIONS
-from sgreward.core.svr_fit import SVRModel, fit_rbf_svr
+from sgreward.core.svr_fit import SCALE, fit_svr_stream
 
 __all__ = [
+    "KIND_CODES",
+    "MAX_HISTORY",
     "MAX_SVR_ITERATIONS",
     "PREDICTORS",
     "LastValuePredictor",
@@ -41,28 +47,26 @@ __all__ = [
     "Predictor",
     "PredictorSpec",
     "SVRPredictor",
-    "rbf_predict",
-    "rbf_predict_stream",
+    "fit_predictor",
+    "predict_stream",
     "sliding_windows",
     "training_pairs",
 ]
 
 PredictorKind = Literal["svr", "linear", "last"]
-
-
-@lru_cache(maxsize=64)
-def _window_index(n_windows: int, window: int) -> NDArray[np.intp]:
-    index = np.arange(n_windows)[:, None] + np.arange(window)[None, :]
-    index.setflags(write=False)
-    return index
+PREDICTORS: tuple[str, ...] = ("svr", "linear", "last")
+#: The kinds' codes in the compiled kernels.
+KIND_CODES: dict[str, int] = {"svr": 0, "linear": 1, "last": 2}
+_SVR, _LINEAR, _LAST = 0, 1, 2
+#: Largest ``history``: the SVR solver holds a ``history x history`` kernel matrix.
+MAX_HISTORY = 2000
 
 
 def sliding_windows(stream: FloatArray, window: int) -> FloatArray:
     """All windows of ``window`` consecutive inputs: ``(n,) -> (n - L + 1, L)``, a copy."""
-    n_windows = stream.shape[0] - window + 1
-    if n_windows <= 0:
+    if stream.shape[0] < window:
         return np.empty((0, window))
-    return stream[_window_index(n_windows, window)]
+    return np.lib.stride_tricks.sliding_window_view(stream, window).copy()
 
 
 def training_pairs(stream: FloatArray, window: int) -> tuple[FloatArray, FloatArray]:
@@ -80,71 +84,107 @@ def training_pairs(stream: FloatArray, window: int) -> tuple[FloatArray, FloatAr
     return sliding_windows(stream[:-1], window), stream[window:].copy()
 
 
+# ---------------------------------------------------------------------- the kernels
 @jit
-def rbf_predict(
-    windows: NDArray[np.float64],
-    sv: NDArray[np.float64],
-    coef: NDArray[np.float64],
-    intercept: float,
+def _linear_fit(
+    scaled: NDArray[np.float64], window: int, ridge: float, coef: NDArray[np.float64]
+) -> float:
+    """Ridge normal equations on centred pairs; ``coef[:L]`` gets ``a``; returns ``b``."""
+    n_pairs = scaled.shape[0] - window
+    x = np.empty((n_pairs, window))
+    for r in range(n_pairs):
+        x[r] = scaled[r : r + window]
+    y = scaled[window:]
+    x_mean = np.empty(window)
+    for col in range(window):
+        x_mean[col] = x[:, col].mean()
+    y_mean = y.mean()
+    xc = x - x_mean
+    gram = xc.T @ xc + ridge * np.eye(window)
+    # Least squares, not a plain solve: with ridge = 0 and a constant stream the normal
+    # equations are singular, and the minimum-norm solution is the right one.
+    a = np.linalg.lstsq(gram, xc.T @ (y - y_mean))[0]
+    coef[:window] = a
+    return float(y_mean - (x_mean * a).sum())
+
+
+@jit
+def fit_predictor(
+    kind: int,
+    scaled: NDArray[np.float64],
+    window: int,
+    c: float,
+    epsilon: float,
     gamma: float,
-) -> NDArray[np.float64]:
-    """Eq. 6 with an RBF kernel: ``sum_k coef_k exp(-gamma |w - sv_k|^2) + b`` per row.
+    ridge: float,
+    coef: NDArray[np.float64],
+    index: NDArray[np.int64],
+) -> tuple[float, float, int]:
+    """Fit a predictor on the (window, next) pairs of ``scaled`` (Eqs. 5-6).
 
     Args:
-        windows: Shape ``(n, L)``.
-        sv: Support vectors, shape ``(n_sv, L)``.
-        coef: Dual coefficients, shape ``(n_sv,)``.
-        intercept: ``b``.
-        gamma: The RBF coefficient.
+        kind: :data:`KIND_CODES` of ``"svr"``, ``"linear"`` or ``"last"``.
+        scaled: Range-scaled inputs, oldest first, shape ``(n,)`` with ``n > window``.
+        window: ``L``.
+        c: SVR ``C``.
+        epsilon: SVR tube width.
+        gamma: SVR RBF coefficient, or :data:`sgreward.core.svr_fit.SCALE`.
+        ridge: Linear L2 penalty.
+        coef: Output: the SVR's support vectors' dual coefficients, or the linear ``a``.
+        index: Output: the SVR's support vectors' pair indices (support vector ``k`` is the
+            window ``scaled[index[k] : index[k] + L]``).
 
     Returns:
-        Predictions, shape ``(n,)``; each row is computed independently of the others.
+        ``(intercept, gamma, n_terms)``: ``gamma`` as used (0 for the other kinds) and the
+        number of entries of ``coef`` in use (support vectors, or ``L``).
     """
-    out = np.empty(windows.shape[0])
-    for i in range(windows.shape[0]):
-        acc = 0.0
-        for q in range(sv.shape[0]):
-            dist = 0.0
-            for col in range(sv.shape[1]):
-                t = windows[i, col] - sv[q, col]
-                dist += t * t
-            acc += coef[q] * math.exp(-gamma * dist)
-        out[i] = acc + intercept
-    return out
+    if kind == _SVR:
+        return fit_svr_stream(scaled, window, c, epsilon, gamma, coef, index)
+    if kind == _LINEAR:
+        return _linear_fit(scaled, window, ridge, coef), 0.0, window
+    return 0.0, 0.0, 0
 
 
 @jit
-def rbf_predict_stream(
+def predict_stream(
+    kind: int,
     stream: NDArray[np.float64],
     window: int,
     lo: float,
     span: float,
-    sv: NDArray[np.float64],
+    support: NDArray[np.float64],
     coef: NDArray[np.float64],
+    index: NDArray[np.int64],
+    n_terms: int,
     intercept: float,
     gamma: float,
     out: NDArray[np.float64],
     first: int,
 ) -> None:
-    """:func:`rbf_predict` over every window of a raw stream, scaling on the fly.
+    """Eq. 6 for every window of a raw stream, in raw units.
 
-    Writes ``out[first + i] = lo + span * f((stream[i : i + L] - lo) / span)``: the same
-    operations, in the same order, as scaling the windows and calling :func:`rbf_predict`.
+    ``out[first + i]`` is the predicted input after ``stream[i : i + L]``. Each window is
+    scaled as ``(x - lo) / span`` and the prediction unscaled (with
+    ``lo = 0, span = 1`` the stream is used as it is). A window equal to the one before has
+    the same prediction (the same operations), so it is copied rather than recomputed.
 
     Args:
-        stream: Raw inputs, shape ``(n,)``; window ``i`` is ``stream[i : i + L]``.
+        kind: :data:`KIND_CODES` of the predictor.
+        stream: Inputs, shape ``(n,)``; window ``i`` is ``stream[i : i + L]``.
         window: ``L``.
-        lo: The sensor's minimum (scaling offset).
-        span: The sensor's range (scaling factor).
-        sv: Support vectors, shape ``(n_sv, L)``, scaled units.
-        coef: Dual coefficients, shape ``(n_sv,)``.
-        intercept: ``b``.
-        gamma: The RBF coefficient.
-        out: Predictions, raw units, written from index ``first``.
+        lo: Scaling offset (the sensor's ``min``).
+        span: Scaling factor (the sensor's range).
+        support: The scaled stream the SVR was fitted on.
+        coef: The fit's coefficients (:func:`fit_predictor`).
+        index: The SVR's support vectors' pair indices (:func:`fit_predictor`).
+        n_terms: Entries of ``coef`` in use.
+        intercept: The fit's ``b``.
+        gamma: The SVR's RBF coefficient.
+        out: Predictions, written from index ``first``.
         first: Index in ``out`` of window 0.
     """
     for i in range(stream.shape[0] - window + 1):
-        if i > 0:  # a window equal to the one before has the same prediction (same ops)
+        if i > 0:
             same = True
             for col in range(window):
                 if stream[i + col] != stream[i - 1 + col]:
@@ -153,36 +193,58 @@ def rbf_predict_stream(
             if same:
                 out[first + i] = out[first + i - 1]
                 continue
+        if kind == _LAST:
+            out[first + i] = lo + span * ((stream[i + window - 1] - lo) / span)
+            continue
         acc = 0.0
-        for q in range(sv.shape[0]):
-            dist = 0.0
+        if kind == _LINEAR:  # a^T w + b
             for col in range(window):
-                t = (stream[i + col] - lo) / span - sv[q, col]
-                dist += t * t
-            acc += coef[q] * math.exp(-gamma * dist)
+                acc += coef[col] * ((stream[i + col] - lo) / span)
+        else:  # the SVR: sum_q alpha_q exp(-gamma |w - sv_q|^2) + b, in sample order
+            for q in range(n_terms):
+                r = index[q]
+                dist = 0.0
+                for col in range(window):
+                    t = (stream[i + col] - lo) / span - support[r + col]
+                    dist += t * t
+                acc += coef[q] * math.exp(-gamma * dist)
         out[first + i] = lo + span * (acc + intercept)
 
 
+@jit
+def _predict_windows(
+    kind: int,
+    windows: NDArray[np.float64],
+    support: NDArray[np.float64],
+    coef: NDArray[np.float64],
+    index: NDArray[np.int64],
+    n_terms: int,
+    intercept: float,
+    gamma: float,
+) -> NDArray[np.float64]:
+    """:func:`predict_stream` on each row of ``windows`` ``(n, L)``, a stream of one window."""
+    out = np.empty(windows.shape[0])
+    for r in range(windows.shape[0]):
+        row = np.ascontiguousarray(windows[r])
+        predict_stream(
+            kind, row, windows.shape[1], 0.0, 1.0, support, coef, index, n_terms, intercept,
+            gamma, out, r,
+        )  # fmt: skip
+    return out
+
+
+# ---------------------------------------------------------------------- spec and estimators
 @runtime_checkable
 class Predictor(Protocol):
-    """What the predictability indicator needs from a predictor."""
+    """What an input predictor offers (the estimators below)."""
 
     @property
     def window(self) -> int:
         """Number ``L`` of past inputs a prediction uses."""
         ...
 
-    @property
-    def fitted(self) -> bool:
-        """Whether :meth:`predict` may be called."""
-        ...
-
-    def fit(self, stream: FloatArray) -> None:
-        """Fit on the (window, next input) pairs of ``stream`` (shape ``(n,)``, scaled).
-
-        With fewer than ``window + 1`` inputs there is nothing to learn from and the
-        predictor stays unfitted (the indicator is then neutral, ``E_P = 1``).
-        """
+    def fit(self, stream: FloatArray) -> Predictor:
+        """Fit on the (window, next input) pairs of ``stream`` (shape ``(n,)``, scaled)."""
         ...
 
     def predict(self, windows: FloatArray) -> FloatArray:
@@ -190,180 +252,108 @@ class Predictor(Protocol):
         ...
 
 
-class SVRPredictor:
-    """The paper's predictor: epsilon-SVR with an RBF kernel (Eqs. 5-6).
+class _KernelPredictor:
+    """An estimator over :func:`fit_predictor` and :func:`predict_stream` (one kind)."""
 
-    Fitting runs a compiled transcription of libsvm's solver with ``SVR``'s defaults
-    (:mod:`sgreward.core.svr`, tested against ``sklearn.svm.SVR``); a fit whose training data
-    equal one of the last ``cache_size`` fits' reuses that model, since the solution is
-    deterministic (a sensor whose inputs repeat, like the
-    paper's temperature and collision sensors, rarely needs a new fit). Prediction
-    evaluates ``sum_k alpha_k exp(-gamma |x - sv_k|^2) + b`` in compiled code, row by row.
+    _kind = _SVR
+
+    def __init__(self, window: int, c: float, epsilon: float, gamma: float | str, ridge: float):
+        self.window = window
+        self.c = c
+        self.epsilon = epsilon
+        self.gamma = gamma
+        self.ridge = ridge
+
+    def fit(self, stream: FloatArray) -> _KernelPredictor:
+        """Fit on the (window, next) pairs of ``stream``; needs ``len(stream) > window``.
+
+        Returns:
+            The estimator, with ``support_`` (the stream), ``coef_`` and ``index_`` (the
+            coefficients, and for the SVR the support vectors' pair indices), ``intercept_``
+            and ``gamma_`` set.
+        """
+        x = np.ascontiguousarray(stream, dtype=np.float64)
+        if x.ndim != 1 or x.shape[0] <= self.window:
+            raise config_error(
+                type(self).__name__,
+                "stream",
+                f"fit needs a 1-D stream longer than window ({self.window}), got {x.shape}",
+            )
+        size = max(x.shape[0] - self.window, self.window)
+        coef, index = np.zeros(size), np.zeros(size, dtype=np.int64)
+        gamma = SCALE if self.gamma == "scale" else float(self.gamma)
+        self.intercept_, self.gamma_, n_terms = fit_predictor(
+            self._kind, x, self.window, self.c, self.epsilon, gamma, self.ridge, coef, index
+        )
+        self.support_ = x
+        self.coef_, self.index_ = coef[:n_terms].copy(), index[:n_terms].copy()
+        return self
+
+    def predict(self, windows: FloatArray) -> FloatArray:
+        """Eq. 6 for each window: ``(n, L) -> (n,)``, in the units of the fitted stream."""
+        w = np.ascontiguousarray(windows, dtype=np.float64)
+        if self._kind == _LAST:
+            coef, index, support = np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0)
+            b = g = 0.0
+        else:
+            coef, index, support = self.coef_, self.index_, self.support_
+            b, g = self.intercept_, self.gamma_
+        return _predict_windows(self._kind, w, support, coef, index, coef.shape[0], b, g)
+
+
+class SVRPredictor(_KernelPredictor):
+    """The paper's predictor: epsilon-SVR with an RBF kernel (Eqs. 5-6).
 
     Args:
         window: Feature window ``L`` (>= 1).
         c: Regularisation ``C`` (> 0).
-        epsilon: Width of the insensitive tube (>= 0), in range-scaled units.
+        epsilon: Width of the insensitive tube (>= 0), in the stream's units.
         gamma: RBF coefficient (> 0) or ``"scale"`` (scikit-learn's ``1 / (L var(X))``).
-        cache_size: Number of recent fits kept for reuse (>= 0).
     """
 
+    _kind = _SVR
+
     def __init__(
-        self,
-        window: int = 5,
-        c: float = 1.0,
-        epsilon: float = 0.1,
-        gamma: float | str = "scale",
-        cache_size: int = 8,
+        self, window: int = 5, c: float = 1.0, epsilon: float = 0.1, gamma: float | str = "scale"
     ):
-        self._window = window
-        self.c = c
-        self.epsilon = epsilon
-        self.gamma = gamma
-        self.cache_size = cache_size
-        self._cache: OrderedDict[bytes, SVRModel] = OrderedDict()
-        self._sv: FloatArray = np.empty((0, window))
-        self._coef: FloatArray = np.empty(0)
-        self._intercept = 0.0
-        self._gamma = 1.0
-        self._fitted = False
+        super().__init__(window, c, epsilon, gamma, 0.0)
 
     @property
-    def window(self) -> int:
-        """Feature window ``L``."""
-        return self._window
+    def support_vectors_(self) -> FloatArray:
+        """The windows that are support vectors, shape ``(n_sv, L)``, in sample order."""
+        return sliding_windows(self.support_[:-1], self.window)[self.index_]
 
     @property
-    def fitted(self) -> bool:
-        """Whether the predictor has been fitted."""
-        return self._fitted
-
-    def fit(self, stream: FloatArray) -> None:
-        """Fit the SVR on the (window, next) pairs of ``stream`` (see :class:`Predictor`)."""
-        if stream.shape[0] <= self._window:  # no (window, next) pair yet
-            return
-        key = np.ascontiguousarray(stream, dtype=np.float64).tobytes()
-        model = self._cache.get(key)
-        if model is None:
-            model = fit_rbf_svr(stream, self._window, self.c, self.epsilon, self.gamma)
-            if self.cache_size > 0:
-                self._cache[key] = model
-                if len(self._cache) > self.cache_size:
-                    self._cache.popitem(last=False)
-        else:
-            self._cache.move_to_end(key)
-        self._sv, self._coef, self._intercept, self._gamma = model
-        self._fitted = True
-
-    def predict(self, windows: FloatArray) -> FloatArray:
-        """Evaluate Eq. 6 for each window: ``(n, L) -> (n,)``."""
-        w = np.ascontiguousarray(windows, dtype=np.float64)
-        return rbf_predict(w, self._sv, self._coef, self._intercept, self._gamma)
-
-    def predict_stream(
-        self, stream: FloatArray, lo: float, span: float, out: FloatArray, first: int
-    ) -> None:
-        """Predict every window of a raw stream into ``out[first:]`` (raw units).
-
-        Equivalent, bit for bit, to scaling ``sliding_windows(stream, L)`` by ``(lo, span)``,
-        calling :meth:`predict` and unscaling; used by the sensor's hot path.
-        """
-        rbf_predict_stream(
-            stream,
-            self._window,
-            lo,
-            span,
-            self._sv,
-            self._coef,
-            self._intercept,
-            self._gamma,
-            out,
-            first,
-        )
-
-    def __deepcopy__(self, memo: dict[int, object]) -> SVRPredictor:
-        # Fitted models are never modified in place, so copies may share them.
-        new = copy.copy(self)
-        new._cache = OrderedDict(self._cache)
-        return new
+    def dual_coef_(self) -> FloatArray:
+        """The support vectors' dual coefficients, shape ``(n_sv,)``."""
+        return self.coef_
 
 
-class LinearARPredictor:
+class LinearARPredictor(_KernelPredictor):
     """Ridge-regularised linear autoregression ``f = a^T x + b``; cheap, closed form.
 
     Args:
         window: Feature window ``L`` (>= 1).
-        ridge: L2 penalty on ``a`` (>= 0), in range-scaled units.
+        ridge: L2 penalty on ``a`` (>= 0), in the stream's units.
     """
 
+    _kind = _LINEAR
+
     def __init__(self, window: int = 5, ridge: float = 1e-3):
-        self._window = window
-        self.ridge = ridge
-        self._coef: FloatArray = np.zeros(window)
-        self._intercept = 0.0
-        self._fitted = False
-
-    @property
-    def window(self) -> int:
-        """Feature window ``L``."""
-        return self._window
-
-    @property
-    def fitted(self) -> bool:
-        """Whether the predictor has been fitted."""
-        return self._fitted
-
-    def fit(self, stream: FloatArray) -> None:
-        """Solve the ridge normal equations on the (window, next) pairs of ``stream``."""
-        x, y = training_pairs(stream, self._window)
-        if y.shape[0] == 0:
-            return
-        x_mean, y_mean = x.mean(axis=0), y.mean()
-        xc, yc = x - x_mean, y - y_mean
-        gram = xc.T @ xc + self.ridge * np.eye(self._window)
-        # Least squares rather than a plain solve: with ridge = 0 and a constant stream the
-        # normal equations are singular, and the minimum-norm solution is the right one.
-        self._coef = np.linalg.lstsq(gram, xc.T @ yc, rcond=None)[0]
-        self._intercept = float(y_mean - x_mean @ self._coef)
-        self._fitted = True
-
-    def predict(self, windows: FloatArray) -> FloatArray:
-        """Evaluate ``a^T x + b`` for each window: ``(n, L) -> (n,)``."""
-        w = np.asarray(windows, dtype=np.float64)
-        return np.asarray((w * self._coef).sum(axis=-1) + self._intercept, dtype=np.float64)
+        super().__init__(window, 1.0, 0.0, 1.0, ridge)
 
 
-class LastValuePredictor:
-    """Predicts that the next input equals the last one; always fitted, never trained.
+class LastValuePredictor(_KernelPredictor):
+    """Predicts that the next input equals the last one; fitting learns nothing.
 
     Args:
         window: Feature window ``L`` (>= 1); only the last input of a window is used.
     """
 
+    _kind = _LAST
+
     def __init__(self, window: int = 1):
-        self._window = window
-
-    @property
-    def window(self) -> int:
-        """Feature window ``L``."""
-        return self._window
-
-    @property
-    def fitted(self) -> bool:
-        """Always true."""
-        return True
-
-    def fit(self, stream: FloatArray) -> None:
-        """Nothing to fit."""
-
-    def predict(self, windows: FloatArray) -> FloatArray:
-        """The last input of each window: ``(n, L) -> (n,)``."""
-        return np.asarray(np.asarray(windows, dtype=np.float64)[:, -1], dtype=np.float64)
-
-
-PREDICTORS: tuple[str, ...] = ("svr", "linear", "last")
-#: Largest ``history``: the SVR solver holds a ``history x history`` kernel matrix.
-MAX_HISTORY = 2000
+        super().__init__(window, 1.0, 0.0, 1.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -413,8 +403,13 @@ class PredictorSpec:
             check_number(owner, "gamma", self.gamma, gt=0, le=1e12, why="the RBF coefficient")
         check_number(owner, "ridge", self.ridge, ge=0, le=1e12, why="the L2 penalty")
 
+    @property
+    def gamma_code(self) -> float:
+        """``gamma`` as the kernels take it (:data:`sgreward.core.svr_fit.SCALE` for scale)."""
+        return SCALE if self.gamma == "scale" else float(self.gamma)
+
     def build(self) -> Predictor:
-        """A fresh, unfitted predictor with these settings."""
+        """A fresh, unfitted estimator with these settings."""
         if self.kind == "svr":
             return SVRPredictor(self.window, self.c, self.epsilon, self.gamma)
         if self.kind == "linear":

@@ -1,12 +1,11 @@
-"""One sensor: its constants and the state it carries across actions (section 2).
+"""One sensor: its constants (Tables 2-3) and its per-input pass (Eqs. 1-12).
 
-:class:`SensorSpec` holds the constants of Eqs. 1-8 (Tables 2-3); :class:`SensorState`
-holds what a sensor learns while the robot runs: the adaptive threshold ``delta``
-(Eq. 3), the no-input counter ``d`` (Eq. 8), the recent input history and the fitted
-input predictor (Eqs. 5-6). :meth:`SensorState.evaluate` runs Eqs. 1-12 over a block of
-inputs in one compiled pass (:func:`sensor_pass`) and returns the result *without*
-changing the state; :meth:`SensorState.commit` applies it. That split is what lets a
-generator validate and evaluate every sensor before it changes any of them.
+:class:`SensorSpec` holds the constants of Eqs. 1-8; :func:`sensor_pass` runs the
+recurrences of Eqs. 2, 3, 8 and 12 and the indicators of Eqs. 1, 4, 7, 9-11
+(:mod:`sgreward.core.indicators`) over a block of one sensor's inputs, input by input, in
+the order of the paper's per-input definition, so a block of ``n`` inputs and ``n`` blocks
+of one input give bit-identical results. What a sensor learns lives in the generator's
+state (:mod:`sgreward.core.state`).
 
 Reconstruction choices (the paper leaves them open, see the README):
 
@@ -20,7 +19,6 @@ Reconstruction choices (the paper leaves them open, see the README):
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -29,7 +27,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sgreward._jit import jit
-from sgreward._types import FloatArray
 from sgreward._validation import check_number, config_error
 from sgreward.core.indicators import (
     combine_indicators,
@@ -38,17 +35,9 @@ from sgreward.core.indicators import (
     no_input_exponent,
     predictability_exponent,
 )
-from sgreward.core.predictors import Predictor, PredictorSpec, SVRPredictor, sliding_windows
+from sgreward.core.predictors import PredictorSpec
 
-__all__ = [
-    "OUT_OF_RANGE",
-    "RANGE_LIMIT",
-    "TRACE_FIELDS",
-    "SensorBlock",
-    "SensorSpec",
-    "SensorState",
-    "sensor_pass",
-]
+__all__ = ["OUT_OF_RANGE", "RANGE_LIMIT", "TRACE_FIELDS", "SensorSpec", "sensor_pass"]
 
 #: Largest magnitude of a sensor's ``min`` and ``max``.
 RANGE_LIMIT = 1e12
@@ -127,143 +116,6 @@ class SensorSpec:
     def span(self) -> float:
         """``max - min``, the range that scales the predictor's data."""
         return self.max - self.min
-
-
-@dataclass(frozen=True)
-class SensorBlock:
-    """The evaluation of one sensor over a block of inputs, and the state it leads to.
-
-    Attributes:
-        m_e: ``M_E`` after the block (Eq. 12).
-        active: Whether any input of the block had ``m != 0`` (Eq. 11).
-        total: Sum of the action's inputs so far (Eq. 2).
-        count: Number of the action's inputs so far (Eq. 2).
-        delta: Threshold after the block (Eq. 3).
-        d: No-input counter after the block (Eq. 8).
-        history: The sensor's most recent inputs after the block, oldest first.
-        trace: Per-input traces, shape ``(9, n_inputs)``, rows
-            :data:`TRACE_FIELDS` (Eqs. 2, 3, 6, 1, 4, 7, 9, 11, 12),
-            or None when not requested.
-    """
-
-    m_e: float
-    active: bool
-    total: float
-    count: int
-    delta: float
-    d: float
-    history: FloatArray
-    trace: FloatArray | None
-
-
-class SensorState:
-    """What one sensor carries across actions: threshold, counter, history, predictor.
-
-    Args:
-        spec: The sensor's constants.
-    """
-
-    def __init__(self, spec: SensorSpec):
-        self.spec = spec
-        self.delta = float(spec.delta0)
-        self.d = 0.0
-        self.history: FloatArray = np.empty(0)
-        self.predictor: Predictor = spec.predictor.build()
-
-    def begin_action(self) -> None:
-        """Refit the predictor on the last ``H`` inputs (start of every action)."""
-        self.predictor.fit((self.history - self.spec.min) / self.spec.span)
-
-    def predictions(self, x: FloatArray) -> FloatArray:
-        """Eq. 6's prediction of each input of ``x`` from the ``L`` inputs before it.
-
-        Returns:
-            Shape ``(n,)``, sensor units; NaN where the stream before an input is shorter
-            than ``L`` or the predictor has not been fitted yet.
-        """
-        spec = self.spec
-        n_in = x.shape[0]
-        prediction = np.full(n_in, np.nan)
-        window = self.predictor.window
-        if not self.predictor.fitted:
-            return prediction
-        past = self.history[-window:]
-        first = window - past.shape[0]  # first input with a full window before it
-        if first >= n_in:
-            return prediction
-        stream = np.concatenate((past, x[:-1]))
-        # Window i is stream[i : i + L], the L inputs before x[first + i].
-        if isinstance(self.predictor, SVRPredictor):  # compiled path, same numbers
-            self.predictor.predict_stream(stream, spec.min, spec.span, prediction, first)
-            return prediction
-        scaled = (sliding_windows(stream, window) - spec.min) / spec.span
-        prediction[first:] = spec.min + spec.span * self.predictor.predict(scaled)
-        return prediction
-
-    def evaluate(
-        self,
-        x: FloatArray,
-        total: float,
-        count: int,
-        m_e: float,
-        gamma_e: float,
-        trace: bool = False,
-    ) -> SensorBlock:
-        """Eqs. 1-12 over a block of this sensor's inputs; the state is not changed.
-
-        Args:
-            x: Finite inputs, sensor units, shape ``(n,)`` with ``n >= 1``.
-            total: Sum of the inputs of the current action before this block (Eq. 2).
-            count: Number of inputs of the current action before this block (Eq. 2).
-            m_e: ``M_E`` before this block (0.5 at the start of an action, Eq. 12).
-            gamma_e: Discount rate of Eq. 12, in (0, 1].
-            trace: Also return the per-input traces.
-
-        Returns:
-            The block's evaluation and the state it leads to; pass it to :meth:`commit`.
-        """
-        spec = self.spec
-        out = np.empty((len(TRACE_FIELDS), x.shape[0] if trace else 0))
-        total, count, m_e, delta, d, active = sensor_pass(
-            x,
-            self.predictions(x),
-            total,
-            count,
-            m_e,
-            self.delta,
-            self.d,
-            spec.max,
-            spec.n,
-            spec.beta,
-            spec.s,
-            spec.k,
-            spec.gamma_t,
-            gamma_e,
-            out,
-        )
-        history = np.concatenate((self.history, x))[-spec.predictor.history :]
-        return SensorBlock(m_e, active, total, count, delta, d, history, out if trace else None)
-
-    def commit(self, block: SensorBlock) -> None:
-        """Apply the state a block led to (threshold, counter, history)."""
-        self.delta = block.delta
-        self.d = block.d
-        self.history = block.history
-
-    def state_dict(self) -> dict[str, object]:
-        """A copy of the learned state, for comparison, checkpointing or probing."""
-        return {
-            "delta": self.delta,
-            "d": self.d,
-            "history": self.history.copy(),
-            "predictor": copy.deepcopy(self.predictor),
-        }
-
-    def __repr__(self) -> str:
-        return (
-            f"SensorState({self.spec.name!r}, delta={self.delta:.6g}, d={self.d:.6g}, "
-            f"history={self.history.shape[0]})"
-        )
 
 
 @jit

@@ -4,8 +4,8 @@
 problems (95 samples of 5 features). :func:`fit_rbf_svr` runs the compiled transcription of
 libsvm's solver in :mod:`sgreward.core.svr` instead, with ``SVR``'s defaults (``tol = 1e-3``,
 shrinking) and ``gamma="scale"`` computed as scikit-learn computes it; the tests compare it
-with ``SVR`` on 400 problems (``tests/test_engines.py``). The compiled experiment loop
-calls the same :func:`fit_rbf_svr_stream`.
+with ``SVR`` on 400 problems (``tests/test_engines.py``). :func:`fit_svr_stream` is the fit
+every engine path runs (the generator step of :mod:`sgreward.core.state`).
 """
 
 from __future__ import annotations
@@ -17,14 +17,7 @@ from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward.core.svr import solve_epsilon_svr
 
-__all__ = [
-    "SCALE",
-    "SVRModel",
-    "fit_rbf_svr",
-    "fit_rbf_svr_compiled",
-    "fit_rbf_svr_stream",
-    "scale_gamma",
-]
+__all__ = ["SCALE", "SVRModel", "fit_rbf_svr", "fit_svr_stream", "scale_gamma"]
 
 #: ``gamma`` argument of :func:`fit_rbf_svr_stream` meaning scikit-learn's ``"scale"``.
 SCALE = -1.0
@@ -107,55 +100,46 @@ def scale_gamma(x: NDArray[np.float64]) -> float:
 
 
 @jit
-def fit_rbf_svr_compiled(
-    x: NDArray[np.float64], target: NDArray[np.float64], c: float, epsilon: float, gamma: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
-    """``SVR(kernel="rbf", C=c, epsilon=epsilon, gamma=gamma).fit(x, target)``, compiled.
+def fit_svr_stream(
+    scaled: NDArray[np.float64],
+    window: int,
+    c: float,
+    epsilon: float,
+    gamma: float,
+    coef: NDArray[np.float64],
+    index: NDArray[np.int64],
+) -> tuple[float, float, int]:
+    """Eqs. 5-6's fit: the epsilon-SVR on the (window, next input) pairs of a stream.
 
-    Returns:
-        ``(support_vectors (n_sv, L), dual_coef (n_sv,), intercept)`` as scikit-learn
-        orders them (support vectors in sample order).
-    """
-    coef, rho, _ = solve_epsilon_svr(x, target, c, epsilon, gamma)
-    n_sv = 0
-    for k in range(coef.shape[0]):
-        if coef[k] != 0.0:
-            n_sv += 1
-    sv = np.empty((n_sv, x.shape[1]))
-    dual = np.empty(n_sv)
-    q = 0
-    for k in range(coef.shape[0]):
-        if coef[k] != 0.0:
-            sv[q] = x[k]
-            dual[q] = coef[k]
-            q += 1
-    return sv, dual, -rho
-
-
-@jit
-def fit_rbf_svr_stream(
-    stream: NDArray[np.float64], window: int, c: float, epsilon: float, gamma: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float]:
-    """Eqs. 5-6's fit: the SVR on the (window, next input) pairs of a stream.
+    Pair ``r`` is ``(scaled[r : r + L], scaled[r + L])``, so the support vectors are windows
+    of the stream itself: a fit is their pair indices and dual coefficients.
 
     Args:
-        stream: Range-scaled inputs, oldest first, shape ``(n,)`` with ``n > window``.
-        window: ``L``; pair ``r`` is ``(stream[r : r + L], stream[r + L])``.
+        scaled: Inputs in the predictor's units, oldest first, shape ``(n,)``, ``n > L``.
+        window: ``L``.
         c: ``C``.
         epsilon: Tube width.
         gamma: RBF coefficient (> 0), or :data:`SCALE` for ``1 / (L var(X))``.
+        coef: Output: the support vectors' dual coefficients, in sample order.
+        index: Output: the support vectors' pair indices, in sample order.
 
     Returns:
-        ``(support_vectors (n_sv, L), dual_coef (n_sv,), intercept, gamma)``.
+        ``(intercept, gamma, n_sv)``.
     """
-    n_pairs = stream.shape[0] - window
+    n_pairs = scaled.shape[0] - window
     feats = np.empty((n_pairs, window))
     for r in range(n_pairs):
-        feats[r] = stream[r : r + window]
-    target = stream[window:].copy()
+        feats[r] = scaled[r : r + window]
+    target = scaled[window:].copy()
     g = scale_gamma(feats) if gamma == SCALE else gamma
-    sv, coef, intercept = fit_rbf_svr_compiled(feats, target, c, epsilon, g)
-    return sv, coef, intercept, g
+    dual, rho, _ = solve_epsilon_svr(feats, target, c, epsilon, g)
+    n_sv = 0
+    for r in range(n_pairs):
+        if dual[r] != 0.0:
+            coef[n_sv] = dual[r]
+            index[n_sv] = r
+            n_sv += 1
+    return -rho, g, n_sv
 
 
 def fit_rbf_svr(
@@ -164,21 +148,21 @@ def fit_rbf_svr(
     """``SVR(kernel="rbf", C=c, epsilon=epsilon, gamma=gamma)`` on a stream's training pairs.
 
     Args:
-        stream: Range-scaled inputs, oldest first, shape ``(n,)`` with ``n > window``; the
-            pairs are those of :func:`sgreward.core.predictors.training_pairs`.
+        stream: Inputs, oldest first, shape ``(n,)`` with ``n > window``; the pairs are
+            those of :func:`sgreward.core.predictors.training_pairs`.
         window: ``L``.
         c: Regularisation ``C``.
         epsilon: Tube width.
         gamma: RBF coefficient or ``"scale"``.
 
     Returns:
-        ``(support_vectors (n_sv, L), dual_coef (n_sv,), intercept, gamma)``.
+        ``(support_vectors (n_sv, L), dual_coef (n_sv,), intercept, gamma)``, as
+        scikit-learn orders them (support vectors in sample order).
     """
-    sv, coef, intercept, g = fit_rbf_svr_stream(
-        np.ascontiguousarray(stream, dtype=np.float64),
-        int(window),
-        float(c),
-        float(epsilon),
-        SCALE if gamma == "scale" else float(gamma),
-    )
-    return sv, coef, float(intercept), float(g)
+    x = np.ascontiguousarray(stream, dtype=np.float64)
+    coef = np.zeros(x.shape[0] - window)
+    index = np.zeros(x.shape[0] - window, dtype=np.int64)
+    g_arg = SCALE if gamma == "scale" else float(gamma)
+    b, g, n_sv = fit_svr_stream(x, int(window), float(c), float(epsilon), g_arg, coef, index)
+    windows = np.lib.stride_tricks.sliding_window_view(x[:-1], window)
+    return windows[index[:n_sv]].copy(), coef[:n_sv].copy(), float(b), float(g)

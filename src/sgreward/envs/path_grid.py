@@ -20,6 +20,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from numpy.typing import NDArray
 
+from sgreward._jit import jit
 from sgreward._validation import check_integer, check_number, config_error
 from sgreward.envs.maps import (
     ACTION_NAMES,
@@ -40,6 +41,7 @@ __all__ = [
     "VIBRATION_PAVED",
     "VIBRATION_UNEVEN",
     "PathGridEnv",
+    "fill_sensor_rows",
     "sensor_block",
 ]
 
@@ -60,6 +62,34 @@ TEMPERATURE_NORMAL = 20.0
 _OWNER = "PathGridEnv"
 
 
+@jit
+def fill_sensor_rows(
+    vib: tuple[float, float],
+    temp: tuple[float, float],
+    coll: tuple[float, float],
+    noise: NDArray[np.float64],
+    rows: NDArray[np.float64],
+) -> None:
+    """Eqs. 20-22 for one action, into ``rows`` of shape ``(3, n)`` (one row per sensor).
+
+    The first ``n // 2`` inputs come from the first square, the rest from the second.
+
+    Args:
+        vib: The vibration level of each half (8 uneven, 2 paved, Eq. 20).
+        temp: The temperature of each half (70 hot, 20 normal, Eq. 21).
+        coll: The collision sensor's reading in each half (0 or 1, Eq. 22).
+        noise: ``n`` uniform draws on [-1, 1] (``rand`` of Eq. 20).
+        rows: Output, shape ``(3, n)``: vibration, temperature, collision.
+    """
+    n = rows.shape[1]
+    half = n // 2
+    for j in range(n):
+        h = 0 if j < half else 1
+        rows[0, j] = vib[h] + VIBRATION_NOISE * noise[j]
+        rows[1, j] = temp[h]
+        rows[2, j] = coll[h]
+
+
 def _fill_block(
     n: int,
     vib: tuple[float, float],
@@ -67,17 +97,11 @@ def _fill_block(
     collision: bool,
     rng: np.random.Generator,
 ) -> NDArray[np.float64]:
-    """Vectorized block: ``n // 2`` inputs from the current square, the rest from the next."""
-    half = n // 2
-    block = np.empty((n, len(SENSOR_NAMES)), dtype=np.float64)
-    block[:half, 0] = vib[0]
-    block[half:, 0] = vib[1]
-    block[:, 0] += VIBRATION_NOISE * rng.uniform(-1.0, 1.0, size=n)
-    block[:half, 1] = temp[0]
-    block[half:, 1] = temp[1]
-    block[:half, 2] = 0.0
-    block[half:, 2] = 1.0 if collision else 0.0
-    return block
+    """The block ``(n, 3)`` of :func:`fill_sensor_rows`, with ``n`` fresh noise draws."""
+    rows = np.empty((len(SENSOR_NAMES), n))
+    coll = (0.0, 1.0 if collision else 0.0)
+    fill_sensor_rows(vib, temp, coll, rng.uniform(-1.0, 1.0, size=n), rows)
+    return rows.T.copy()
 
 
 def sensor_block(

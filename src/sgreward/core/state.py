@@ -1,0 +1,241 @@
+"""The generator's learned state in arrays, and the compiled generator step on it.
+
+Everything a :class:`~sgreward.core.generator.RewardGenerator` learns lives in one
+:class:`GeneratorState` of numpy arrays (thresholds, counters, histories, fitted
+predictors, the current action's running sums), and the two kernels below are the only
+code that changes it:
+
+* :func:`begin_action`: refit every sensor's predictor on its last ``H`` inputs (Eqs. 5-6;
+  a fit on a history seen before is reused, since fits are deterministic) and restart the
+  action's running values (``M_E = 0.5``, Eq. 12);
+* :func:`observe_block`: Eqs. 1-12 over a block of inputs, input by input
+  (:func:`~sgreward.core.sensor.sensor_pass`), then append the block to the histories.
+
+The batch and streaming APIs of the generator and the compiled experiment loop
+(:mod:`sgreward.experiment.compiled`) all call these two, so they give the same numbers
+bit for bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sgreward._jit import jit
+from sgreward._types import BoolArray, FloatArray, IntArray
+from sgreward.core.predictors import KIND_CODES, fit_predictor, predict_stream
+from sgreward.core.sensor import TRACE_FIELDS, SensorSpec, sensor_pass
+
+__all__ = ["CACHE_SLOTS", "GeneratorState", "begin_action", "new_state", "observe_block"]
+
+#: Fits kept per sensor for reuse (deterministic streams repeat their histories).
+CACHE_SLOTS = 8
+
+# Columns of GeneratorState.par and .ipar.
+_LO, _SPAN, _MAX, _N, _BETA, _S, _K, _GAMMA_T, _C, _EPS, _GAMMA, _RIDGE = range(12)
+_WINDOW, _HISTORY, _KIND = range(3)
+KIND_LAST = KIND_CODES["last"]
+
+
+class GeneratorState(NamedTuple):
+    """A generator's constants and learned state, one row per sensor.
+
+    Constants: ``par[i]`` = ``(min, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma,
+    ridge)`` (``gamma`` is :data:`sgreward.core.svr_fit.SCALE` for ``"scale"``); ``ipar[i]``
+    = ``(L, H, kind)``; ``gamma_e`` in ``glob[0]``.
+
+    Learned state: ``hist (n, W)`` with ``hist_len (n,)``: the last ``H`` inputs; ``delta``
+    (Eq. 3) and ``d`` (Eq. 8); ``slot (n,)``: the cache slot of the current fit (-1 before
+    the first). Fit cache per sensor and slot ``(n, K, ...)``: ``cache_len`` (0: empty),
+    ``cache_hist`` (the raw history fitted on, the cache key), ``cache_scaled`` (the same,
+    scaled: the SVR's support vectors are its windows), ``cache_coef``, ``cache_index`` and
+    ``cache_terms`` (the fit's coefficients, support vector indices and their number),
+    ``cache_b`` (intercept, gamma), ``cache_next`` (the slot to overwrite).
+
+    The current action: ``total`` and ``inputs`` (sum and count, Eq. 2), ``m_e`` (Eq. 12),
+    ``active`` (some input had ``m > 0``, Eq. 11). ``scratch (2, cap)``: work space of
+    :func:`observe_block`.
+    """
+
+    par: FloatArray
+    ipar: IntArray
+    glob: FloatArray
+    hist: FloatArray
+    hist_len: IntArray
+    delta: FloatArray
+    d: FloatArray
+    slot: IntArray
+    cache_len: IntArray
+    cache_hist: FloatArray
+    cache_scaled: FloatArray
+    cache_coef: FloatArray
+    cache_index: IntArray
+    cache_terms: IntArray
+    cache_b: FloatArray
+    cache_next: IntArray
+    total: FloatArray
+    inputs: IntArray
+    m_e: FloatArray
+    active: BoolArray
+    scratch: FloatArray
+
+
+def new_state(specs: Sequence[SensorSpec], gamma_e: float, capacity: int = 128) -> GeneratorState:
+    """A fresh state for ``specs``: thresholds at ``delta0``, nothing seen, nothing fitted.
+
+    Args:
+        specs: The sensors, in column order.
+        gamma_e: Eq. 12's discount rate.
+        capacity: Inputs per call :func:`observe_block` can take before ``scratch`` must
+            grow (:func:`with_capacity`).
+    """
+    n = len(specs)
+    width = max(s.predictor.history for s in specs)
+    par = np.empty((n, 12))
+    ipar = np.empty((n, 3), dtype=np.int64)
+    for i, s in enumerate(specs):
+        p = s.predictor
+        par[i, :_C] = (s.min, s.span, s.max, s.n, s.beta, s.s, s.k, s.gamma_t)
+        par[i, _C:] = (p.c, p.epsilon, p.gamma_code, p.ridge)
+        ipar[i] = (p.window, p.history, KIND_CODES[p.kind])
+    k = CACHE_SLOTS
+    return GeneratorState(
+        par=par,
+        ipar=ipar,
+        glob=np.array([float(gamma_e)]),
+        hist=np.zeros((n, width)),
+        hist_len=np.zeros(n, dtype=np.int64),
+        delta=np.array([float(s.delta0) for s in specs]),
+        d=np.zeros(n),
+        slot=np.full(n, -1, dtype=np.int64),
+        cache_len=np.zeros((n, k), dtype=np.int64),
+        cache_hist=np.zeros((n, k, width)),
+        cache_scaled=np.zeros((n, k, width)),
+        cache_coef=np.zeros((n, k, width)),
+        cache_index=np.zeros((n, k, width), dtype=np.int64),
+        cache_terms=np.zeros((n, k), dtype=np.int64),
+        cache_b=np.zeros((n, k, 2)),
+        cache_next=np.zeros(n, dtype=np.int64),
+        total=np.zeros(n),
+        inputs=np.zeros(n, dtype=np.int64),
+        m_e=np.full(n, 0.5),
+        active=np.zeros(n, dtype=np.bool_),
+        scratch=np.zeros((2, capacity + int(ipar[:, 0].max()))),
+    )
+
+
+def with_capacity(state: GeneratorState, n_inputs: int) -> GeneratorState:
+    """``state``, with ``scratch`` grown if needed for blocks of ``n_inputs`` inputs."""
+    need = n_inputs + int(state.ipar[:, _WINDOW].max())
+    if state.scratch.shape[1] >= need:
+        return state
+    return state._replace(scratch=np.zeros((2, max(need, 2 * state.scratch.shape[1]))))
+
+
+def empty_trace(n_sensors: int) -> FloatArray:
+    """The ``trace`` argument of :func:`observe_block` when no trace is wanted."""
+    return np.empty((n_sensors, len(TRACE_FIELDS), 0))
+
+
+@jit
+def _find_fit(lengths: IntArray, histories: FloatArray, history: FloatArray) -> int:
+    """The slot whose fit was made on ``history`` (``lengths (K,)``, ``histories (K, W)``)."""
+    n = history.shape[0]
+    for slot in range(lengths.shape[0]):
+        if lengths[slot] != n:
+            continue
+        same = True
+        for t in range(n):
+            if histories[slot, t] != history[t]:
+                same = False
+                break
+        if same:
+            return slot
+    return -1
+
+
+@jit
+def begin_action(st: GeneratorState) -> None:
+    """Start an action: refit the predictors on the last ``H`` inputs, ``M_E <- 0.5``."""
+    for i in range(st.par.shape[0]):
+        st.total[i] = 0.0
+        st.inputs[i] = 0
+        st.m_e[i] = 0.5  # Eq. 12 starts every action at 0.5
+        st.active[i] = False
+        window, kind, n = st.ipar[i, _WINDOW], st.ipar[i, _KIND], st.hist_len[i]
+        if kind == KIND_LAST or n <= window:  # nothing to fit (yet)
+            continue
+        slot = _find_fit(st.cache_len[i], st.cache_hist[i], st.hist[i, :n])
+        if slot < 0:  # a fit is deterministic: reuse one on the same history
+            slot = st.cache_next[i]
+            st.cache_next[i] = (slot + 1) % st.cache_len.shape[1]
+            lo, span = st.par[i, _LO], st.par[i, _SPAN]
+            scaled = st.cache_scaled[i, slot, :n]
+            for t in range(n):
+                st.cache_hist[i, slot, t] = st.hist[i, t]
+                scaled[t] = (st.hist[i, t] - lo) / span
+            st.cache_len[i, slot] = n
+            b, g, terms = fit_predictor(
+                kind, scaled, window, st.par[i, _C], st.par[i, _EPS], st.par[i, _GAMMA],
+                st.par[i, _RIDGE], st.cache_coef[i, slot], st.cache_index[i, slot],
+            )  # fmt: skip
+            st.cache_terms[i, slot] = terms
+            st.cache_b[i, slot, 0] = b
+            st.cache_b[i, slot, 1] = g
+        st.slot[i] = slot
+
+
+@jit
+def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArray) -> None:
+    """Eqs. 1-12 over a block of inputs of the open action, and the histories extended.
+
+    Args:
+        st: The state (changed in place).
+        rows: The inputs, one row per sensor: shape ``(n_sensors, n_inputs)``, finite and
+            within the sensors' ranges (as :class:`sgreward._validation.ReadingRules`
+            makes them); ``n_inputs`` within ``scratch``'s capacity.
+        trace: Per-input traces, shape ``(n_sensors, 9, n_inputs)``, or
+            ``(n_sensors, 9, 0)`` for none.
+    """
+    n_in = rows.shape[1]
+    prediction = st.scratch[0, :n_in]
+    for i in range(rows.shape[0]):
+        x = rows[i]
+        window, kind, n = st.ipar[i, _WINDOW], st.ipar[i, _KIND], st.hist_len[i]
+        lo, span = st.par[i, _LO], st.par[i, _SPAN]
+        prediction[:] = np.nan  # E_P = 1 where no prediction can be made
+        slot = st.slot[i]
+        if kind == KIND_LAST or slot >= 0:
+            past = min(n, window)
+            first = window - past  # the first input with a full window before it
+            if first < n_in:
+                stream = st.scratch[1, : past + n_in - 1]
+                stream[:past] = st.hist[i, n - past : n]
+                stream[past:] = x[:-1]
+                terms = st.cache_terms[i, slot] if slot >= 0 else 0
+                predict_stream(
+                    kind, stream, window, lo, span, st.cache_scaled[i, slot],
+                    st.cache_coef[i, slot], st.cache_index[i, slot], terms,
+                    st.cache_b[i, slot, 0], st.cache_b[i, slot, 1], prediction, first,
+                )  # fmt: skip
+        total, count, m_e, delta, d, active = sensor_pass(
+            x, prediction, st.total[i], st.inputs[i], st.m_e[i], st.delta[i], st.d[i],
+            st.par[i, _MAX], st.par[i, _N], st.par[i, _BETA], st.par[i, _S], st.par[i, _K],
+            st.par[i, _GAMMA_T], st.glob[0], trace[i],
+        )  # fmt: skip
+        st.total[i], st.inputs[i], st.m_e[i] = total, count, m_e
+        st.delta[i], st.d[i] = delta, d
+        st.active[i] = st.active[i] or active
+        # the history becomes the last H inputs of (history, block)
+        history = st.ipar[i, _HISTORY]
+        keep = min(history, n + n_in)
+        old = keep - n_in  # inputs kept from the old history (may be <= 0)
+        if old > 0:
+            st.hist[i, :old] = st.hist[i, n - old : n].copy()
+            st.hist[i, old:keep] = x
+        else:
+            st.hist[i, :keep] = x[n_in - keep :]
+        st.hist_len[i] = keep
