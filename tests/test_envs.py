@@ -64,7 +64,7 @@ def test_square_names_and_labels():
         assert square_name(parse_square(name)) == name
     assert branch_label((2, 1), "up") == "((3,b),up)"
     assert branch_label((4, 5), DOWN) == "((5,f),down)"
-    with pytest.raises(ValueError, match="unknown move"):
+    with pytest.raises(sgreward.MapError, match="unknown move"):
         branch_label((0, 0), "jump")
 
 
@@ -142,7 +142,7 @@ def test_map_errors_name_file_line_column(tmp_path: Path, text: str, where: str,
 
 
 def test_map_error_is_value_error_and_missing_file(tmp_path: Path):
-    with pytest.raises(ValueError, match="cannot read map file"):
+    with pytest.raises(sgreward.MapError, match="cannot read map file"):
         load_map(tmp_path / "missing.txt")
     with pytest.raises(MapError, match="not an 'S' cell"):
         GridMap(cells=("S.G",), start=(0, 1), goal=(0, 2))
@@ -322,7 +322,7 @@ def test_invalid_action():
     with pytest.raises(gymnasium.error.ResetNeeded):
         env.step(0)
     env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"action must be in 0\.\.3"):
+    with pytest.raises(sgreward.errors.InvalidActionError, match=r"action must be in 0\.\.3"):
         env.step(4)
 
 

@@ -15,7 +15,7 @@ from sgreward.cli import main
 from sgreward.envs import default_map, load_map
 from sgreward.experiment import ExperimentSettings, run_experiment, run_one
 from sgreward.experiment.paper import PAPER_REWARDS, manual2_noise_free
-from sgreward.experiment.report import write_results
+from sgreward.experiment.report import write_reproduction
 from sgreward.experiment.runner import branch_transition
 from sgreward.experiment.settings import PAPER_BRANCHES
 
@@ -77,8 +77,8 @@ def test_same_seed_same_bytes_and_jobs_do_not_matter(tmp_path):
     settings = ExperimentSettings(trials=12, probes=2, seeds=(3, 4))
     one = run_experiment(settings, CONFIG, GRID, jobs=1, progress=False)
     two = run_experiment(settings, CONFIG, GRID, jobs=2, progress=False)
-    write_results(one, tmp_path / "a")
-    write_results(two, tmp_path / "b")
+    write_reproduction(one, tmp_path / "a")
+    write_reproduction(two, tmp_path / "b")
     a = (tmp_path / "a" / "summary.json").read_bytes()
     assert a == (tmp_path / "b" / "summary.json").read_bytes()
     assert (tmp_path / "a" / "actions_per_trial.csv").read_bytes() == (
@@ -116,7 +116,7 @@ def test_interrupted_write_leaves_no_partial_summary(tmp_path, monkeypatch):
     monkeypatch.setattr("sgreward.experiment.plots.plot_paths", boom)
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
-        write_results(result, out)
+        write_reproduction(result, out)
     assert list(out.iterdir()) == []  # neither a summary nor a leftover temporary folder
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 __all__ = [
     "ActionStateError",
     "ConfigError",
+    "InvalidActionError",
     "MapError",
     "SGRError",
     "SensorInputError",
@@ -66,6 +67,10 @@ class ConfigError(SGRError, ValueError):
 
 class MapError(SGRError, ValueError):
     """A grid map file is malformed; the message names the file, line and column."""
+
+
+class InvalidActionError(SGRError, ValueError):
+    """An environment was given an action outside its action space."""
 
 
 class ActionStateError(SGRError, RuntimeError):

@@ -104,9 +104,8 @@ class ManualReward(gym.Wrapper[Any, Any, Any, Any]):
         weights: ManualWeights = ManualWeights(),
     ):
         if variant not in ("constant", "linear"):
-            raise ValueError(
-                f"ManualReward: variant must be 'constant' or 'linear', got {variant!r}"
-            )
+            detail = f"variant must be 'constant' or 'linear', got {variant!r}"
+            raise config_error("ManualReward", "variant", detail)
         super().__init__(env)
         self.variant: Variant = variant
         self.weights = weights

@@ -1,7 +1,7 @@
 """``sgreward evaluate``: replay a recorded sensor log through SGR (command line).
 
 A thin layer over :func:`sgreward.replay.evaluate_log` and
-:func:`sgreward.replay.report.write_results`.
+:func:`sgreward.replay.report.write_replay`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from sgreward._io import output_folder
 from sgreward.config import load_config
 from sgreward.engines import ENGINES, make_generator
 from sgreward.replay.log import evaluate_log
-from sgreward.replay.report import write_results
+from sgreward.replay.report import write_replay
 
 __all__ = ["add_evaluate_parser", "run_evaluate"]
 
@@ -77,7 +77,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
             skip_bad=args.skip_bad,
             time_column=args.time_column,
         )
-        summary = write_results(replay, out, config, plot=not args.no_plot)
+        summary = write_replay(replay, out, config, plot=not args.no_plot)
     if summary["skipped"]:
         print(
             f"sgreward evaluate: skipped {summary['skipped']} bad rows; first: "

@@ -12,7 +12,7 @@ from sgreward._io import output_folder
 from sgreward.config import load_config, paper_config
 from sgreward.engines import ENGINES
 from sgreward.envs.maps import default_map, load_map
-from sgreward.experiment.report import write_results
+from sgreward.experiment.report import write_reproduction
 from sgreward.experiment.runner import default_jobs, run_experiment
 from sgreward.experiment.settings import METHODS, ExperimentSettings
 
@@ -100,7 +100,7 @@ def reproduce(args: argparse.Namespace) -> int:
             "engine": args.engine,
             "peak_rss_mb": None if peak_mb is None else round(peak_mb, 1),
         }
-        summary = write_results(result, args.out, extra)
+        summary = write_reproduction(result, args.out, extra)
     _print_overview(summary, args.out, wall)
     return 0
 

@@ -24,6 +24,7 @@ Every problem raises :class:`~sgreward.errors.MapError` with ``file:line:column`
 from __future__ import annotations
 
 import heapq
+import re
 from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -46,6 +47,7 @@ __all__ = [
     "column_letters",
     "default_map",
     "load_map",
+    "parse_branch_label",
     "parse_map",
     "parse_square",
     "square_name",
@@ -77,7 +79,7 @@ _ALLOWED = " ".join([WALL, *CELL_TERRAIN])
 def column_letters(col: int) -> str:
     """Letters of a 0-based column: ``a``..``z``, then ``aa``, ``ab``... (bijective base 26)."""
     if col < 0:
-        raise ValueError(f"column must be >= 0, got {col}")
+        raise MapError(f"column must be >= 0, got {col}")
     letters = ""
     n = col + 1
     while n:
@@ -90,7 +92,7 @@ def square_name(pos: Position) -> str:
     """The paper's name of a 0-based position: ``square_name((3, 0)) == "4a"``."""
     row, col = pos
     if row < 0:
-        raise ValueError(f"row must be >= 0, got {row}")
+        raise MapError(f"row must be >= 0, got {row}")
     return f"{row + 1}{column_letters(col)}"
 
 
@@ -99,7 +101,7 @@ def parse_square(name: str) -> Position:
     digits = name.rstrip("abcdefghijklmnopqrstuvwxyz")
     letters = name[len(digits) :]
     if not digits.isdigit() or not letters or int(digits) < 1:
-        raise ValueError(f"not a square name like '4a': {name!r}")
+        raise MapError(f"not a square name like '4a': {name!r}")
     col = 0
     for ch in letters:
         col = col * 26 + (ord(ch) - ord("a") + 1)
@@ -109,15 +111,31 @@ def parse_square(name: str) -> Position:
 def _move_name(move: int | str) -> str:
     if isinstance(move, str):
         if move not in ACTION_NAMES:
-            raise ValueError(f"unknown move {move!r}; expected one of {ACTION_NAMES}")
+            raise MapError(f"unknown move {move!r}; expected one of {ACTION_NAMES}")
         return move
     if not 0 <= move < len(ACTION_NAMES):
-        raise ValueError(f"action must be in 0..{len(ACTION_NAMES) - 1}, got {move}")
+        raise MapError(f"action must be in 0..{len(ACTION_NAMES) - 1}, got {move}")
     return ACTION_NAMES[move]
 
 
 def _action_index(action: int | str) -> int:
     return ACTION_NAMES.index(_move_name(action))
+
+
+_LABEL = re.compile(r"^\(\(\s*(\d+)\s*,\s*([a-z]+)\s*\)\s*,\s*([a-z]+)\s*\)$")
+
+
+def parse_branch_label(label: str) -> tuple[Position, int]:
+    """Inverse of :func:`branch_label`: ``"((3,b),up)"`` -> ``((2, 1), 0)`` (square, action).
+
+    Raises:
+        MapError: If the label is not of the form ``((ROW,COLUMN),MOVE)``.
+    """
+    match = _LABEL.match(label.strip())
+    if match is None:
+        raise MapError(f"not a label like '((3,b),up)': {label!r}")
+    square = parse_square(match.group(1) + match.group(2))
+    return square, _action_index(match.group(3))
 
 
 def branch_label(pos: Position, move: int | str) -> str:
@@ -237,7 +255,7 @@ class GridMap:
         for a, b in pairwise(path):
             offset = (b[0] - a[0], b[1] - a[1])
             if offset not in MOVES or self.is_wall(b):
-                raise ValueError(f"{square_name(a)} -> {square_name(b)} is not a legal move")
+                raise MapError(f"{square_name(a)} -> {square_name(b)} is not a legal move")
             actions.append(MOVES.index(offset))
         return actions
 

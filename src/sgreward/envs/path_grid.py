@@ -31,6 +31,7 @@ from sgreward.envs.maps import (
     load_map,
     square_name,
 )
+from sgreward.errors import InvalidActionError
 
 __all__ = [
     "ACTION_NAMES",
@@ -293,13 +294,13 @@ class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
 
         Raises:
             ResetNeeded: If called before :meth:`reset` or after the episode ended.
-            ValueError: If the action is not in 0..3.
+            InvalidActionError: If the action is not in 0..3.
         """
         if self._done:
             raise ResetNeeded("PathGridEnv: call reset() before step() (the episode has ended)")
         a = int(action)
         if not 0 <= a < len(ACTION_NAMES):
-            raise ValueError(f"{_OWNER}: action must be in 0..3, got {action!r}")
+            raise InvalidActionError(f"{_OWNER}: action must be in 0..3, got {action!r}")
         src = self._pos
         dst, collision = self._next[(src, a)]
         block = _fill_block(

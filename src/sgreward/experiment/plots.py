@@ -1,15 +1,17 @@
-"""Figures 3 and 4 of the paper, regenerated over seeds (matplotlib, Agg backend)."""
+"""Figures 3 and 4 of the paper, regenerated over seeds.
+
+The figures are drawn on their own Agg canvases (:class:`matplotlib.figure.Figure`), so
+importing or calling this module never changes matplotlib's global backend or state.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 from scipy import stats
 
@@ -26,7 +28,9 @@ def plot_actions(summary: dict[str, Any], result: ExperimentResult, path: Path) 
 
     The band is the t-interval of the mean, clipped to the range of the seeds' values.
     """
-    fig, ax = plt.subplots(figsize=(9, 5), dpi=120)
+    fig = Figure(figsize=(9, 5), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     for method in result.settings.methods:
         runs = result.by_method(method)
         actions = np.stack([r.actions for r in runs]).astype(float)
@@ -55,7 +59,6 @@ def plot_actions(summary: dict[str, Any], result: ExperimentResult, path: Path) 
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, format="png")
-    plt.close(fig)
 
 
 def _draw_map(ax: Any, result: ExperimentResult) -> None:
@@ -88,7 +91,9 @@ def plot_paths(summary: dict[str, Any], result: ExperimentResult, path: Path) ->
     methods = list(result.settings.methods)
     cols = min(2, len(methods))
     rows = (len(methods) + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.4 * rows), dpi=120, squeeze=False)
+    fig = Figure(figsize=(5.2 * cols, 4.4 * rows), dpi=120)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, cols, squeeze=False)
     ideal = result.grid.ideal_path()
     for ax, method in zip(axes.flat, methods, strict=False):
         _draw_map(ax, result)
@@ -146,4 +151,3 @@ def plot_paths(summary: dict[str, Any], result: ExperimentResult, path: Path) ->
     fig.tight_layout(rect=(0, 0.05, 1, 0.96))
     fig.subplots_adjust(hspace=0.28)  # keep a row's column letters clear of the next title
     fig.savefig(path, format="png")
-    plt.close(fig)

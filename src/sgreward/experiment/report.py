@@ -18,11 +18,11 @@ import numpy as np
 
 from sgreward._io import TempFiles
 from sgreward.config import dump_config
-from sgreward.envs.maps import parse_square
+from sgreward.envs.maps import parse_branch_label
 from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS, manual2_noise_free
-from sgreward.experiment.runner import ExperimentResult
+from sgreward.experiment.runner import ExperimentResult, branch_transition
 
-__all__ = ["summarize", "write_results"]
+__all__ = ["summarize", "write_reproduction"]
 
 SGR_METHODS = ("PrevSGR", "PropSGR")
 RANKINGS = (("((5,b),down)", "((3,b),up)"), ("((3,f),up)", "((5,f),down)"))
@@ -83,8 +83,9 @@ def _method_summary(result: ExperimentResult, method: str) -> dict[str, Any]:
 
 
 def _terrain(grid: Any, label: str) -> dict[str, bool]:
-    square = label.strip("()").split("),")[0].replace("(", "").replace(",", "")
-    t = grid.terrain(parse_square(square))
+    """The terrain of the square a branch action enters."""
+    transition = branch_transition(grid, label)
+    t = grid.terrain(transition[1] if transition else parse_branch_label(label)[0])
     return {"uneven": bool(t["uneven"]), "hot": bool(t["hot"])}
 
 
@@ -205,7 +206,7 @@ def _write_csvs(result: ExperimentResult, files: TempFiles) -> None:
                     w.writerow([run.method, run.seed, label, k, f"{reward:.8f}", *ev])
 
 
-def write_results(
+def write_reproduction(
     result: ExperimentResult, out: Path, extra: dict[str, Any] | None = None
 ) -> dict[str, Any]:
     """Write every result file into ``out`` atomically; returns the summary.

@@ -31,7 +31,14 @@ from sgreward._parallel import map_unordered
 from sgreward.agents.qlearning import QLearningAgent, epsilon_schedule
 from sgreward.config import SGRConfig
 from sgreward.engines import make_generator
-from sgreward.envs.maps import ACTION_NAMES, MOVES, GridMap, Position, parse_square, square_name
+from sgreward.envs.maps import (
+    ACTION_NAMES,
+    MOVES,
+    GridMap,
+    Position,
+    parse_branch_label,
+    square_name,
+)
 from sgreward.envs.path_grid import PathGridEnv, sensor_block
 from sgreward.errors import ConfigError
 from sgreward.experiment.compiled import supports_compiled, train_sgr_compiled
@@ -106,10 +113,7 @@ def make_env(
 
 def branch_transition(grid: GridMap, label: str) -> tuple[Position, Position, int] | None:
     """``(origin, entered, action)`` of a label like ``"((3,b),up)"``; None if off the map."""
-    inner = label.strip("()").replace("(", "").replace(")", "")
-    square, move = (p.strip() for p in inner.rsplit(",", 1))
-    entered = parse_square(square.replace(",", ""))
-    action = ACTION_NAMES.index(move)
+    entered, action = parse_branch_label(label)
     dr, dc = MOVES[action]
     origin = (entered[0] - dr, entered[1] - dc)
     for pos in (origin, entered):

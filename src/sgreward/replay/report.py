@@ -1,6 +1,6 @@
 """The results of a sensor-log replay as files and a plot (``sgreward evaluate``).
 
-:func:`write_results` writes ``actions.csv`` (one row per action),
+:func:`write_replay` writes ``actions.csv`` (one row per action),
 ``evaluations.png`` (every sensor's ``M_E`` and the reward over the log), ``config.toml``
 (the resolved config) and ``summary.json`` into ``--out``; every file is written to a
 temporary file in the same directory and renamed into place only when the whole log has
@@ -28,7 +28,7 @@ from sgreward.engines import SGRGenerator
 from sgreward.errors import SensorInputError
 from sgreward.replay import LogReplay
 
-__all__ = ["write_results"]
+__all__ = ["write_replay"]
 
 
 #: Most points a plot series keeps; longer logs are averaged into buckets.
@@ -137,7 +137,7 @@ def _integration_name(generator: SGRGenerator) -> str | None:
     return name if isinstance(name, str) else None
 
 
-def write_results(
+def write_replay(
     replay: LogReplay,
     out: str | os.PathLike[str],
     config: SGRConfig,
