@@ -4,7 +4,7 @@ A predictor forecasts a sensor's next input from the ``window`` inputs before it
 generator refits it at the start of every action on the (window, next input) pairs of the
 sensor's last ``history`` inputs, then predicts every input of the action. It works on
 range-scaled values (``(x - min) / (max - min)``), so its hyper-parameters do not depend on
-a sensor's units.
+a sensor's units, or on the sensor's own values (``units = "raw"``).
 
 Three kinds, in one pair of compiled kernels (:func:`fit_predictor`, :func:`predict_stream`)
 that the generator step (:mod:`sgreward.core.state`) and the estimators below share:
@@ -24,7 +24,6 @@ state in attributes with a trailing underscore).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal, Protocol, runtime_checkable
 
@@ -34,7 +33,7 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
-from sgreward.core.svr import MAX_SVR_ITERATIONS
+from sgreward.core.svr import MAX_SVR_ITERATIONS, exp_neg
 from sgreward.core.svr_fit import SCALE, fit_svr_stream
 
 __all__ = [
@@ -42,6 +41,7 @@ __all__ = [
     "MAX_HISTORY",
     "MAX_SVR_ITERATIONS",
     "PREDICTORS",
+    "UNITS",
     "LastValuePredictor",
     "LinearARPredictor",
     "Predictor",
@@ -55,6 +55,9 @@ __all__ = [
 
 PredictorKind = Literal["svr", "linear", "last"]
 PREDICTORS: tuple[str, ...] = ("svr", "linear", "last")
+Units = Literal["range", "raw"]
+#: What a predictor's data are: ``(x - min) / (max - min)`` or the sensor's own values.
+UNITS: tuple[str, ...] = ("range", "raw")
 #: The kinds' codes in the compiled kernels.
 KIND_CODES: dict[str, int] = {"svr": 0, "linear": 1, "last": 2}
 _SVR, _LINEAR, _LAST = 0, 1, 2
@@ -183,7 +186,15 @@ def predict_stream(
         out: Predictions, written from index ``first``.
         first: Index in ``out`` of window 0.
     """
-    for i in range(stream.shape[0] - window + 1):
+    n_windows = stream.shape[0] - window + 1
+    scaled = np.empty(window)
+    if kind == _SVR:  # the support vectors by column, so the loop over them vectorizes
+        svt = np.empty((window, n_terms))
+        for q in range(n_terms):
+            for col in range(window):
+                svt[col, q] = support[index[q] + col]
+        arg = np.empty(n_terms)
+    for i in range(n_windows):
         if i > 0:
             same = True
             for col in range(window):
@@ -196,18 +207,23 @@ def predict_stream(
         if kind == _LAST:
             out[first + i] = lo + span * ((stream[i + window - 1] - lo) / span)
             continue
+        for col in range(window):
+            scaled[col] = (stream[i + col] - lo) / span
         acc = 0.0
         if kind == _LINEAR:  # a^T w + b
             for col in range(window):
-                acc += coef[col] * ((stream[i + col] - lo) / span)
+                acc += coef[col] * scaled[col]
         else:  # the SVR: sum_q alpha_q exp(-gamma |w - sv_q|^2) + b, in sample order
+            arg[:] = 0.0
+            for col in range(window):
+                w = scaled[col]
+                for q in range(n_terms):
+                    t = w - svt[col, q]
+                    arg[q] += t * t
             for q in range(n_terms):
-                r = index[q]
-                dist = 0.0
-                for col in range(window):
-                    t = (stream[i + col] - lo) / span - support[r + col]
-                    dist += t * t
-                acc += coef[q] * math.exp(-gamma * dist)
+                arg[q] = exp_neg(-gamma * arg[q])
+            for q in range(n_terms):
+                acc += coef[q] * arg[q]
         out[first + i] = lo + span * (acc + intercept)
 
 
@@ -366,9 +382,12 @@ class PredictorSpec:
         history: ``H``, the number of most recent inputs the predictor is refit on at the
             start of every action; must exceed ``window``.
         c: SVR regularisation ``C``.
-        epsilon: SVR tube width, range-scaled units.
+        epsilon: SVR tube width, in the predictor's units.
         gamma: SVR RBF coefficient, or ``"scale"``.
         ridge: L2 penalty of the linear predictor.
+        units: ``"range"``: the predictor sees ``(x - min) / (max - min)``, so its
+            constants do not depend on the sensor's units; ``"raw"``: the sensor's own
+            values, so ``epsilon`` is in sensor units (scikit-learn's defaults as they are).
     """
 
     kind: PredictorKind = "svr"
@@ -378,6 +397,7 @@ class PredictorSpec:
     epsilon: float = 0.1
     gamma: float | str = "scale"
     ridge: float = 1e-3
+    units: Units = "range"
 
     def __post_init__(self) -> None:
         owner = "PredictorSpec"
@@ -402,6 +422,10 @@ class PredictorSpec:
                 )
             check_number(owner, "gamma", self.gamma, gt=0, le=1e12, why="the RBF coefficient")
         check_number(owner, "ridge", self.ridge, ge=0, le=1e12, why="the L2 penalty")
+        if self.units not in UNITS:
+            raise config_error(
+                owner, "units", f"units must be one of {', '.join(UNITS)}, got {self.units!r}"
+            )
 
     @property
     def gamma_code(self) -> float:

@@ -43,9 +43,10 @@ KIND_LAST = KIND_CODES["last"]
 class GeneratorState(NamedTuple):
     """A generator's constants and learned state, one row per sensor.
 
-    Constants: ``par[i]`` = ``(min, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma,
-    ridge)`` (``gamma`` is :data:`sgreward.core.svr_fit.SCALE` for ``"scale"``); ``ipar[i]``
-    = ``(L, H, kind)``; ``gamma_e`` in ``glob[0]``.
+    Constants: ``par[i]`` = ``(lo, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma,
+    ridge)``, where the predictor sees ``(x - lo) / span``: ``(min, max - min)``, or
+    ``(0, 1)`` for ``units = "raw"``, and ``gamma`` is :data:`sgreward.core.svr_fit.SCALE`
+    for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``; ``gamma_e`` in ``glob[0]``.
 
     Learned state: ``hist (n, W)`` with ``hist_len (n,)``: the last ``H`` inputs; ``delta``
     (Eq. 3) and ``d`` (Eq. 8); ``slot (n,)``: the cache slot of the current fit (-1 before
@@ -98,7 +99,8 @@ def new_state(specs: Sequence[SensorSpec], gamma_e: float, capacity: int = 128) 
     ipar = np.empty((n, 3), dtype=np.int64)
     for i, s in enumerate(specs):
         p = s.predictor
-        par[i, :_C] = (s.min, s.span, s.max, s.n, s.beta, s.s, s.k, s.gamma_t)
+        lo, span = (s.min, s.span) if p.units == "range" else (0.0, 1.0)
+        par[i, :_C] = (lo, span, s.max, s.n, s.beta, s.s, s.k, s.gamma_t)
         par[i, _C:] = (p.c, p.epsilon, p.gamma_code, p.ridge)
         ipar[i] = (p.window, p.history, KIND_CODES[p.kind])
     k = CACHE_SLOTS

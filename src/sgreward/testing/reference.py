@@ -70,6 +70,13 @@ def reference_weighted_average(
     return num / den  # Eq. 14
 
 
+def _units(spec: SensorSpec) -> tuple[float, float]:
+    """``(lo, span)``: the predictor sees ``(x - lo) / span``."""
+    if spec.predictor.units == "raw":
+        return 0.0, 1.0
+    return spec.min, spec.max - spec.min
+
+
 @dataclass
 class _Sensor:
     spec: SensorSpec
@@ -137,7 +144,8 @@ class ReferenceGenerator:
             raise ActionStateError("begin_action() called twice; call end_action() first")
         for s in self.sensors:
             p = s.spec.predictor
-            scaled = [(v - s.spec.min) / (s.spec.max - s.spec.min) for v in s.history]
+            lo, span = _units(s.spec)
+            scaled = [(v - lo) / span for v in s.history]
             xs = [scaled[j : j + p.window] for j in range(len(scaled) - p.window)]
             ys = [scaled[j + p.window] for j in range(len(scaled) - p.window)]
             if ys:
@@ -182,8 +190,9 @@ class ReferenceGenerator:
             e_p = 1.0
             window = spec.predictor.window
             if s.model is not None and len(s.history) >= window:
-                feats = [(v - spec.min) / (spec.max - spec.min) for v in s.history[-window:]]
-                pred = spec.min + (spec.max - spec.min) * float(s.model.predict([feats])[0])  # type: ignore[attr-defined]
+                lo, span = _units(spec)
+                feats = [(v - lo) / span for v in s.history[-window:]]
+                pred = lo + span * float(s.model.predict([feats])[0])  # type: ignore[attr-defined]
                 e_p = math.exp(-((x - pred) ** 2) / spec.s)
             # Eqs. 7-8.
             s.d = s.d + 1.0 if x == 0.0 else spec.gamma_t * s.d
