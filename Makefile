@@ -38,7 +38,7 @@ test: lint typecheck pytest  ## everything CI runs: ruff, mypy, pytest
 
 reproduce: $(VENV)/.installed  ## the paper's experiment, 10 seeds, on both map reconstructions, into $(OUT)/
 	$(BIN)/sgreward reproduce --out $(OUT)
-	$(BIN)/sgreward reproduce --map configs/maps/branch-only.txt --out $(OUT)/branch-only
+	$(BIN)/sgreward reproduce --map branch-only --out $(OUT)/branch-only
 
 bench: $(VENV)/.installed-test  ## benchmarks against the reference implementation
 	$(BIN)/python benchmarks/run.py

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,29 +11,35 @@ import sgreward
 from sgreward import PredictorSpec
 from sgreward.agents.qlearning import QLearningAgent, epsilon_schedule
 from sgreward.engines import make_generator
-from sgreward.envs import default_map, load_map
+from sgreward.envs import default_map, named_map
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.experiment.compiled import supports_compiled, train_sgr_compiled
+from sgreward.experiment.probes import BranchRecorder
+from sgreward.experiment.settings import PAPER_BRANCHES
 from sgreward.experiment.runner import _train_python, make_env
 
 CONFIG = sgreward.paper_config()
 GRIDS = {
     "default": default_map(),
-    "branch-only": load_map(Path(__file__).resolve().parents[1] / "configs/maps/branch-only.txt"),
+    "branch-only": named_map("branch-only"),
 }
 
 
 def _trained(method, grid, settings, compiled):
-    """(actions, returns, Q-table, generator) after training one design, either loop."""
+    """(actions, returns, Q-table, env, branch record) after training one design, either loop."""
     wrapped = make_env(method, grid, CONFIG, settings.max_steps, 7, "fast")
     agent = QLearningAgent(grid.n_rows * grid.n_cols, 4, np.random.default_rng(11), 0.3, 0.99)
     obs, _ = wrapped.reset(seed=5)
+    recorder = BranchRecorder(grid, PAPER_BRANCHES, 5, 3)
     if compiled:
         eps = np.array([epsilon_schedule(t) for t in range(settings.trials)])
-        actions, returns = train_sgr_compiled(wrapped.unwrapped, wrapped.generator, agent, eps)
+        actions, returns = train_sgr_compiled(
+            wrapped.unwrapped, wrapped.generator, agent, eps, recorder
+        )
     else:
-        actions, returns = _train_python(wrapped, obs, agent, settings, grid.n_cols)
-    return actions, returns, agent.q, wrapped
+        actions, returns = _train_python(wrapped, obs, agent, settings, grid.n_cols, recorder)
+
+    return actions, returns, agent.q, wrapped, recorder
 
 
 @pytest.mark.parametrize("map_name", list(GRIDS))
@@ -52,6 +57,9 @@ def test_compiled_loop_is_bit_identical_to_the_python_loop(method, map_name):
         assert sa.delta == sb.delta
         assert sa.d == sb.d
         np.testing.assert_array_equal(sa.history, sb.history)
+    for field in ("reward", "evaluations", "active", "seen"):  # the learning record too
+        np.testing.assert_array_equal(getattr(a[4], field), getattr(b[4], field))
+    assert a[4].seen.sum() > 0
     # The env's noise stream and the agent's exploration stream advanced alike.
     assert a[3].unwrapped.np_random.random() == b[3].unwrapped.np_random.random()
 
@@ -64,9 +72,13 @@ def test_run_one_results_do_not_depend_on_the_loop():
     assert a.actions.tolist() == b.actions.tolist()
     np.testing.assert_array_equal(a.returns, b.returns)
     assert a.greedy_path == b.greedy_path
-    for label, probe in a.probes.items():
-        np.testing.assert_array_equal(probe.rewards, b.probes[label].rewards)
-        np.testing.assert_array_equal(probe.evaluations, b.probes[label].evaluations)
+    assert a.probes.keys() == b.probes.keys()
+    for key, by_label in a.probes.items():  # every reading, the learning record included
+        assert by_label.keys() == b.probes[key].keys(), key
+        for label, probe in by_label.items():
+            np.testing.assert_array_equal(probe.rewards, b.probes[key][label].rewards)
+            np.testing.assert_array_equal(probe.evaluations, b.probes[key][label].evaluations)
+            np.testing.assert_array_equal(probe.active, b.probes[key][label].active)
 
 
 def test_supports_compiled_only_what_it_reproduces():
@@ -103,5 +115,6 @@ def test_compiled_loop_handles_per_sensor_predictor_settings():
     b = run_one("PrevSGR", 4, settings, config, GRIDS["default"], compiled=False)
     assert a.actions.tolist() == b.actions.tolist()
     np.testing.assert_array_equal(a.returns, b.returns)
-    for label, probe in a.probes.items():
-        np.testing.assert_array_equal(probe.rewards, b.probes[label].rewards)
+    for key, by_label in a.probes.items():
+        for label, probe in by_label.items():
+            np.testing.assert_array_equal(probe.rewards, b.probes[key][label].rewards)

@@ -83,10 +83,11 @@ def test_reproduction_is_the_same_on_both_engines(monkeypatch):
         assert a.actions.tolist() == b.actions.tolist(), method
         np.testing.assert_allclose(a.returns, b.returns, atol=1e-7, rtol=0)
         assert a.greedy_path == b.greedy_path
-        for label in a.probes:
-            np.testing.assert_allclose(
-                a.probes[label].rewards, b.probes[label].rewards, atol=1e-9, rtol=0
-            )
+        for key, by_label in a.probes.items():
+            for label, probe in by_label.items():
+                np.testing.assert_allclose(
+                    probe.rewards, b.probes[key][label].rewards, atol=1e-9, rtol=0
+                )
     assert len(calls) > 50  # the reference runs really ran on the reference engine
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import itertools
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,17 +11,17 @@ import pytest
 import sgreward
 from sgreward import LogarithmicIntegration
 from sgreward.cli import main
-from sgreward.envs import default_map, load_map
+from sgreward.envs import default_map, named_map
 from sgreward.experiment import ExperimentSettings, run_experiment, run_one
 from sgreward.experiment.paper import PAPER_REWARDS, manual2_noise_free
 from sgreward.experiment.report import write_reproduction
-from sgreward.experiment.runner import branch_transition
-from sgreward.experiment.settings import PAPER_BRANCHES
+from sgreward.experiment.probes import branch_transition
+from sgreward.experiment.settings import PAPER_BRANCHES, Readings
 
 GRID = default_map()
 CONFIG = sgreward.paper_config()
 #: The other table-consistent reconstruction of Fig. 2: danger only at the branch squares.
-BRANCH_ONLY = load_map(Path(__file__).resolve().parents[1] / "configs/maps/branch-only.txt")
+BRANCH_ONLY = named_map("branch-only")
 
 
 def test_branch_transitions_match_the_papers_labels():
@@ -35,7 +34,7 @@ def test_branch_transitions_match_the_papers_labels():
 def test_manual1_branch_rewards_equal_table4_exactly():
     run = run_one("Manual1", 0, ExperimentSettings(trials=5, probes=3), CONFIG, GRID)
     for label, paper in PAPER_REWARDS["Manual1"].items():
-        np.testing.assert_allclose(run.probes[label].rewards, paper, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(run.branch_probes(Readings())[label].rewards, paper, rtol=0, atol=1e-12)
 
 
 def test_manual2_means_are_near_the_noise_free_values():
@@ -47,7 +46,7 @@ def test_manual2_means_are_near_the_noise_free_values():
         "((5,f),down)": (True, True),
     }
     for label, (uneven, hot) in terrain.items():
-        mean = run.probes[label].rewards.mean()
+        mean = run.branch_probes(Readings())[label].rewards.mean()
         assert abs(mean - manual2_noise_free(uneven, hot)) < 0.02, label
         # ... and the paper's Manual2 column lies within the same band.
         assert abs(PAPER_REWARDS["Manual2"][label] - manual2_noise_free(uneven, hot)) < 0.02
@@ -56,7 +55,7 @@ def test_manual2_means_are_near_the_noise_free_values():
 def test_propsgr_rewards_follow_eq16_from_its_own_evaluations():
     run = run_one("PropSGR", 0, ExperimentSettings(trials=8, probes=4), CONFIG, GRID)
     integ = LogarithmicIntegration(rho=CONFIG.logarithmic.rho)
-    for probe in run.probes.values():
+    for probe in run.branch_probes(Readings()).values():
         assert probe.evaluations is not None
         assert probe.active is not None
         expected = -0.05 + integ(probe.evaluations, probe.active)
@@ -85,7 +84,7 @@ def test_same_seed_same_bytes_and_jobs_do_not_matter(tmp_path):
         tmp_path / "b" / "actions_per_trial.csv"
     ).read_bytes()
     summary = json.loads(a)
-    assert set(summary) == {"settings", "seeds", "methods", "paper"}
+    assert set(summary) == {"settings", "seeds", "methods", "paper", "fidelity"}
     assert summary["seeds"] == [3, 4]
     for name in ("Manual1", "Manual2", "PrevSGR", "PropSGR"):
         entry = summary["methods"][name]

@@ -57,11 +57,13 @@ from sgreward.core.predictors import PredictorSpec
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError
 
-__all__ = ["SGRConfig", "dump_config", "load_config", "paper_config"]
+__all__ = ["SGRConfig", "dump_config", "load_config", "paper_config", "read_toml"]
 
 _PREDICTOR_FIELDS = tuple(f.name for f in dataclasses.fields(PredictorSpec))
 _SENSOR_FIELDS = tuple(f.name for f in dataclasses.fields(SensorSpec) if f.name != "predictor")
-_TOP_FIELDS = ("gamma_e", "integration", "predictor", "sensor")
+#: ``[experiment]`` holds the reproduction's readings; it is validated by
+#: :func:`sgreward.experiment.settings.readings_from_dict`, not by the SGR config.
+_TOP_FIELDS = ("gamma_e", "integration", "predictor", "sensor", "experiment")
 T = TypeVar("T")
 
 
@@ -205,6 +207,27 @@ def config_from_dict(data: Mapping[str, Any], source: str | None = None) -> SGRC
     )
 
 
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The parsed TOML document of a config file (UTF-8, a byte-order mark allowed).
+
+    Raises:
+        ConfigError: If the file is missing, not UTF-8 or not TOML, naming the file.
+    """
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read config: {exc.strerror}", file=str(p)) from None
+    try:
+        return tomllib.loads(decode_text(raw))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}", file=str(p)) from None
+    except RecursionError:
+        raise ConfigError(f"{p}: not valid TOML: nested too deeply", file=str(p)) from None
+    except ValueError as exc:  # not UTF-8
+        raise ConfigError(f"{p}: {exc}", file=str(p)) from None
+
+
 def load_config(path: str | Path) -> SGRConfig:
     """Read and validate an SGR config file.
 
@@ -216,18 +239,7 @@ def load_config(path: str | Path) -> SGRConfig:
             not TOML, or any field is invalid; the message starts with the file's path.
     """
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read config: {exc.strerror}", file=str(p)) from None
-    try:
-        data = tomllib.loads(decode_text(raw))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}", file=str(p)) from None
-    except RecursionError:
-        raise ConfigError(f"{p}: not valid TOML: nested too deeply", file=str(p)) from None
-    except ValueError as exc:  # not UTF-8
-        raise ConfigError(f"{p}: {exc}", file=str(p)) from None
+    data = read_toml(p)
     try:
         return config_from_dict(data, source=str(p))
     except ConfigError as exc:

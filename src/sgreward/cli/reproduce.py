@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from sgreward._io import output_folder
-from sgreward.config import load_config, paper_config
 from sgreward.engines import ENGINES
-from sgreward.envs.maps import default_map, load_map
+from sgreward.envs.maps import MAP_NAMES, resolve_map
 from sgreward.experiment.report import write_reproduction
 from sgreward.experiment.runner import default_jobs, run_experiment
-from sgreward.experiment.settings import METHODS, ExperimentSettings
+from sgreward.experiment.settings import METHODS, ExperimentSettings, experiment_config
 
 __all__ = ["add_reproduce_parser", "reproduce"]
 
@@ -51,13 +51,18 @@ def add_reproduce_parser(sub: Any) -> None:
         help=f"reward designs to run (default: all of {' '.join(METHODS)})",
     )
     p.add_argument(
-        "--config", type=Path, default=None, help="SGR config TOML (default: configs/paper.toml)"
+        "--config",
+        type=Path,
+        default=None,
+        help="config TOML: the SGR config and, in [experiment], the readings (label, "
+        "collision, probe, map) (default: the packaged configs/paper.toml)",
     )
     p.add_argument(
         "--map",
-        type=Path,
         default=None,
-        help="map file (default: the paper's Fig. 2 reconstruction)",
+        metavar="NAME|FILE",
+        help=f"map: one of {', '.join(MAP_NAMES)} or a map file (default: the config's "
+        "[experiment] map, else paper, the reconstruction of Fig. 2)",
     )
     p.add_argument(
         "--probes", type=int, default=20, help="probes per branch action and seed (default 20)"
@@ -77,15 +82,18 @@ def add_reproduce_parser(sub: Any) -> None:
 
 def reproduce(args: argparse.Namespace) -> int:
     """Run the experiment described by parsed arguments; returns the exit status."""
+    config, readings = experiment_config(args.config)
+    if args.map is not None:
+        readings = dataclasses.replace(readings, map=args.map)
     settings = ExperimentSettings(
         trials=args.trials,
         seeds=tuple(range(args.seed_start, args.seed_start + args.seeds)),
         methods=tuple(dict.fromkeys(args.methods)),
         probes=args.probes,
         engine=args.engine,
+        readings=readings,
     )
-    config = paper_config() if args.config is None else load_config(args.config)
-    grid = default_map() if args.map is None else load_map(args.map)
+    grid = resolve_map(readings.map)
     jobs = default_jobs() if args.jobs is None else max(1, args.jobs)
     with output_folder(args.out):  # checked before any work; removed if left empty
         start = time.perf_counter()

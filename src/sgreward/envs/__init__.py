@@ -19,14 +19,17 @@ import gymnasium
 
 from sgreward.envs.maps import (
     ACTION_NAMES,
+    MAP_NAMES,
     GridMap,
     Position,
     branch_label,
     default_map,
     load_map,
+    named_map,
     parse_branch_label,
     parse_map,
     parse_square,
+    resolve_map,
     square_name,
 )
 from sgreward.envs.path_grid import SENSOR_NAMES, PathGridEnv, sensor_block
@@ -34,6 +37,7 @@ from sgreward.envs.path_grid import SENSOR_NAMES, PathGridEnv, sensor_block
 __all__ = [
     "ACTION_NAMES",
     "ENV_ID",
+    "MAP_NAMES",
     "SENSOR_NAMES",
     "GridMap",
     "PathGridEnv",
@@ -41,9 +45,11 @@ __all__ = [
     "branch_label",
     "default_map",
     "load_map",
+    "named_map",
     "parse_branch_label",
     "parse_map",
     "parse_square",
+    "resolve_map",
     "sensor_block",
     "square_name",
 ]

@@ -39,6 +39,7 @@ from sgreward.errors import MapError
 __all__ = [
     "ACTION_NAMES",
     "CELL_TERRAIN",
+    "MAP_NAMES",
     "MOVES",
     "WALL",
     "GridMap",
@@ -47,9 +48,11 @@ __all__ = [
     "column_letters",
     "default_map",
     "load_map",
+    "named_map",
     "parse_branch_label",
     "parse_map",
     "parse_square",
+    "resolve_map",
     "square_name",
 ]
 
@@ -416,8 +419,38 @@ def load_map(path: str | Path) -> GridMap:
     return parse_map(text, source=str(path), name=path.stem)
 
 
+#: The maps shipped with the package (``envs/maps/NAME.txt``): the reconstruction of the
+#: reading notes (``paper``, the default), its table-consistent extreme with only the four
+#: entered branch squares dangerous (``branch-only``), and the minimal map of the reading
+#: that a label names the square where the action starts (``minimal``).
+MAP_NAMES: tuple[str, ...] = ("paper", "branch-only", "minimal")
+
+
 @cache
+def named_map(name: str) -> GridMap:
+    """A packaged map by name (:data:`MAP_NAMES`).
+
+    Raises:
+        MapError: If there is no such map.
+    """
+    if name not in MAP_NAMES:
+        raise MapError(f"no packaged map {name!r}; choose one of {', '.join(MAP_NAMES)}")
+    text = resources.files("sgreward.envs").joinpath(f"maps/{name}.txt").read_text("utf-8")
+    return parse_map(text, source=f"sgreward/envs/maps/{name}.txt", name=name)
+
+
 def default_map() -> GridMap:
     """The packaged reconstruction of the paper's Fig. 2 map (``maps/paper.txt``)."""
-    text = resources.files("sgreward.envs").joinpath("maps/paper.txt").read_text("utf-8")
-    return parse_map(text, source="sgreward/envs/maps/paper.txt", name="paper")
+    return named_map("paper")
+
+
+def resolve_map(name_or_path: str | Path) -> GridMap:
+    """A packaged map (a name of :data:`MAP_NAMES`) or a map file.
+
+    Raises:
+        MapError: If the name is unknown and no such file can be read, or the file is
+            malformed.
+    """
+    if isinstance(name_or_path, str) and name_or_path in MAP_NAMES:
+        return named_map(name_or_path)
+    return load_map(name_or_path)

@@ -12,7 +12,7 @@ manual design) adds its share.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, SupportsInt
+from typing import Any, Literal, SupportsInt
 
 import gymnasium
 import numpy as np
@@ -35,6 +35,7 @@ from sgreward.errors import InvalidActionError
 
 __all__ = [
     "ACTION_NAMES",
+    "COLLISION_DURATIONS",
     "SENSOR_NAMES",
     "TEMPERATURE_HOT",
     "TEMPERATURE_NORMAL",
@@ -42,6 +43,7 @@ __all__ = [
     "VIBRATION_PAVED",
     "VIBRATION_UNEVEN",
     "PathGridEnv",
+    "collision_levels",
     "fill_sensor_rows",
     "sensor_block",
 ]
@@ -91,16 +93,29 @@ def fill_sensor_rows(
         rows[2, j] = coll[h]
 
 
+#: How long the collision sensor reads 1 when a move hits a wall: the second half of the
+#: action (the half spent at the wall, as section 4.1 splits an action's inputs) or the whole
+#: action (the robot pushes against the wall for its 2 s). The paper does not say.
+COLLISION_DURATIONS: tuple[str, ...] = ("second_half", "whole")
+CollisionDuration = Literal["second_half", "whole"]
+
+
+def collision_levels(collision: bool, duration: str = "second_half") -> tuple[float, float]:
+    """The collision sensor's reading in each half of an action (Eq. 22)."""
+    if not collision:
+        return 0.0, 0.0
+    return (1.0, 1.0) if duration == "whole" else (0.0, 1.0)
+
+
 def _fill_block(
     n: int,
     vib: tuple[float, float],
     temp: tuple[float, float],
-    collision: bool,
+    coll: tuple[float, float],
     rng: np.random.Generator,
 ) -> NDArray[np.float64]:
     """The block ``(n, 3)`` of :func:`fill_sensor_rows`, with ``n`` fresh noise draws."""
     rows = np.empty((len(SENSOR_NAMES), n))
-    coll = (0.0, 1.0 if collision else 0.0)
     fill_sensor_rows(vib, temp, coll, rng.uniform(-1.0, 1.0, size=n), rows)
     return rows.T.copy()
 
@@ -112,6 +127,7 @@ def sensor_block(
     collision: bool,
     rng: np.random.Generator,
     inputs_per_action: int = 100,
+    collision_duration: str = "second_half",
 ) -> NDArray[np.float64]:
     """Simulate the sensor inputs of one action (Eqs. 20-22).
 
@@ -120,11 +136,12 @@ def sensor_block(
         from_pos: The square the robot stands on when the action starts.
         to_pos: The square after the move (``from_pos`` again for a collision).
         collision: Whether the move hit a wall; the collision sensor then reads 1 during the
-            second half of the action (Eq. 22), else 0.
+            second half of the action, or all of it (``collision_duration``; Eq. 22).
         rng: The random generator of the noise of Eq. 20 (``inputs_per_action`` uniform
             draws on [-1, 1] per call, whatever the terrain).
         inputs_per_action: Inputs per sensor; the first ``inputs_per_action // 2`` come from
             ``from_pos``, the rest from ``to_pos``.
+        collision_duration: ``"second_half"`` or ``"whole"`` (:data:`COLLISION_DURATIONS`).
 
     Returns:
         A float64 array of shape ``(inputs_per_action, 3)`` with columns
@@ -133,7 +150,8 @@ def sensor_block(
     """
     vib = tuple(VIBRATION_UNEVEN if grid.uneven(p) else VIBRATION_PAVED for p in (from_pos, to_pos))
     temp = tuple(TEMPERATURE_HOT if grid.hot(p) else TEMPERATURE_NORMAL for p in (from_pos, to_pos))
-    return _fill_block(inputs_per_action, (vib[0], vib[1]), (temp[0], temp[1]), collision, rng)
+    coll = collision_levels(collision, collision_duration)
+    return _fill_block(inputs_per_action, (vib[0], vib[1]), (temp[0], temp[1]), coll, rng)
 
 
 class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
@@ -163,6 +181,7 @@ class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
         step_reward: float = -0.05,
         goal_reward: float = 1.0,
         render_mode: str | None = None,
+        collision_duration: str = "second_half",
     ) -> None:
         """Create the environment.
 
@@ -175,6 +194,8 @@ class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
             goal_reward: ``r_goal`` of Eq. 29 (Table 1: 1).
             render_mode: ``None``, ``"ansi"`` (``render`` returns the text map) or
                 ``"human"`` (``render`` prints it).
+            collision_duration: How long the collision sensor reads 1 after a move into a
+                wall: ``"second_half"`` of the action or the ``"whole"`` action.
 
         Raises:
             ConfigError: If an argument is invalid.
@@ -203,6 +224,14 @@ class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
                 f"got {render_mode!r}",
             )
         self.render_mode = render_mode
+        if collision_duration not in COLLISION_DURATIONS:
+            raise config_error(
+                _OWNER,
+                "collision_duration",
+                f"collision_duration must be one of {', '.join(COLLISION_DURATIONS)}, "
+                f"got {collision_duration!r}",
+            )
+        self.collision_duration: str = collision_duration
 
         n_rows, n_cols = grid.shape
         self.action_space = spaces.Discrete(len(ACTION_NAMES))
@@ -255,7 +284,15 @@ class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
             A float64 array of shape ``(inputs_per_action, 3)``, columns :data:`SENSOR_NAMES`.
         """
         gen = self.np_random if rng is None else rng
-        return sensor_block(self.grid, from_pos, to_pos, collision, gen, self.inputs_per_action)
+        return sensor_block(
+            self.grid,
+            from_pos,
+            to_pos,
+            collision,
+            gen,
+            self.inputs_per_action,
+            self.collision_duration,
+        )
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -307,7 +344,7 @@ class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
             self.inputs_per_action,
             (self._vib[src], self._vib[dst]),
             (self._temp[src], self._temp[dst]),
-            collision,
+            collision_levels(collision, self.collision_duration),
             self.np_random,
         )
         self._pos = dst

@@ -37,6 +37,7 @@ from sgreward.envs.path_grid import (
     PathGridEnv,
     fill_sensor_rows,
 )
+from sgreward.experiment.probes import BranchRecorder
 
 __all__ = ["TRIALS_PER_CALL", "supports_compiled", "train_sgr_compiled"]
 
@@ -79,8 +80,17 @@ def _train(
     trace: NDArray[np.float64],
     integration: int,
     params: NDArray[np.float64],
+    whole_collision: bool,
+    rec_slot: NDArray[np.int64],
+    rec_reward: NDArray[np.float64],
+    rec_eval: NDArray[np.float64],
+    rec_active: NDArray[np.bool_],
+    rec_seen: NDArray[np.int64],
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """The loop of ``run_one`` for an SGR design; ``q`` and ``sgr`` change in place."""
+    """The loop of ``run_one`` for an SGR design; ``q``, ``sgr`` and ``rec_*`` change in place.
+
+    ``rec_*`` are the arrays of a :class:`~sgreward.experiment.probes.BranchRecorder`.
+    """
     trials = epsilons.shape[0]
     actions = np.zeros(trials, dtype=np.int64)
     returns = np.zeros(trials)
@@ -92,10 +102,14 @@ def _train(
         while True:
             action = epsilon_greedy(q[state], epsilons[trial], agent_rng)  # agent.act
             nxt = next_state[state, action]  # PathGridEnv.step
-            coll = 1.0 if collide[state, action] else 0.0
+            coll = 1.0 if collide[state, action] else 0.0  # collision_levels
             noise = env_rng.uniform(-1.0, 1.0, n_in)
             fill_sensor_rows(
-                (vib[state], vib[nxt]), (temp[state], temp[nxt]), (0.0, coll), noise, rows
+                (vib[state], vib[nxt]),
+                (temp[state], temp[nxt]),
+                (coll if whole_collision else 0.0, coll),
+                noise,
+                rows,
             )
             steps += 1
             terminated = nxt == goal
@@ -105,6 +119,13 @@ def _train(
             r_env = step_reward + (goal_reward if terminated else 0.0)
             reward = r_env + integrate_row(integration, params, sgr.m_e, sgr.active)
             q_update(q, state, action, reward, nxt, terminated, alpha, gamma)
+            slot = rec_slot[state, action]  # BranchRecorder.record
+            if slot >= 0:
+                pos = rec_seen[slot] % rec_reward.shape[1]
+                rec_reward[slot, pos] = reward
+                rec_eval[slot, pos, :] = sgr.m_e
+                rec_active[slot, pos, :] = sgr.active
+                rec_seen[slot] += 1
             total += reward
             state = nxt
             if terminated or truncated:
@@ -139,6 +160,7 @@ def train_sgr_compiled(
     generator: RewardGenerator,
     agent: QLearningAgent,
     epsilons: NDArray[np.float64],
+    recorder: BranchRecorder | None = None,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Train ``agent`` on ``env`` with SGR rewards ``r_EX + M*`` for ``len(epsilons)`` trials.
 
@@ -151,6 +173,7 @@ def train_sgr_compiled(
         generator: The design's fast-engine generator (see :func:`supports_compiled`).
         agent: The Q-learning agent (table, rates, exploration generator).
         epsilons: Exploration rate per trial, shape ``(trials,)``.
+        recorder: Records the branch actions of the run (as the Python loop does).
 
     Returns:
         Actions and summed rewards per trial, shapes ``(trials,)``.
@@ -162,6 +185,8 @@ def train_sgr_compiled(
     rows = np.empty((len(SENSOR_NAMES), env.inputs_per_action))
     trace = empty_trace(len(SENSOR_NAMES))
     eps = np.ascontiguousarray(epsilons, dtype=np.float64)
+    if recorder is None:
+        recorder = BranchRecorder(grid, (), 1, len(SENSOR_NAMES))
     parts = []
     # A few trials per compiled call: Ctrl-C and SIGTERM are handled between calls, so a
     # run stops within one chunk's time (compiled code cannot be interrupted).
@@ -188,6 +213,12 @@ def train_sgr_compiled(
                 trace,
                 kind,
                 params,
+                env.collision_duration == "whole",
+                recorder.slot,
+                recorder.reward,
+                recorder.evaluations,
+                recorder.active,
+                recorder.seen,
             )
         )
     actions = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, dtype=np.int64)

@@ -19,12 +19,14 @@ import numpy as np
 from sgreward._io import TempFiles
 from sgreward.config import dump_config
 from sgreward.envs.maps import parse_branch_label
+from sgreward.experiment.fidelity import SGR_METHODS, branch_tables, fidelity
 from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS, manual2_noise_free
-from sgreward.experiment.runner import ExperimentResult, branch_transition
+from sgreward.experiment.probes import branch_transition
+from sgreward.experiment.runner import ExperimentResult
+from sgreward.experiment.settings import readings_toml
 
 __all__ = ["summarize", "write_reproduction"]
 
-SGR_METHODS = ("PrevSGR", "PropSGR")
 RANKINGS = (("((5,b),down)", "((3,b),up)"), ("((3,f),up)", "((5,f),down)"))
 
 
@@ -32,26 +34,12 @@ def _r(x: float | np.floating[Any]) -> float:
     return round(float(x), 8)
 
 
-def _method_summary(result: ExperimentResult, method: str) -> dict[str, Any]:
+def _method_summary(
+    result: ExperimentResult, method: str, tables: dict[str, Any]
+) -> dict[str, Any]:
     runs = result.by_method(method)
     grid = result.grid
-    branch: dict[str, Any] = {}
-    evaluations: dict[str, Any] = {}
-    for label in result.settings.branches:
-        probes = [r.probes[label] for r in runs if label in r.probes]
-        if not probes:
-            continue
-        rewards = np.concatenate([p.rewards for p in probes])
-        branch[label] = {
-            "mean": _r(rewards.mean()),
-            "std": _r(rewards.std()),
-            "median": _r(np.median(rewards)),
-        }
-        if method in SGR_METHODS:
-            ev = np.concatenate([p.evaluations for p in probes if p.evaluations is not None])
-            evaluations[label] = {
-                name: _r(v) for name, v in zip(runs[0].sensor_names, ev.mean(axis=0), strict=True)
-            }
+    branch = tables[method]["rewards"]
     actions = np.stack([r.actions for r in runs]).astype(float)
     final = float(actions[:, -min(100, actions.shape[1]) :].mean())
     lengths = [len(r.greedy_path) - 1 for r in runs if r.reached_goal]
@@ -74,17 +62,19 @@ def _method_summary(result: ExperimentResult, method: str) -> dict[str, Any]:
         "actions_per_trial_mean": [_r(v) for v in actions.mean(axis=0)],
     }
     if method in SGR_METHODS:
-        out["sensor_evaluations"] = evaluations
+        out["sensor_evaluations"] = tables[method]["evaluations"]
     if method == "Manual2":
+        label_reading = result.settings.readings.label
         out["noise_free_branch_rewards"] = {
-            label: _r(manual2_noise_free(**_terrain(grid, label))) for label in branch
+            label: _r(manual2_noise_free(**_terrain(grid, label, label_reading)))
+            for label in branch
         }
     return out
 
 
-def _terrain(grid: Any, label: str) -> dict[str, bool]:
+def _terrain(grid: Any, label: str, reading: str) -> dict[str, bool]:
     """The terrain of the square a branch action enters."""
-    transition = branch_transition(grid, label)
+    transition = branch_transition(grid, label, reading)
     t = grid.terrain(transition[1] if transition else parse_branch_label(label)[0])
     return {"uneven": bool(t["uneven"]), "hot": bool(t["hot"])}
 
@@ -104,11 +94,15 @@ def summarize(result: ExperimentResult) -> dict[str, Any]:
             cfg.weighted_average.x4,
         ],
         "predictors": {s.name: vars(s.predictor) for s in cfg.sensors},
+        "units": ",".join(sorted({s.predictor.units for s in cfg.sensors})),
     }
+    tables = branch_tables(result, result.settings.readings)
+    methods = {m: _method_summary(result, m, tables) for m in result.settings.methods}
     return {
         "settings": settings,
         "seeds": list(result.settings.seeds),
-        "methods": {m: _method_summary(result, m) for m in result.settings.methods},
+        "methods": methods,
+        "fidelity": fidelity(tables, methods),
         "paper": {"rewards": PAPER_REWARDS, "evaluations": PAPER_EVALUATIONS},
     }
 
@@ -122,10 +116,14 @@ def tables_markdown(summary: dict[str, Any]) -> str:
     methods = summary["methods"]
     lines = ["# Reproduction of Tables 4-7", ""]
     seeds = summary["seeds"]
+    readings = summary["settings"]["readings"]
     lines.append(
         f"{len(seeds)} seeds, {summary['settings']['trials']} trials, "
-        f"{summary['settings']['probes']} probes per branch action and seed. "
-        "Ours: mean ± std (median) over all probes."
+        f"{summary['settings']['probes']} measurements per branch action and seed. "
+        "Ours: mean ± std (median) over all of them. Readings: "
+        + ", ".join(f"{k} = {v}" for k, v in readings.items())
+        + f", units = {summary['settings']['sgr']['units']}, "
+        f"gamma_e = {summary['settings']['sgr']['gamma_e']}."
     )
     for title, group in (
         ("Table 4 (manual rewards)", ("Manual1", "Manual2")),
@@ -165,6 +163,7 @@ def tables_markdown(summary: dict[str, Any]) -> str:
             ours = list(ev.values())
             cells = [f"{o:.6f} / {_fmt(p)}" for o, p in zip(ours, paper, strict=False)]
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += _fidelity_markdown(summary.get("fidelity"))
     lines += ["", "## Learned paths and convergence (Figs. 3-4)", ""]
     lines.append(
         "| design | ideal path | reached goal | greedy length | "
@@ -182,6 +181,37 @@ def tables_markdown(summary: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _fidelity_markdown(fid: dict[str, Any] | None) -> list[str]:
+    """The fidelity score under the tables (see :mod:`sgreward.experiment.fidelity`)."""
+    if not fid:
+        return []
+
+    def num(x: float | None) -> str:
+        return "n/a" if x is None else f"{x:.4f}"
+
+    lines = ["", "## Fidelity to the paper (lower is closer)", ""]
+    lines.append("| score | PrevSGR | PropSGR |")
+    lines.append("|---|---|---|")
+    for key, title in (
+        ("reward_mae", "reward MAE (Table 5)"),
+        ("evaluation_mae", "M_E MAE (Tables 6-7)"),
+    ):
+        row = fid[key]
+        lines.append(f"| {title} | {num(row.get('PrevSGR'))} | {num(row.get('PropSGR'))} |")
+    lines.append("")
+    extra = [f"score {num(fid.get('score'))}"]
+    if "manual2_mae" in fid:
+        extra.append(f"Manual2 MAE (Table 4) {num(fid['manual2_mae'])}")
+    if "table4_exact" in fid:
+        extra.append(f"Table 4 Manual1 exact: {'yes' if fid['table4_exact'] else 'no'}")
+    lines.append("; ".join(extra) + ".")
+    claims = ", ".join(
+        f"{k}: {'n/a' if v is None else ('yes' if v else 'no')}" for k, v in fid["claims"].items()
+    )
+    lines += ["", f"Claims of section 4.4 (Figs. 3-4): {claims}."]
+    return lines
+
+
 def _write_csvs(result: ExperimentResult, files: TempFiles) -> None:
     _, fh = files.new("actions_per_trial.csv")
     with fh:
@@ -194,16 +224,19 @@ def _write_csvs(result: ExperimentResult, files: TempFiles) -> None:
     with fh:
         w = csv.writer(fh)
         names = next((r.sensor_names for r in result.runs if r.method in SGR_METHODS), ())
-        w.writerow(["method", "seed", "label", "probe", "reward", *(f"M_E_{n}" for n in names)])
+        head = ["method", "seed", "reading", "label", "probe", "reward"]
+        w.writerow([*head, *(f"M_E_{n}" for n in names)])
         for run in result.runs:
-            for label, probe in run.probes.items():
-                for k, reward in enumerate(probe.rewards):
-                    ev = (
-                        []
-                        if probe.evaluations is None
-                        else [f"{v:.8f}" for v in probe.evaluations[k]]
-                    )
-                    w.writerow([run.method, run.seed, label, k, f"{reward:.8f}", *ev])
+            for reading, by_label in run.probes.items():
+                for label, probe in by_label.items():
+                    for k, reward in enumerate(probe.rewards):
+                        ev = (
+                            []
+                            if probe.evaluations is None
+                            else [f"{v:.8f}" for v in probe.evaluations[k]]
+                        )
+                        row = [run.method, run.seed, reading, label, k, f"{reward:.8f}", *ev]
+                        w.writerow(row)
 
 
 def write_reproduction(
@@ -223,7 +256,7 @@ def write_reproduction(
     files = TempFiles(out)
     texts = {
         "tables.md": tables_markdown(summary),
-        "config.toml": dump_config(result.config),
+        "config.toml": dump_config(result.config) + "\n" + readings_toml(result.settings.readings),
         "map.txt": result.grid.render() + "\n",
         "run.json": json.dumps(extra or {}, indent=1) + "\n",
     }

@@ -33,40 +33,33 @@ from sgreward.config import SGRConfig
 from sgreward.engines import make_generator
 from sgreward.envs.maps import (
     ACTION_NAMES,
-    MOVES,
     GridMap,
     Position,
-    parse_branch_label,
     square_name,
 )
-from sgreward.envs.path_grid import PathGridEnv, sensor_block
+from sgreward.envs.path_grid import PathGridEnv
 from sgreward.errors import ConfigError
 from sgreward.experiment.compiled import supports_compiled, train_sgr_compiled
-from sgreward.experiment.settings import ExperimentSettings
+from sgreward.experiment.probes import (
+    LABEL_READINGS,
+    BranchProbe,
+    BranchRecorder,
+    probe_final_state,
+    probe_key,
+)
+from sgreward.experiment.settings import ExperimentSettings, Readings
 from sgreward.gym.reward import SGRReward
-from sgreward.manual import ManualReward, manual_reward
+from sgreward.manual import ManualReward
 
 __all__ = [
-    "BranchProbe",
     "ExperimentResult",
     "RunResult",
-    "branch_transition",
     "default_jobs",
     "greedy_path",
     "make_env",
     "run_experiment",
     "run_one",
 ]
-
-
-@dataclass(frozen=True)
-class BranchProbe:
-    """Probes of one branch action: rewards ``(probes,)`` and evaluations ``(probes, n)``."""
-
-    label: str
-    rewards: NDArray[np.float64]
-    evaluations: NDArray[np.float64] | None
-    active: NDArray[np.bool_] | None
 
 
 @dataclass(frozen=True)
@@ -81,7 +74,8 @@ class RunResult:
         greedy_path: Squares of the greedy path after learning (Fig. 4), e.g. ``"4a"``.
         reached_goal: Whether the greedy path reaches the goal.
         ideal: Whether the greedy path is the map's ideal path.
-        probes: Branch probes by label (Tables 4-7).
+        probes: Branch measurements by label (Tables 4-7), for every label reading and
+            timing: ``probes[probe_key(reading, timing)][label]``.
         sensor_names: Column names of the probe evaluations.
     """
 
@@ -92,15 +86,25 @@ class RunResult:
     greedy_path: list[str]
     reached_goal: bool
     ideal: bool
-    probes: dict[str, BranchProbe]
+    probes: dict[str, dict[str, BranchProbe]]
     sensor_names: tuple[str, ...]
+
+    def branch_probes(self, readings: Readings) -> dict[str, BranchProbe]:
+        """The measurements under the settings' label reading and timing."""
+        return self.probes[probe_key(readings.label, readings.probe)]
 
 
 def make_env(
-    method: str, grid: GridMap, config: SGRConfig, max_steps: int, seed: int, engine: str = "fast"
+    method: str,
+    grid: GridMap,
+    config: SGRConfig,
+    max_steps: int,
+    seed: int,
+    engine: str = "fast",
+    collision: str = "second_half",
 ) -> Any:
     """The PathGrid env wrapped with the reward design ``method``."""
-    env = PathGridEnv(grid, max_steps=max_steps)
+    env = PathGridEnv(grid, max_steps=max_steps, collision_duration=collision)
     if method == "Manual1":
         return ManualReward(env, "constant", seed=seed)
     if method == "Manual2":
@@ -109,17 +113,6 @@ def make_env(
     if integration is None:
         raise ConfigError(f"unknown method {method!r}", field="methods")
     return SGRReward(env, make_generator(config, integration, engine), mode="add")
-
-
-def branch_transition(grid: GridMap, label: str) -> tuple[Position, Position, int] | None:
-    """``(origin, entered, action)`` of a label like ``"((3,b),up)"``; None if off the map."""
-    entered, action = parse_branch_label(label)
-    dr, dc = MOVES[action]
-    origin = (entered[0] - dr, entered[1] - dc)
-    for pos in (origin, entered):
-        if not grid.in_bounds(pos) or grid.is_wall(pos):
-            return None
-    return origin, entered, action
 
 
 def greedy_path(
@@ -146,68 +139,18 @@ def greedy_path(
     return path, False
 
 
-def _context(grid: GridMap, origin: Position) -> tuple[Position, Position] | None:
-    """The move into ``origin`` along the ideal path, if origin is on it and not the start."""
-    ideal = grid.ideal_path()
-    if origin in ideal and ideal.index(origin) > 0:
-        return ideal[ideal.index(origin) - 1], origin
-    return None
-
-
-def probe_branches(
-    wrapped: Any, grid: GridMap, settings: ExperimentSettings, rng: np.random.Generator
-) -> dict[str, BranchProbe]:
-    """Probe each branch action ``settings.probes`` times from copies of the final state.
-
-    Args:
-        wrapped: The design's env after learning (:class:`SGRReward` or ``ManualReward``).
-        grid: The map.
-        settings: ``branches`` and ``probes``.
-        rng: The probes' own noise (fresh sensor noise; the env's stream is untouched).
-    """
-    env: PathGridEnv = wrapped.unwrapped
-    out: dict[str, BranchProbe] = {}
-    for label in settings.branches:
-        transition = branch_transition(grid, label)
-        if transition is None:
-            continue
-        origin, entered, _ = transition
-        context = _context(grid, origin)
-        rewards = np.empty(settings.probes)
-        evaluations = []
-        actives = []
-        for k in range(settings.probes):
-            block = sensor_block(grid, origin, entered, False, rng, env.inputs_per_action)
-            if isinstance(wrapped, SGRReward):
-                gen = wrapped.generator.copy()
-                if context is not None:
-                    gen.evaluate_action(
-                        sensor_block(grid, *context, False, rng, env.inputs_per_action)
-                    )
-                res = gen.evaluate_action(block)
-                rewards[k] = env.step_reward + res.reward
-                evaluations.append(res.evaluations)
-                actives.append(res.active)
-            else:
-                info = {"terrain_to": grid.terrain(entered), "collision": False, "sensors": block}
-                rewards[k] = manual_reward(
-                    wrapped.variant, env.step_reward, info, rng, wrapped.weights
-                )
-        out[label] = BranchProbe(
-            label,
-            rewards,
-            np.array(evaluations) if evaluations else None,
-            np.array(actives) if actives else None,
-        )
-    return out
-
-
 def _train_python(
-    wrapped: Any, obs: Any, agent: QLearningAgent, settings: ExperimentSettings, n_cols: int
+    wrapped: Any,
+    obs: Any,
+    agent: QLearningAgent,
+    settings: ExperimentSettings,
+    n_cols: int,
+    recorder: BranchRecorder,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Q-learning over ``settings.trials`` trials, one env step per action (any design).
 
-    ``obs`` is the observation of the seeded reset that starts the first trial.
+    ``obs`` is the observation of the seeded reset that starts the first trial; the branch
+    actions are recorded into ``recorder``.
     """
     actions = np.zeros(settings.trials, dtype=np.int64)
     returns = np.zeros(settings.trials)
@@ -220,9 +163,10 @@ def _train_python(
         steps = 0
         while True:
             action = agent.act(state, eps)
-            obs, reward, terminated, truncated, _ = wrapped.step(action)
+            obs, reward, terminated, truncated, info = wrapped.step(action)
             nxt = int(obs[0]) * n_cols + int(obs[1])
             agent.update(state, action, float(reward), nxt, terminated)
+            recorder.record(state, action, float(reward), info.get("sgr"))
             total += float(reward)
             steps += 1
             state = nxt
@@ -258,7 +202,12 @@ def run_one(
     """
     env_ss, agent_ss, design_ss, probe_ss = np.random.SeedSequence(seed).spawn(4)
     design_seed = int(design_ss.generate_state(1)[0])
-    wrapped = make_env(method, grid, config, settings.max_steps, design_seed, settings.engine)
+    collision = settings.readings.collision
+    wrapped = make_env(
+        method, grid, config, settings.max_steps, design_seed, settings.engine, collision
+    )
+    names = wrapped.generator.sensor_names if isinstance(wrapped, SGRReward) else ()
+    recorder = BranchRecorder(grid, settings.branches, settings.probes, len(names))
     agent = QLearningAgent(
         grid.n_rows * grid.n_cols,
         len(ACTION_NAMES),
@@ -280,12 +229,19 @@ def run_one(
                 for t in range(settings.trials)
             ]
         )
-        actions, returns = train_sgr_compiled(wrapped.unwrapped, wrapped.generator, agent, epsilons)
+        actions, returns = train_sgr_compiled(
+            wrapped.unwrapped, wrapped.generator, agent, epsilons, recorder
+        )
     else:
-        actions, returns = _train_python(wrapped, obs, agent, settings, grid.n_cols)
+        actions, returns = _train_python(wrapped, obs, agent, settings, grid.n_cols, recorder)
     path, reached = greedy_path(agent, grid, settings.max_steps)
-    probes = probe_branches(wrapped, grid, settings, np.random.default_rng(probe_ss))
-    names = wrapped.generator.sensor_names if isinstance(wrapped, SGRReward) else ()
+    probe_rng = np.random.default_rng(probe_ss)
+    probes = {}
+    for reading in LABEL_READINGS:
+        probes[probe_key(reading, "final_state")] = probe_final_state(
+            wrapped, grid, settings.branches, settings.probes, reading, probe_rng
+        )
+        probes[probe_key(reading, "last_trials")] = recorder.probes(reading)
     return RunResult(
         method=method,
         seed=seed,

@@ -2,19 +2,141 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 from sgreward._validation import check_integer, check_number, config_error
 from sgreward.engines import ENGINES
+from sgreward.errors import ConfigError
 
-__all__ = ["METHODS", "PAPER_BRANCHES", "ExperimentSettings"]
+__all__ = [
+    "METHODS",
+    "PAPER_BRANCHES",
+    "ExperimentSettings",
+    "Readings",
+    "experiment_config",
+    "load_readings",
+    "readings_from_dict",
+    "readings_toml",
+]
 
 #: The four reward designs of section 4.4, in the paper's order.
 METHODS: tuple[str, ...] = ("Manual1", "Manual2", "PrevSGR", "PropSGR")
 
 #: The branch actions of Tables 4-7: (square entered, move), as the paper labels them.
 PAPER_BRANCHES: tuple[str, ...] = ("((3,b),up)", "((5,b),down)", "((3,f),up)", "((5,f),down)")
+
+
+def _choice(owner: str, field: str, value: object, allowed: tuple[str, ...]) -> None:
+    if not isinstance(value, str) or value not in allowed:
+        raise config_error(
+            owner, field, f"{field} must be one of {', '.join(allowed)}, got {value!r}"
+        )
+
+
+@dataclass(frozen=True)
+class Readings:
+    """How the experiment reads what the paper leaves open (the ``[experiment]`` table).
+
+    The SGR-side readings live in the SGR config: ``gamma_e`` (Eq. 12) and the
+    predictor's ``units``. The README ("How we read the paper") scores each combination
+    against Tables 5-7.
+
+    Attributes:
+        label: Where a tabulated action ``((r,c), move)`` starts: ``"entered"``, the move
+            enters ``(r,c)``; ``"start"``, the move is made from ``(r,c)``.
+        collision: How long the collision sensor reads 1 after a move into a wall:
+            ``"second_half"`` of the action or the ``"whole"`` action.
+        probe: When the tables' values are measured: ``"final_state"``, probes from
+            copies of the final state; ``"last_trials"``, what the agent received the last
+            times it took each branch action.
+        map: A packaged map (``paper``, ``branch-only``, ``minimal``) or a map file.
+    """
+
+    label: str = "entered"
+    collision: str = "second_half"
+    probe: str = "final_state"
+    map: str = "paper"
+
+    def __post_init__(self) -> None:
+        from sgreward.envs.path_grid import COLLISION_DURATIONS
+        from sgreward.experiment.probes import LABEL_READINGS, PROBE_TIMINGS
+
+        _choice("Readings", "label", self.label, LABEL_READINGS)
+        _choice("Readings", "collision", self.collision, COLLISION_DURATIONS)
+        _choice("Readings", "probe", self.probe, PROBE_TIMINGS)
+        if not isinstance(self.map, str) or not self.map.strip():
+            raise config_error(
+                "Readings", "map", f"map must be a map name or file, got {self.map!r}"
+            )
+
+
+_READING_FIELDS = ("label", "collision", "probe", "map")
+
+
+def readings_from_dict(data: Mapping[str, Any] | None) -> Readings:
+    """Validate an ``[experiment]`` table (absent fields take the defaults).
+
+    Raises:
+        ConfigError: On an unknown field or value, naming it.
+    """
+    if data is None:
+        return Readings()
+    if not isinstance(data, Mapping):
+        raise config_error("experiment", "experiment", "[experiment] must be a table")
+    for key in data:
+        if key not in _READING_FIELDS:
+            raise config_error(
+                "experiment",
+                key,
+                f"unknown field {key!r} (allowed: {', '.join(_READING_FIELDS)})",
+            )
+    return Readings(**dict(data))
+
+
+def load_readings(path: str | Path) -> Readings:
+    """The ``[experiment]`` table of a config file (defaults where it has none).
+
+    Raises:
+        ConfigError: If the file cannot be read or the table is invalid, naming the file.
+    """
+    from sgreward.config import read_toml
+
+    data = read_toml(path)
+    try:
+        return readings_from_dict(data.get("experiment"))
+    except ConfigError as exc:
+        raise ConfigError(
+            f"{path}: experiment: {exc.detail}", file=str(path), field=exc.field
+        ) from None
+
+
+def experiment_config(path: str | Path | None = None) -> tuple[Any, Readings]:
+    """The SGR config and the readings of a config file (None: ``configs/paper.toml``).
+
+    Returns:
+        ``(SGRConfig, Readings)``.
+    """
+    from importlib import resources
+
+    from sgreward.config import load_config
+
+    if path is not None:
+        return load_config(path), load_readings(path)
+    ref = resources.files("sgreward").joinpath("configs", "paper.toml")
+    with resources.as_file(ref) as packaged:
+        return load_config(packaged), load_readings(packaged)
+
+
+def readings_toml(readings: Readings) -> str:
+    """The ``[experiment]`` table of ``readings``, as :func:`readings_from_dict` reads it."""
+    lines = ["[experiment]"]
+    for name in _READING_FIELDS:
+        value = str(getattr(readings, name)).replace("\\", "\\\\").replace('"', '\\"')
+        lines.append(f'{name} = "{value}"')
+    return "\n".join(lines) + "\n"
 
 
 @dataclass(frozen=True)
@@ -34,6 +156,7 @@ class ExperimentSettings:
         methods: The reward designs to run (subset of :data:`METHODS`).
         branches: Branch labels to probe, e.g. ``"((3,b),up)"``.
         engine: ``"fast"`` or ``"reference"`` (see :func:`sgreward.make_generator`).
+        readings: How the experiment reads what the paper leaves open.
     """
 
     trials: int = 1000
@@ -48,21 +171,22 @@ class ExperimentSettings:
     methods: tuple[str, ...] = METHODS
     branches: tuple[str, ...] = field(default=PAPER_BRANCHES)
     engine: str = "fast"
+    readings: Readings = field(default_factory=Readings)
 
     def __post_init__(self) -> None:
         owner = "ExperimentSettings"
-        check_integer(owner, "trials", self.trials, ge=1)
-        check_integer(owner, "max_steps", self.max_steps, ge=1)
+        check_integer(owner, "trials", self.trials, ge=1, le=10**6, why="a run's length")
+        check_integer(owner, "max_steps", self.max_steps, ge=1, le=10**6, why="a trial's length")
         check_number(owner, "alpha", self.alpha, gt=0, le=1)
         check_number(owner, "gamma", self.gamma, ge=0, le=1)
         check_number(owner, "epsilon0", self.epsilon0, ge=0, le=1)
         check_number(owner, "epsilon_decay", self.epsilon_decay, gt=0, le=1)
-        check_number(owner, "q_init", self.q_init)
-        check_integer(owner, "probes", self.probes, ge=1)
+        check_number(owner, "q_init", self.q_init, ge=-1e6, le=1e6, why="Q's initial value")
+        check_integer(owner, "probes", self.probes, ge=1, le=10**4, why="probes per branch")
         if not self.seeds:
             raise config_error(owner, "seeds", "seeds must not be empty")
         for seed in self.seeds:
-            check_integer(owner, "seeds", seed, ge=0)
+            check_integer(owner, "seeds", seed, ge=0, le=2**63 - 1, why="a NumPy seed")
         if len(set(self.seeds)) != len(self.seeds):
             raise config_error(owner, "seeds", f"seeds must be distinct, got {list(self.seeds)}")
         if not self.methods:
@@ -73,6 +197,8 @@ class ExperimentSettings:
                     owner, "methods", f"unknown method {method!r}; choose from {', '.join(METHODS)}"
                 )
 
+        if not isinstance(self.readings, Readings):
+            raise config_error(owner, "readings", "readings must be a Readings")
         if self.engine not in ENGINES:
             raise config_error(
                 owner, "engine", f"engine must be one of {ENGINES}, got {self.engine!r}"
