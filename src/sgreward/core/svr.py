@@ -121,6 +121,83 @@ def _optimal_at_start(y: NDArray[np.int8], g: NDArray[np.float64], tol: float) -
 
 
 @jit
+def _select_i(
+    yf: NDArray[np.float64],
+    g: NDArray[np.float64],
+    upm: NDArray[np.float64],
+    lowm: NDArray[np.float64],
+    n: int,
+) -> tuple[float, int, float]:
+    """WSS 3's first index: the last maximum of -y g over I_up, and max of y g over I_low.
+
+    Four interleaved lanes break the loop's dependency chain; the lanes' results are
+    combined so that the index is the last one holding the maximum, as in libsvm.
+    """
+    b0 = b1 = b2 = b3 = -math.inf
+    i0 = i1 = i2 = i3 = -1
+    m0 = m1 = m2 = m3 = -math.inf
+    t = 0
+    while t + 4 <= n:
+        v0 = -yf[t] * g[t] + upm[t]
+        v1 = -yf[t + 1] * g[t + 1] + upm[t + 1]
+        v2 = -yf[t + 2] * g[t + 2] + upm[t + 2]
+        v3 = -yf[t + 3] * g[t + 3] + upm[t + 3]
+        if v0 >= b0:
+            b0, i0 = v0, t
+        if v1 >= b1:
+            b1, i1 = v1, t + 1
+        if v2 >= b2:
+            b2, i2 = v2, t + 2
+        if v3 >= b3:
+            b3, i3 = v3, t + 3
+        m0 = max(m0, yf[t] * g[t] + lowm[t])
+        m1 = max(m1, yf[t + 1] * g[t + 1] + lowm[t + 1])
+        m2 = max(m2, yf[t + 2] * g[t + 2] + lowm[t + 2])
+        m3 = max(m3, yf[t + 3] * g[t + 3] + lowm[t + 3])
+        t += 4
+    while t < n:
+        v0 = -yf[t] * g[t] + upm[t]
+        if v0 >= b0:
+            b0, i0 = v0, t
+        m0 = max(m0, yf[t] * g[t] + lowm[t])
+        t += 1
+    best, idx = b0, i0
+    for b, k in ((b1, i1), (b2, i2), (b3, i3)):
+        if b > best or (b == best and k > idx):
+            best, idx = b, k
+    if best == -math.inf:
+        idx = -1
+    return best, idx, max(max(m0, m1), max(m2, m3))
+
+
+@jit
+def _last_min(values: NDArray[np.float64], n: int) -> int:
+    """The last index of the minimum of ``values[:n]`` if it is finite, else -1."""
+    b0 = b1 = b2 = b3 = math.inf
+    i0 = i1 = i2 = i3 = -1
+    t = 0
+    while t + 4 <= n:
+        if values[t] <= b0:
+            b0, i0 = values[t], t
+        if values[t + 1] <= b1:
+            b1, i1 = values[t + 1], t + 1
+        if values[t + 2] <= b2:
+            b2, i2 = values[t + 2], t + 2
+        if values[t + 3] <= b3:
+            b3, i3 = values[t + 3], t + 3
+        t += 4
+    while t < n:
+        if values[t] <= b0:
+            b0, i0 = values[t], t
+        t += 1
+    best, idx = b0, i0
+    for b, k in ((b1, i1), (b2, i2), (b3, i3)):
+        if b < best or (b == best and k > idx):
+            best, idx = b, k
+    return idx if best < math.inf else -1
+
+
+@jit
 def _masks(y: int, status: int) -> tuple[float, float]:
     """0 or -inf: whether a variable is in I_up (may increase) and in I_low (may decrease)."""
     up = status != _UPPER if y == 1 else status != _LOWER
@@ -243,6 +320,9 @@ def solve_epsilon_svr(
         yf[t] = y[t]
         upm[t], lowm[t] = _masks(y[t], status[t])
     obj_buf = np.empty(l2)
+    signf = np.empty(l2, dtype=np.float32)
+    for t in range(l2):
+        signf[t] = sign[t]
     q_i = np.empty(l2, dtype=np.float32)
     q_j = np.empty(l2, dtype=np.float32)
     active_size = l2
@@ -291,6 +371,7 @@ def solve_epsilon_svr(
                             p[t], p[u] = p[u], p[t]
                             g_bar[t], g_bar[u] = g_bar[u], g_bar[t]
                             yf[t], yf[u] = yf[u], yf[t]
+                            signf[t], signf[u] = signf[u], signf[t]
                             upm[t], upm[u] = upm[u], upm[t]
                             lowm[t], lowm[u] = lowm[u], lowm[t]
                             break
@@ -300,39 +381,21 @@ def solve_epsilon_svr(
         i = j = -1
         for attempt in range(2):
             # gmax over I_up of -y g (libsvm keeps the last maximum), gmax2 over I_low of y g
-            gmax = -math.inf
-            gmax2 = -math.inf
-            for t in range(active_size):
-                yt = yf[t]
-                gmax = max(gmax, -yt * g[t] + upm[t])
-                gmax2 = max(gmax2, yt * g[t] + lowm[t])
-            i = -1
-            if gmax > -math.inf:
-                for t in range(active_size - 1, -1, -1):
-                    if -yf[t] * g[t] + upm[t] == gmax:
-                        i = t
-                        break
+            gmax, i, gmax2 = _select_i(yf, g, upm, lowm, active_size)
             j = -1
             if gmax + gmax2 >= tol and i != -1:
                 row, si, yi = sample[i], np.float32(sign[i]), yf[i]
                 two_yi = 2.0 * yi
                 qdi = qd[i]
-                best = math.inf
                 for t in range(active_size):
-                    q = si * np.float32(sign[t]) * kmat[row, sample[t]]
+                    q = si * signf[t] * kmat[row, sample[t]]
                     q_i[t] = q
                     grad_diff = gmax + yf[t] * g[t]
                     quad = (qdi + qd[t]) - (two_yi * yf[t]) * np.float64(q)
                     quad = quad if quad > 0 else _TAU
                     obj = -(grad_diff * grad_diff) / quad
-                    obj = obj if (grad_diff > 0 and lowm[t] == 0.0) else math.inf
-                    obj_buf[t] = obj
-                    best = min(best, obj)
-                if best < math.inf:
-                    for t in range(active_size - 1, -1, -1):
-                        if obj_buf[t] == best:
-                            j = t
-                            break
+                    obj_buf[t] = obj if (grad_diff > 0 and lowm[t] == 0.0) else math.inf
+                j = _last_min(obj_buf, active_size)
             if j != -1 or attempt == 1:
                 break
             # optimal on the active set: reconstruct the whole gradient and check again
@@ -346,7 +409,7 @@ def solve_epsilon_svr(
         # the two-variable step, bounds handled as libsvm does (unit weights: C_i = C_j)
         row_j, sj = sample[j], np.float32(sign[j])
         for t in range(active_size):
-            q_j[t] = sj * np.float32(sign[t]) * kmat[row_j, sample[t]]
+            q_j[t] = sj * signf[t] * kmat[row_j, sample[t]]
         old_i, old_j = alpha[i], alpha[j]
         if y[i] != y[j]:
             quad = qd[i] + qd[j] + 2.0 * np.float64(q_i[j])
