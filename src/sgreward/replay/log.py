@@ -35,10 +35,11 @@ import re
 from collections.abc import Generator, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 
+from sgreward._types import FloatArray
 from sgreward.core.generator import ActionEvaluation
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
@@ -47,6 +48,7 @@ __all__ = [
     "ActionRecord",
     "LogReplay",
     "evaluate_log",
+    "read_blocks",
 ]
 
 
@@ -91,6 +93,16 @@ class ActionRecord:
     def reward(self) -> float:
         """``M*`` of the action (Eq. 17 or 14)."""
         return self.result.reward
+
+
+_Row = tuple[list[float], int, float | None, str | None]
+
+
+class _SensorNames:
+    """Stands in for a generator where only the sensor names are needed (:func:`read_blocks`)."""
+
+    def __init__(self, names: tuple[str, ...]):
+        self.sensor_names = names
 
 
 class _BadRow(Exception):
@@ -187,6 +199,7 @@ class LogReplay(Iterator[ActionRecord]):
             raise ConfigError(f"evaluate_log: chunk_rows must be >= 1, got {chunk_rows!r}")
         self.path = Path(path)
         self.generator = generator
+        self.sensor_names: tuple[str, ...] = tuple(generator.sensor_names)
         self.inputs_per_action = inputs_per_action
         self.action_column = action_column
         self.time_column = time_column
@@ -295,8 +308,9 @@ class LogReplay(Iterator[ActionRecord]):
                 )
         return None
 
-    def _run(self) -> Generator[ActionRecord, None, None]:
-        names = self.generator.sensor_names
+    def _rows(self) -> Generator[_Row, None, None]:
+        """Parse the file: ``(values, line, time, label)`` per good row, bad rows handled."""
+        names = self.sensor_names
         with self._open() as f:
             reader = csv.reader(f)
             try:
@@ -325,8 +339,6 @@ class LogReplay(Iterator[ActionRecord]):
             )
             width = len(header)
             columns = list(zip(sensor_idx, names, strict=True))
-            per_action = self.inputs_per_action
-            action = _Action(self.generator, self.chunk_rows)
             while True:
                 try:
                     row = next(reader)
@@ -376,16 +388,72 @@ class LogReplay(Iterator[ActionRecord]):
                 except _BadRow as exc:
                     self._bad(exc)
                     continue
-                if act_idx is not None and action.count and label != action.label:
-                    yield self._record(action)
-                    action = _Action(self.generator, self.chunk_rows)
+                yield values, line, t, label
+
+    def _actions(self) -> Generator[tuple[str, Any], None, None]:
+        """Group the rows into actions: ``("row", row)`` per row, ``("end", None)`` per action."""
+        per_action = self.inputs_per_action
+        count = 0
+        current: str | None = None
+        for values, line, t, label in self._rows():
+            if self.action_column is not None and count and label != current:
+                yield "end", None
+                count = 0
+            current = label
+            yield "row", (values, line, t, label)
+            count += 1
+            if per_action is not None and count == per_action:
+                yield "end", None
+                count = 0
+        if count:
+            yield "end", None
+
+    def _run(self) -> Generator[ActionRecord, None, None]:
+        action = _Action(self.generator, self.chunk_rows)
+        for kind, item in self._actions():
+            if kind == "row":
+                values, line, t, label = item
                 action.label = label
                 action.add(values, line, t)
-                if per_action is not None and action.count == per_action:
-                    yield self._record(action)
-                    action = _Action(self.generator, self.chunk_rows)
-            if action.count:
+            else:
                 yield self._record(action)
+                action = _Action(self.generator, self.chunk_rows)
+
+    def blocks(self) -> Generator[tuple[FloatArray, int, int], None, None]:
+        """The log's actions as raw blocks, without evaluating them.
+
+        Yields:
+            ``(block (n_inputs, n_sensors), first_line, last_line)`` per action, grouped as
+            the replay groups them; bad rows are refused or skipped as for the replay.
+        """
+        rows: list[list[float]] = []
+        first = last = 0
+        for kind, item in self._actions():
+            if kind == "row":
+                values, line, _, _ = item
+                if not rows:
+                    first = line
+                rows.append(values)
+                last = line
+            else:
+                yield np.array(rows, dtype=np.float64), first, last
+                rows = []
+
+
+def read_blocks(
+    path: str | os.PathLike[str],
+    sensor_names: tuple[str, ...],
+    inputs_per_action: int | None = None,
+    action_column: str | None = None,
+    skip_bad: bool = False,
+) -> LogReplay:
+    """A log's actions as raw blocks, read as :func:`evaluate_log` reads them.
+
+    Iterate ``reader.blocks()`` for ``(block, first_line, last_line)``; the counters
+    (``rows``, ``skipped``) are those of :class:`LogReplay`.
+    """
+    names = _SensorNames(tuple(sensor_names))
+    return LogReplay(path, names, inputs_per_action, action_column, skip_bad)  # type: ignore[arg-type]
 
 
 def evaluate_log(
