@@ -118,3 +118,14 @@ def test_compiled_loop_handles_per_sensor_predictor_settings():
     for key, by_label in a.probes.items():
         for label, probe in by_label.items():
             np.testing.assert_array_equal(probe.rewards, b.probes[key][label].rewards)
+
+
+def test_compiled_loop_clips_readings_beyond_a_sensors_range_as_the_wrapper_does():
+    """A vibration max of 3 (uneven squares read 8): both loops saturate alike (Eq. 1-3)."""
+    vib = dataclasses.replace(CONFIG.sensors[0], max=3.0, delta0=2.0)
+    config = CONFIG.replace(sensors=(vib, *CONFIG.sensors[1:]))
+    settings = ExperimentSettings(trials=15, probes=2)
+    a = run_one("PropSGR", 3, settings, config, GRIDS["default"], compiled=True)
+    b = run_one("PropSGR", 3, settings, config, GRIDS["default"], compiled=False)
+    assert a.actions.tolist() == b.actions.tolist()
+    np.testing.assert_array_equal(a.returns, b.returns)

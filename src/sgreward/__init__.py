@@ -43,6 +43,8 @@ _EXPORTS: dict[str, str] = {
     "SensorSpec": "sgreward.core.sensor",
     "SensorState": "sgreward.core.generator",
     "WeightedAverageIntegration": "sgreward.core.integration",
+    "calibrate": "sgreward.calibration.fit",
+    "fit_calibration": "sgreward.calibration.fit",
     "combine": "sgreward.core.indicators",
     "dump_config": "sgreward.config",
     "load_config": "sgreward.config",
@@ -78,9 +80,11 @@ __all__ = [
     "SensorState",
     "WeightedAverageIntegration",
     "__version__",
+    "calibrate",
     "combine",
     "dump_config",
     "envs",
+    "fit_calibration",
     "load_config",
     "magnitude",
     "make_generator",
@@ -107,6 +111,7 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # the names as mypy and IDEs see them
     from sgreward import envs
+    from sgreward.calibration.fit import calibrate, fit_calibration
     from sgreward.config import SGRConfig, dump_config, load_config, paper_config
     from sgreward.core.generator import (
         DEFAULT_GAMMA_E,

@@ -36,11 +36,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"sgreward {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    from sgreward.cli.calibrate import add_calibrate_parser
     from sgreward.cli.evaluate import add_evaluate_parser
     from sgreward.cli.reproduce import add_reproduce_parser
 
     add_reproduce_parser(sub)
     add_evaluate_parser(sub)
+    add_calibrate_parser(sub)
     return parser
 
 

@@ -1,0 +1,16 @@
+"""Sensor constants set from a recording of normal operation (``sgreward calibrate``).
+
+* :mod:`sgreward.calibration.fit`: :func:`calibrate` and :func:`fit_calibration`;
+* :mod:`sgreward.calibration.tail`: tail quantiles of per-action maxima;
+* :mod:`sgreward.calibration.report`: the config file, a plot and a report.
+"""
+
+from sgreward.calibration.fit import (
+    INDICATORS,
+    Calibration,
+    SensorCalibration,
+    calibrate,
+    fit_calibration,
+)
+
+__all__ = ["INDICATORS", "Calibration", "SensorCalibration", "calibrate", "fit_calibration"]

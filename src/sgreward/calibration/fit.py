@@ -1,0 +1,340 @@
+"""Setting each sensor's constants from a recording of normal operation (issue: calibrate).
+
+The paper ends: "Many parameters are set manually according to the sensor, so automatic
+setting ... is needed." :func:`calibrate` sets them so that normal operation rates every
+sensor at 0.5 or above (no danger) except at a chosen false-alarm rate ``alpha`` per
+action, and departures beyond what normal operation shows fall below 0.5. ``alpha`` is
+split evenly over the (sensor, indicator) tests that can fire (Bonferroni), and each
+test's threshold is the upper quantile of its per-action maximum at that rate
+(:func:`sgreward.calibration.tail.upper_quantile`: empirical, or a generalized Pareto
+tail beyond the data):
+
+* **magnitude** (Eq. 1): ``E_M < 0.5`` exactly when the action's running mean ``mu``
+  (Eq. 2) exceeds ``(max + delta) / 2``. With ``delta0`` the normal level ``m`` (the
+  threshold then stays near it, Eq. 3), ``max = 2 theta - delta_low`` puts that crossing
+  at ``theta`` or above it, where ``theta`` is the quantile of the per-action maximum of
+  ``mu`` and ``delta_low`` the lowest threshold Eq. 3 reaches over the normal data.
+  ``N`` sets the sigmoid's width: ``E_M(m) = 1 - p`` and ``E_M(max) = p`` for the test's
+  rate ``p``.
+* **predictability** (Eq. 4): ``E_P < 0.5`` exactly when the prediction error ``D``
+  (Eq. 5, of the predictor fitted as SGR fits it, Eqs. 5-6) exceeds ``sqrt(S ln 2)``; ``S``
+  puts that at the quantile of the per-action maximum of ``D``.
+* **time with no input** (Eq. 7): ``E_T < 0.5`` exactly when the counter ``d`` (Eq. 8)
+  exceeds ``k ln 2``; ``k`` puts that one zero input past the longest zero run normal
+  operation shows (or its tail quantile, if larger). A sensor whose normal inputs are
+  mostly 0 (a bump switch) is *silent*: the indicator is switched off (``k`` at its bound)
+  rather than let ``d`` grow into a false alarm, as the paper's own collision sensor does.
+* ``min`` and ``max`` come from the data unless given: ``min = min(0, smallest input)``
+  (so that a silent input of 0 stays visible to Eq. 7), ``max`` as above. A given range
+  (the sensor's physical one) is kept, except that ``max`` is raised where Eq. 1 needs a
+  higher crossing than ``(max + m) / 2`` to keep its rate (readings never reach the
+  raised part, so nothing is clipped that was not before).
+
+What SGR cannot see, whatever the constants: a sensor stuck at a normal non-zero value
+(perfectly predictable, normal in magnitude, never 0), and a fall of the level (Eq. 1
+looks only upwards).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from sgreward._types import FloatArray
+from sgreward._validation import check_number, real_array
+from sgreward.calibration.tail import upper_quantile
+from sgreward.config import SGRConfig, paper_config
+from sgreward.core.generator import RewardGenerator
+from sgreward.core.sensor import SensorSpec
+from sgreward.errors import ConfigError, SensorInputError
+
+__all__ = ["INDICATORS", "Calibration", "SensorCalibration", "calibrate", "fit_calibration"]
+
+#: The indicators a calibration sets, in the order of the rates it reports.
+INDICATORS = ("magnitude", "predictability", "no_input")
+_LN2 = math.log(2.0)
+_K_OFF = 1e15  # SensorSpec's bound: E_T < 0.5 only after ~7e14 zero inputs in a row
+
+
+@dataclass(frozen=True)
+class SensorCalibration:
+    """What the calibration found and set for one sensor.
+
+    Attributes:
+        name: The sensor.
+        kind: ``"busy"`` (rarely 0), ``"silent"`` (mostly 0: Eq. 7 switched off) or
+            ``"constant"`` (one value throughout; its range must be given).
+        level: ``m``, the mean normal input (``delta0``).
+        theta: The running mean above which Eq. 1 indicates danger.
+        error: The prediction error above which Eq. 4 indicates danger.
+        zeros: The zero count above which Eq. 7 indicates danger (inf when off).
+        rate: The rate each test was set to (:data:`INDICATORS`; 0 for a test that is off).
+        measured: The share of the normal actions each test fired on, in sample.
+        maxima: Per-action maxima of ``mu``, ``D`` and ``d`` (for the report's plot).
+    """
+
+    name: str
+    kind: str
+    level: float
+    theta: float
+    error: float
+    zeros: float
+    rate: tuple[float, float, float]
+    measured: tuple[float, float, float]
+    maxima: tuple[FloatArray, FloatArray, FloatArray]
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A calibration: the config, and per sensor what was found and how often it fires.
+
+    Attributes:
+        config: The calibrated SGR config.
+        sensors: One :class:`SensorCalibration` per sensor.
+        false_alarm: The requested rate per action, over all sensors and indicators.
+        n_actions: Actions of normal operation used.
+        measured: The share of those actions on which any sensor indicated danger.
+    """
+
+    config: SGRConfig
+    sensors: tuple[SensorCalibration, ...]
+    false_alarm: float
+    n_actions: int
+    measured: float
+
+
+def _blocks(
+    normal: FloatArray | Iterable[FloatArray], n_sensors: int, inputs_per_action: int | None
+) -> list[FloatArray]:
+    if isinstance(normal, np.ndarray) or (
+        isinstance(normal, list | tuple) and normal and not isinstance(normal[0], np.ndarray)
+    ):
+        data = real_array(normal, "normal", None)
+        if data.ndim != 2 or data.shape[1] != n_sensors:
+            raise SensorInputError(
+                f"normal must have shape (n_inputs, {n_sensors}), got {data.shape}"
+            )
+        if inputs_per_action is None:
+            raise ConfigError(
+                "calibrate: give inputs_per_action to split a single block into actions",
+                field="inputs_per_action",
+            )
+        n = data.shape[0] // inputs_per_action
+        blocks = [data[k * inputs_per_action : (k + 1) * inputs_per_action] for k in range(n)]
+    else:
+        blocks = [real_array(b, "normal block", None) for b in normal]
+    for k, block in enumerate(blocks):
+        if block.ndim != 2 or block.shape[1] != n_sensors or block.shape[0] == 0:
+            raise SensorInputError(
+                f"normal action {k} has shape {block.shape}, expected (n_inputs, {n_sensors})"
+            )
+        if not np.isfinite(block).all():
+            row, col = (int(i) for i in np.argwhere(~np.isfinite(block))[0])
+            raise SensorInputError(
+                f"normal action {k}, input {row}, column {col} is not finite; drop such "
+                "rows first (sgreward calibrate --skip-bad does)",
+                index=row,
+            )
+    if not blocks:
+        raise SensorInputError("normal holds no action")
+    return blocks
+
+
+def _spec_for(item: str | SensorSpec) -> tuple[str, SensorSpec | None]:
+    if isinstance(item, SensorSpec):
+        return item.name, item
+    if isinstance(item, str) and item.strip():
+        return item, None
+    raise ConfigError(f"calibrate: a sensor must be a name or a SensorSpec, got {item!r}")
+
+
+def fit_calibration(
+    normal: FloatArray | Iterable[FloatArray],
+    sensors: Sequence[str | SensorSpec],
+    false_alarm: float = 1e-3,
+    inputs_per_action: int | None = None,
+    base: SGRConfig | None = None,
+) -> Calibration:
+    """Calibrate every sensor from normal operation; see the module docstring.
+
+    Args:
+        normal: Normal operation: one block ``(n_inputs, n_sensors)`` (with
+            ``inputs_per_action``) or an iterable of action blocks ``(n_k, n_sensors)``,
+            columns in the order of ``sensors``.
+        sensors: A name per column, or a :class:`SensorSpec` whose ``min`` and ``max`` (the
+            sensor's physical range) are kept and whose other constants are set.
+        false_alarm: The rate per action at which normal operation may indicate danger,
+            over all sensors and indicators, in (0, 0.5].
+        inputs_per_action: Inputs per action, to split a single block.
+        base: Where ``gamma_e``, the integration, ``beta``, ``gamma_t`` and the predictor
+            come from (default: the paper's config).
+
+    Raises:
+        ConfigError: On too little data for the rate, a constant sensor without a given
+            range, or a bad argument.
+        SensorInputError: On malformed or non-finite normal data.
+    """
+    alpha = check_number("calibrate", "false_alarm", false_alarm, gt=0, le=0.5)
+    base = paper_config() if base is None else base
+    template = base.sensors[0]
+    named = [_spec_for(s) for s in sensors]
+    if not named:
+        raise ConfigError("calibrate: name at least one sensor", field="sensors")
+    blocks = _blocks(normal, len(named), inputs_per_action)
+    data = np.concatenate(blocks)
+    kinds, tests = [], 0
+    for j, (name, given) in enumerate(named):
+        column = data[:, j]
+        if column.min() == column.max() and given is None:
+            raise ConfigError(
+                f"sensor {name!r} is constant ({float(column[0])!r}) in the normal data: give its "
+                "range as SensorSpec(name, min, max) (in a config: [[sensor]] min and max), "
+                "or leave it out",
+                field="sensors",
+            )
+        kind = "constant" if column.min() == column.max() else (
+            "silent" if np.mean(column == 0.0) >= 0.5 else "busy"
+        )  # fmt: skip
+        kinds.append(kind)
+        tests += 3 if kind == "busy" else 2
+    p = alpha / tests
+    specs: list[SensorSpec] = []
+    found: list[tuple[float, float, FloatArray]] = []
+    for j, (name, given) in enumerate(named):
+        level, theta, delta_low, mu_max = _magnitude(blocks, j, p, name, template.beta)
+        low = float(min(0.0, data[:, j].min()))
+        if given is not None:  # the given range, widened upwards if the rate needs it
+            lo, hi = given.min, max(given.max, 2.0 * theta - delta_low)
+            level = float(min(max(level, lo), hi - 1e-12 * (hi - lo)))
+            theta = (hi + level) / 2.0
+        else:
+            hi = max(2.0 * theta - delta_low, theta + 1e-9 * max(abs(theta), 1.0))
+            lo = low if low < level else level - (hi - level)
+        n = 1.0 / (2.0 * math.log((1.0 - p) / p))
+        predictor = given.predictor if given is not None else template.predictor
+        specs.append(
+            SensorSpec(
+                name,
+                lo,
+                hi,
+                n=n,
+                delta0=level,
+                beta=template.beta,
+                s=1e30,
+                k=1e6,
+                gamma_t=template.gamma_t,
+                out_of_range=template.out_of_range,
+                predictor=predictor,
+            )
+        )
+        found.append((level, theta, mu_max))
+    err_max, zero_max = _errors_and_zeros(blocks, specs, base)
+    final, calibrated = [], []
+    for j, spec in enumerate(specs):
+        level, theta, mu_max = found[j]
+        span = spec.max - spec.min
+        error = upper_quantile(err_max[j], p, f"prediction error of {spec.name!r}")
+        error = max(error, 1e-6 * span)
+        if kinds[j] == "busy":
+            zeros = max(upper_quantile(zero_max[j], p, f"zero runs of {spec.name!r}"),
+                        float(zero_max[j].max())) + 1.0  # fmt: skip
+            k = zeros / _LN2
+        else:
+            zeros, k = math.inf, _K_OFF
+        s = min(error * error / _LN2, 1e30)
+        final.append(dataclasses.replace(spec, s=s, k=min(k, _K_OFF)))
+        calibrated.append((spec.name, kinds[j], level, theta, error, zeros))
+    config = base.replace(sensors=tuple(final), source=None)
+    measured, any_rate = _measure(blocks, config)
+    out = []
+    for j, (name, kind, level, theta, error, zeros) in enumerate(calibrated):
+        rate = (p, p, p if kind == "busy" else 0.0)
+        maxima = (found[j][2], err_max[j], zero_max[j])
+        out.append(
+            SensorCalibration(name, kind, level, theta, error, zeros, rate, measured[j], maxima)
+        )
+    return Calibration(config, tuple(out), alpha, len(blocks), any_rate)
+
+
+def calibrate(
+    normal: FloatArray | Iterable[FloatArray],
+    sensors: Sequence[str | SensorSpec],
+    false_alarm: float = 1e-3,
+    inputs_per_action: int | None = None,
+    base: SGRConfig | None = None,
+) -> SGRConfig:
+    """The SGR config :func:`fit_calibration` sets from normal operation (same arguments)."""
+    return fit_calibration(normal, sensors, false_alarm, inputs_per_action, base).config
+
+
+def _magnitude(
+    blocks: list[FloatArray], j: int, p: float, name: str, beta: float
+) -> tuple[float, float, float, FloatArray]:
+    """Column ``j`` under Eqs. 1-3: ``(m, theta, lowest delta, per-action max of mu)``.
+
+    ``delta`` (Eq. 3) follows the running means from ``delta0 = m``; its lowest value
+    lowers Eq. 1's crossing ``(max + delta) / 2`` most, so ``max`` is set against it.
+    """
+    maxima = np.empty(len(blocks))
+    means = []
+    for k, block in enumerate(blocks):
+        x = block[:, j]
+        running = np.cumsum(x) / np.arange(1, x.shape[0] + 1)
+        maxima[k] = running.max()
+        means.append(running)
+    mu = np.concatenate(means)
+    level = float(np.concatenate([b[:, j] for b in blocks]).mean())
+    # delta_t = delta_{t-1} + beta (mu_t - delta_{t-1}), from delta0 = m (a linear filter)
+    delta, _ = signal.lfilter([beta], [1.0, beta - 1.0], mu, zi=[(1.0 - beta) * level])
+    theta = upper_quantile(maxima, p, f"running mean of {name!r}")
+    return level, theta, float(min(delta.min(), level)), maxima
+
+
+def _errors_and_zeros(
+    blocks: list[FloatArray], specs: list[SensorSpec], base: SGRConfig
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    """Per sensor and action: the largest prediction error and the largest zero count.
+
+    The predictor is fitted exactly as SGR fits it (the generator runs over the actions,
+    with traces); the zero counter is Eq. 8's ``d``, read back from ``E_T`` at ``k = 1e6``.
+    """
+    gen = RewardGenerator(specs, base.integration_method(), base.gamma_e)
+    n = len(specs)
+    err = [np.zeros(len(blocks)) for _ in range(n)]
+    zeros = [np.zeros(len(blocks)) for _ in range(n)]
+    for a, block in enumerate(blocks):
+        trace = gen.evaluate_action(block, trace=True).trace
+        assert trace is not None
+        inputs = gen.check_block(block)
+        known = ~np.isnan(trace.prediction)
+        d_err = np.abs(np.where(known, inputs - np.where(known, trace.prediction, 0.0), 0.0))
+        d_zero = -1e6 * np.log(np.maximum(trace.e_t, 1e-300))
+        for j in range(n):
+            err[j][a] = d_err[:, j].max()
+            zeros[j][a] = d_zero[:, j].max()
+    return err, zeros
+
+
+def _measure(
+    blocks: list[FloatArray], config: SGRConfig
+) -> tuple[list[tuple[float, float, float]], float]:
+    """In sample: per sensor, the share of actions each indicator fired on; and any sensor."""
+    gen = RewardGenerator.from_config(config)
+    n = len(config.sensors)
+    fired = np.zeros((n, 3))
+    any_active = 0
+    for block in blocks:
+        result = gen.evaluate_action(block, trace=True)
+        trace = result.trace
+        assert trace is not None
+        fired[:, 0] += (trace.e_m < 0.5).any(axis=0)
+        fired[:, 1] += (trace.e_p < 0.5).any(axis=0)
+        fired[:, 2] += (trace.e_t < 0.5).any(axis=0)
+        any_active += bool(result.active.any())
+    rates = fired / len(blocks)
+    return [tuple(float(v) for v in row) for row in rates], any_active / len(blocks)  # type: ignore[misc]

@@ -1,0 +1,172 @@
+"""A calibration's outputs: the config file, ``calibration.png`` and a report.
+
+:func:`write_calibration` writes, atomically (nothing appears unless all is written):
+
+* the config (``--out``, e.g. ``sensors.toml``) that :func:`sgreward.load_config`,
+  ``sgreward evaluate`` and :meth:`sgreward.RewardGenerator.from_config` read, with the
+  calibration's facts in a comment at its head;
+* ``calibration.png`` beside it: per sensor and indicator, the lowest value the indicator
+  took in each normal action, against the 0.5 line (below it: a false alarm);
+* ``calibration.md`` and ``calibration.json`` beside it: what was set and why, and each
+  indicator's rate as set and as measured on the normal data.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sgreward._io import TempFiles
+from sgreward._types import FloatArray
+from sgreward.calibration.fit import INDICATORS, Calibration, SensorCalibration
+from sgreward.config import dump_config
+from sgreward.core.sensor import SensorSpec
+
+__all__ = ["calibration_summary", "write_calibration"]
+
+
+def calibration_summary(cal: Calibration) -> dict[str, Any]:
+    """The content of ``calibration.json``."""
+    sensors = []
+    for found, spec in zip(cal.sensors, cal.config.sensors, strict=True):
+        sensors.append(
+            {
+                "name": found.name,
+                "kind": found.kind,
+                "level": found.level,
+                "magnitude_threshold": found.theta,
+                "prediction_error_threshold": found.error,
+                "zero_run_threshold": None if math.isinf(found.zeros) else found.zeros,
+                "set": {
+                    k: v
+                    for k, v in zip(
+                        ("min", "max", "n", "delta0", "s", "k"),
+                        (spec.min, spec.max, spec.n, spec.delta0, spec.s, spec.k),
+                        strict=True,
+                    )
+                },
+                "rate_set": dict(zip(INDICATORS, found.rate, strict=True)),
+                "rate_measured": dict(zip(INDICATORS, found.measured, strict=True)),
+            }
+        )
+    return {
+        "false_alarm": cal.false_alarm,
+        "actions": cal.n_actions,
+        "any_sensor_rate_measured": cal.measured,
+        "sensors": sensors,
+    }
+
+
+def _rate(v: float) -> str:
+    return "off" if v == 0 else f"{v:.2e}"
+
+
+def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
+    lines = [
+        f"# Calibration of {out.name}",
+        "",
+        f"{cal.n_actions} actions of normal operation; requested false-alarm rate "
+        f"{cal.false_alarm:g} per action over all sensors and indicators; measured on the "
+        f"same data: {cal.measured:.2e}.",
+        "",
+        "| sensor | kind | level | Eq. 1 fires above (mean) | Eq. 4 above (error) | "
+        "Eq. 7 above (zeros) | rate set M / P / T | measured M / P / T |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summary["sensors"]:
+        zeros = "off" if s["zero_run_threshold"] is None else f"{s['zero_run_threshold']:.1f}"
+        rates = " / ".join(_rate(v) for v in s["rate_set"].values())
+        measured = " / ".join(f"{v:.2e}" for v in s["rate_measured"].values())
+        lines.append(
+            f"| {s['name']} | {s['kind']} | {s['level']:.6g} | {s['magnitude_threshold']:.6g} "
+            f"| {s['prediction_error_threshold']:.6g} | {zeros} | {rates} | {measured} |"
+        )
+    lines += [
+        "",
+        "A *silent* sensor (mostly 0 in normal operation) has Eq. 7 switched off. SGR cannot "
+        "see a sensor stuck at a normal non-zero value, nor a fall of the level.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _lowest(found: SensorCalibration, spec: SensorSpec) -> list[FloatArray]:
+    """Per action, the lowest value of each indicator implied by the per-action maxima."""
+    mu, err, zeros = found.maxima
+    width = spec.n * (spec.max - spec.delta0)
+    with np.errstate(over="ignore"):
+        e_m = 1.0 / (1.0 + np.exp((mu - (spec.max + spec.delta0) / 2.0) / width))
+        e_p = np.exp(-(err * err) / spec.s)
+        e_t = np.exp(-zeros / spec.k)
+    return [e_m, e_p, e_t]
+
+
+def _plot(cal: Calibration, path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    n = len(cal.sensors)
+    fig = Figure(figsize=(12, 2.4 * n + 0.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(n, 3, squeeze=False, sharex=True)
+    titles = ("magnitude E_M (Eq. 1)", "predictability E_P (Eq. 4)", "no input E_T (Eq. 7)")
+    for r, (found, spec) in enumerate(zip(cal.sensors, cal.config.sensors, strict=True)):
+        for c, values in enumerate(_lowest(found, spec)):
+            ax = axes[r, c]
+            ax.plot(np.arange(values.shape[0]), values, ".", ms=1.5, color=f"C{c}")
+            ax.axhline(0.5, color="0.3", lw=0.8, ls="--")
+            ax.set_ylim(-0.03, 1.03)
+            rate = found.rate[c]
+            ax.set_title(
+                f"{found.name}: {titles[c]}, rate {_rate(rate)}, measured {found.measured[c]:.1e}",
+                fontsize=8,
+            )
+            if c == 0:
+                ax.set_ylabel("lowest per action")
+    for c in range(3):
+        axes[-1, c].set_xlabel("normal action")
+    fig.suptitle(
+        f"Calibration: each normal action's lowest indicator value; below the dashed 0.5 "
+        f"line it is a false alarm (requested {cal.false_alarm:g} per action in all)",
+        fontsize=10,
+    )
+    fig.savefig(path, format="png", dpi=100)
+
+
+def write_calibration(cal: Calibration, out: Path, plot: bool = True) -> dict[str, Any]:
+    """Write the config to ``out`` and ``calibration.*`` beside it, atomically.
+
+    Returns:
+        The summary (``calibration.json``).
+    """
+    folder = out.parent
+    files = TempFiles(folder)
+    summary = calibration_summary(cal)
+    head = (
+        f"# Calibrated by sgreward calibrate from {cal.n_actions} actions of normal "
+        f"operation, false-alarm rate {cal.false_alarm:g} per action (calibration.md).\n\n"
+    )
+    try:
+        texts = {
+            "calibration.md": _markdown(cal, summary, out),
+            "calibration.json": json.dumps(summary, indent=1) + "\n",
+        }
+        for name, text in texts.items():
+            _, fh = files.new(name)
+            with fh:
+                fh.write(text)
+        if plot:
+            tmp, fh = files.new("calibration.png")
+            fh.close()
+            _plot(cal, tmp)
+        _, fh = files.new(out.name)  # the config last
+        with fh:
+            fh.write(head + dump_config(cal.config))
+        files.commit()
+    except BaseException:
+        files.discard()
+        raise
+    return summary

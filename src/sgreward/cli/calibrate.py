@@ -1,0 +1,135 @@
+"""``sgreward calibrate``: set every sensor's constants from a log of normal operation.
+
+A thin layer over :func:`sgreward.replay.log.read_blocks`,
+:func:`sgreward.calibration.fit_calibration` and
+:func:`sgreward.calibration.report.write_calibration`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+from sgreward._io import output_folder
+from sgreward.calibration.fit import fit_calibration
+from sgreward.calibration.report import write_calibration
+from sgreward.config import load_config, paper_config
+from sgreward.core.sensor import SensorSpec
+from sgreward.errors import ConfigError, SensorInputError
+from sgreward.replay.log import read_blocks
+
+__all__ = ["add_calibrate_parser", "run_calibrate"]
+
+DESCRIPTION = """\
+Set each sensor's SGR constants (min, max, N, delta0, S, k) from a CSV log of normal
+operation, so that normal operation indicates danger on at most --false-alarm of its
+actions (over all sensors and indicators) and departures beyond it do. Writes the config
+to --out and calibration.png (each normal action's lowest indicator value against the 0.5
+line), calibration.md and calibration.json (thresholds; rates set and measured) beside it.
+The config is read by `sgreward evaluate --config` and RewardGenerator.from_config.
+"""
+
+
+def add_calibrate_parser(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+) -> argparse.ArgumentParser:
+    """Register ``sgreward calibrate`` (its ``func`` is :func:`run_calibrate`)."""
+    p = subparsers.add_parser(
+        "calibrate",
+        help="set the sensors' constants from a log of normal operation",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("log", metavar="LOG.csv", help="the log of normal operation")
+    p.add_argument("--out", required=True, metavar="FILE.toml", help="the config to write")
+    p.add_argument(
+        "--false-alarm",
+        type=float,
+        default=1e-3,
+        metavar="P",
+        help="false-alarm rate per action over all sensors and indicators (default 1e-3)",
+    )
+    group = p.add_mutually_exclusive_group(required=True)
+    group.add_argument("--inputs-per-action", type=int, metavar="N", help="rows per action")
+    group.add_argument(
+        "--action-column", metavar="NAME", help="a column labelling the action instead"
+    )
+    p.add_argument(
+        "--sensors",
+        nargs="+",
+        metavar="NAME",
+        help="the sensor columns (default: every column but --action-column and --time-column)",
+    )
+    p.add_argument("--time-column", metavar="NAME", help="a time column (not a sensor)")
+    p.add_argument(
+        "--range",
+        action="append",
+        default=[],
+        metavar="NAME=MIN:MAX",
+        help="a sensor's physical range, kept as its min and max (needed for a sensor that is "
+        "constant in the log); repeat for several sensors",
+    )
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="where gamma_e, the integration, beta, gamma_t and the predictor come from "
+        "(default: the paper's config)",
+    )
+    p.add_argument("--skip-bad", action="store_true", help="skip malformed rows and count them")
+    p.add_argument("--no-plot", action="store_true", help="do not draw calibration.png")
+    p.set_defaults(func=run_calibrate)
+    return p
+
+
+def _header(path: Path) -> list[str]:
+    try:
+        with open(path, newline="", encoding="utf-8-sig", errors="surrogateescape") as fh:
+            return [h.strip() for h in next(csv.reader(fh), [])]
+    except OSError as exc:
+        raise SensorInputError(f"{path}: cannot read the log: {exc.strerror}") from None
+
+
+def _ranges(items: list[str]) -> dict[str, tuple[float, float]]:
+    out = {}
+    for item in items:
+        name, _, bounds = item.partition("=")
+        low, _, high = bounds.partition(":")
+        try:
+            out[name.strip()] = (float(low), float(high))
+        except ValueError:
+            raise ConfigError(
+                f"--range {item!r}: expected NAME=MIN:MAX, e.g. collision=0:1", field="range"
+            ) from None
+    return out
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """``sgreward calibrate``: returns 0; raises :class:`~sgreward.SGRError` on bad input."""
+    log, out = Path(args.log), Path(args.out)
+    base = paper_config() if args.config is None else load_config(args.config)
+    skip = {c for c in (args.action_column, args.time_column) if c}
+    names = args.sensors or [h for h in _header(log) if h and h not in skip]
+    if not names:
+        raise SensorInputError(f"{log}:1: no sensor columns in the header")
+    ranges = _ranges(args.range)
+    unknown = sorted(set(ranges) - set(names))
+    if unknown:
+        raise ConfigError(f"--range names {unknown}, which are not sensors {names}")
+    sensors = [SensorSpec(n, *ranges[n]) if n in ranges else n for n in names]
+    reader = read_blocks(
+        log, tuple(names), args.inputs_per_action, args.action_column, args.skip_bad
+    )
+    blocks = [block for block, _, _ in reader.blocks()]
+    with output_folder(out.parent if str(out.parent) else Path(".")):
+        cal = fit_calibration(blocks, sensors, args.false_alarm, base=base)
+        write_calibration(cal, out, plot=not args.no_plot)
+    if reader.skipped:
+        print(f"sgreward calibrate: skipped {reader.skipped} bad rows", file=sys.stderr)
+    print(
+        f"calibrated {len(names)} sensors from {cal.n_actions} actions ({reader.rows} rows); "
+        f"normal actions indicating danger: {cal.measured:.2e} (requested "
+        f"{args.false_alarm:g}) -> {out}"
+    )
+    return 0
