@@ -15,8 +15,8 @@ from sgreward.envs import default_map, named_map
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.experiment.compiled import supports_compiled, train_sgr_compiled
 from sgreward.experiment.probes import BranchRecorder
-from sgreward.experiment.settings import PAPER_BRANCHES
 from sgreward.experiment.runner import _train_python, make_env
+from sgreward.experiment.settings import PAPER_BRANCHES
 
 CONFIG = sgreward.paper_config()
 GRIDS = {

@@ -14,8 +14,8 @@ from sgreward.cli import main
 from sgreward.envs import default_map, named_map
 from sgreward.experiment import ExperimentSettings, run_experiment, run_one
 from sgreward.experiment.paper import PAPER_REWARDS, manual2_noise_free
-from sgreward.experiment.report import write_reproduction
 from sgreward.experiment.probes import branch_transition
+from sgreward.experiment.report import write_reproduction
 from sgreward.experiment.settings import PAPER_BRANCHES, Readings
 
 GRID = default_map()
@@ -34,7 +34,9 @@ def test_branch_transitions_match_the_papers_labels():
 def test_manual1_branch_rewards_equal_table4_exactly():
     run = run_one("Manual1", 0, ExperimentSettings(trials=5, probes=3), CONFIG, GRID)
     for label, paper in PAPER_REWARDS["Manual1"].items():
-        np.testing.assert_allclose(run.branch_probes(Readings())[label].rewards, paper, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            run.branch_probes(Readings())[label].rewards, paper, rtol=0, atol=1e-12
+        )
 
 
 def test_manual2_means_are_near_the_noise_free_values():
