@@ -111,7 +111,7 @@ def test_clear_errors():
     broken[5][3, 1] = np.nan
     with pytest.raises(SensorInputError, match="normal action 5, input 3, column 1 is not finite"):
         fit_calibration(broken, robot.sensors(), false_alarm=1e-2, base=_linear_base())
-    with pytest.raises(ConfigError, match="false_alarm must be <= 0.5"):
+    with pytest.raises(ConfigError, match=r"false_alarm must be <= 0\.5"):
         fit_calibration(normal, robot.sensors(), false_alarm=0.7)
     with pytest.raises(ConfigError, match="inputs_per_action"):
         fit_calibration(np.concatenate(normal), robot.sensors(), false_alarm=1e-2)
