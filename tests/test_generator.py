@@ -268,3 +268,41 @@ def test_generator_construction_errors():
 def test_public_api_is_exported():
     for name in sgreward.__all__:
         assert hasattr(sgreward, name), name
+
+
+def test_save_and_load_round_trip_bit_for_bit(paper_config, tmp_path):
+    gen = _warm(paper_config)
+    path = tmp_path / "sgr.npz"
+    gen.save(path)
+    twin = RewardGenerator.load(path)
+    for key, value in gen.state._asdict().items():
+        np.testing.assert_array_equal(value, getattr(twin.state, key), err_msg=key)
+    assert twin.specs == gen.specs
+    assert twin.integration == gen.integration
+    block = random_blocks(np.random.default_rng(9), 1)[0]
+    a, b = gen.evaluate_action(block), twin.evaluate_action(block)
+    assert a.reward == b.reward
+    np.testing.assert_array_equal(a.evaluations, b.evaluations)
+    (tmp_path / "junk.npz").write_bytes(b"not numpy")
+    with pytest.raises(ConfigError, match="not a saved generator"):
+        RewardGenerator.load(tmp_path / "junk.npz")
+
+
+def test_freeze_stops_learning_and_changes_nothing_else(paper_config):
+    gen = _warm(paper_config)
+    twin = gen.copy()
+    gen.freeze()
+    assert gen.frozen
+    delta, fits, slots = (gen.state.delta.copy(), gen.state.cache_next.copy(),
+                          gen.state.slot.copy())  # fmt: skip
+    blocks = random_blocks(np.random.default_rng(10), 5)
+    for block in blocks:
+        result = gen.evaluate_action(block)
+        assert np.isfinite(result.reward)
+    np.testing.assert_array_equal(gen.state.slot, slots)  # the same fits predict
+    assert twin.state.glob[1] == 0.0  # copies made before freezing stay live
+    np.testing.assert_array_equal(gen.state.delta, delta)  # Eq. 3 paused
+    np.testing.assert_array_equal(gen.state.cache_next, fits)  # no refit
+    gen.unfreeze()
+    gen.evaluate_action(blocks[0])
+    assert not np.array_equal(gen.state.delta, delta)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -44,7 +45,7 @@ from sgreward.core.state import (
     observe_block,
     with_capacity,
 )
-from sgreward.errors import ActionStateError
+from sgreward.errors import ActionStateError, ConfigError
 
 if TYPE_CHECKING:
     from sgreward.config import SGRConfig
@@ -378,6 +379,76 @@ class RewardGenerator:
     def copy(self) -> RewardGenerator:
         """An independent deep copy (e.g. to probe evaluations without changing learning)."""
         return copy.deepcopy(self)
+
+    @property
+    def frozen(self) -> bool:
+        """Whether the generator is in evaluation mode (see :meth:`freeze`)."""
+        return bool(self._state.glob[1] != 0.0)
+
+    def freeze(self) -> None:
+        """Evaluation mode: the thresholds (Eq. 3) and the predictors' fits stop adapting.
+
+        Everything else runs as before (the input history still rolls, so predictions use
+        the latest inputs; the no-input counter still counts), so a frozen generator rates
+        an action exactly as the unfrozen one would with learning paused. Use it to
+        evaluate an agent without letting the evaluation episodes teach the reward.
+        """
+        self._state.glob[1] = 1.0
+
+    def unfreeze(self) -> None:
+        """Leave evaluation mode: thresholds and predictors adapt again."""
+        self._state.glob[1] = 0.0
+
+    def save(self, path: str | Path) -> None:
+        """Save the whole learned state and the config to ``path`` (a NumPy ``.npz``).
+
+        :meth:`load` restores it bit for bit. No pickle is involved.
+
+        Raises:
+            ActionStateError: If a streaming action is open.
+            ConfigError: If the integration is not one of the package's two.
+        """
+        if self._in_action:
+            raise ActionStateError("save() inside a streaming action; call end_action() first")
+        from sgreward.config import SGRConfig, dump_config
+
+        name = getattr(self.integration, "name", None)
+        if name not in ("logarithmic", "weighted_average"):
+            raise config_error(
+                "RewardGenerator.save", "integration", f"cannot save integration {name!r}"
+            )
+        kwargs = {name: self.integration}
+        config = SGRConfig(self.specs, self.gamma_e, name, **kwargs)  # type: ignore[arg-type]
+        arrays = {f"state_{k}": v for k, v in self._state._asdict().items()}
+        with open(path, "wb") as fh:
+            np.savez(fh, config=np.array(dump_config(config)), format=np.array(1), **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> RewardGenerator:
+        """A generator as :meth:`save` wrote it, learned state included.
+
+        Raises:
+            ConfigError: If the file is not such a file.
+        """
+        import tomllib
+
+        from sgreward.config import config_from_dict
+
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                text = str(data["config"])
+                arrays = {k[len("state_") :]: data[k] for k in data.files if k.startswith("state_")}
+        except (OSError, ValueError, KeyError) as exc:
+            raise ConfigError(f"{path}: not a saved generator: {exc}", field="path") from None
+        gen = cls.from_config(config_from_dict(tomllib.loads(text)))
+        fields = GeneratorState._fields
+        if set(arrays) != set(fields):
+            raise ConfigError(f"{path}: the saved state has other fields than {fields}")
+        for key in fields:
+            if arrays[key].shape != getattr(gen._state, key).shape and key != "scratch":
+                raise ConfigError(f"{path}: saved {key} has shape {arrays[key].shape}")
+        gen._state = GeneratorState(**{k: arrays[k].copy() for k in fields})
+        return gen
 
     def state_dict(self) -> dict[str, dict[str, object]]:
         """A copy of every sensor's learned state, keyed by sensor name."""

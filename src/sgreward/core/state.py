@@ -46,7 +46,8 @@ class GeneratorState(NamedTuple):
     Constants: ``par[i]`` = ``(lo, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma,
     ridge, min)``, where the predictor sees ``(x - lo) / span``: ``(min, max - min)``, or
     ``(0, 1)`` for ``units = "raw"``, and ``gamma`` is :data:`sgreward.core.svr_fit.SCALE`
-    for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``; ``gamma_e`` in ``glob[0]``.
+    for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``; ``glob`` = ``(gamma_e, frozen)``:
+    while ``frozen`` is 1 the thresholds (Eq. 3) and the predictors' fits stay as they are.
 
     Learned state: ``hist (n, W)`` with ``hist_len (n,)``: the last ``H`` inputs; ``delta``
     (Eq. 3) and ``d`` (Eq. 8); ``slot (n,)``: the cache slot of the current fit (-1 before
@@ -107,7 +108,7 @@ def new_state(specs: Sequence[SensorSpec], gamma_e: float, capacity: int = 128) 
     return GeneratorState(
         par=par,
         ipar=ipar,
-        glob=np.array([float(gamma_e)]),
+        glob=np.array([float(gamma_e), 0.0]),
         hist=np.zeros((n, width)),
         hist_len=np.zeros(n, dtype=np.int64),
         delta=np.array([float(s.delta0) for s in specs]),
@@ -161,14 +162,17 @@ def _find_fit(lengths: IntArray, histories: FloatArray, history: FloatArray) -> 
 
 @jit
 def begin_action(st: GeneratorState) -> None:
-    """Start an action: refit the predictors on the last ``H`` inputs, ``M_E <- 0.5``."""
+    """Start an action: refit the predictors on the last ``H`` inputs, ``M_E <- 0.5``.
+
+    While the state is frozen (``glob[1]``) the predictors keep their fits.
+    """
     for i in range(st.par.shape[0]):
         st.total[i] = 0.0
         st.inputs[i] = 0
         st.m_e[i] = 0.5  # Eq. 12 starts every action at 0.5
         st.active[i] = False
         window, kind, n = st.ipar[i, _WINDOW], st.ipar[i, _KIND], st.hist_len[i]
-        if kind == KIND_LAST or n <= window:  # nothing to fit (yet)
+        if kind == KIND_LAST or n <= window or st.glob[1] != 0.0:  # no fit (yet), or frozen
             continue
         slot = _find_fit(st.cache_len[i], st.cache_hist[i], st.hist[i, :n])
         if slot < 0:  # a fit is deterministic: reuse one on the same history
@@ -228,8 +232,8 @@ def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArr
                 )  # fmt: skip
         total, count, m_e, delta, d, active = sensor_pass(
             x, prediction, st.total[i], st.inputs[i], st.m_e[i], st.delta[i], st.d[i],
-            st.par[i, _MAX], st.par[i, _N], st.par[i, _BETA], st.par[i, _S], st.par[i, _K],
-            st.par[i, _GAMMA_T], st.glob[0], trace[i],
+            st.par[i, _MAX], st.par[i, _N], st.par[i, _BETA] * (1.0 - st.glob[1]), st.par[i, _S],
+            st.par[i, _K], st.par[i, _GAMMA_T], st.glob[0], trace[i],
         )  # fmt: skip
         st.total[i], st.inputs[i], st.m_e[i] = total, count, m_e
         st.delta[i], st.d[i] = delta, d
