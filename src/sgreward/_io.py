@@ -20,7 +20,13 @@ from typing import IO
 
 from sgreward.errors import ConfigError
 
-__all__ = ["TempFiles", "check_writable", "output_folder", "remove_stale_temp_files"]
+__all__ = [
+    "TempFiles",
+    "check_writable",
+    "output_folder",
+    "remove_stale_temp_files",
+    "write_atomic",
+]
 
 _TEMP = re.compile(r"^\..+\.(\d+)\.[^.]+\.tmp$")
 
@@ -89,6 +95,25 @@ class TempFiles:
         for tmp, _ in self.pending:
             tmp.unlink(missing_ok=True)
         self.pending = []
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` under a temporary name in its folder, then rename it.
+
+    A reader sees the old file or the whole new one, never a part; a failure removes the
+    temporary file (one left by a killed writer is removed by a later
+    :func:`remove_stale_temp_files`).
+    """
+    prefix = f".{path.name}.{os.getpid()}."
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def check_writable(out: Path) -> None:

@@ -172,7 +172,8 @@ def fit_calibration(
             over all sensors and indicators, in (0, 0.5].
         inputs_per_action: Inputs per action, to split a single block.
         base: Where ``gamma_e``, the integration, ``beta``, ``gamma_t`` and the predictor
-            come from (default: the paper's config).
+            come from (default: the paper's config): a sensor's own, if ``base`` has a
+            sensor of that name, else those of its first sensor.
 
     Raises:
         ConfigError: On too little data for the rate, a constant sensor without a given
@@ -181,7 +182,7 @@ def fit_calibration(
     """
     alpha = check_number("calibrate", "false_alarm", false_alarm, gt=0, le=0.5)
     base = paper_config() if base is None else base
-    template = base.sensors[0]
+    templates = {spec.name: spec for spec in base.sensors}
     named = [_spec_for(s) for s in sensors]
     if not named:
         raise ConfigError("calibrate: name at least one sensor", field="sensors")
@@ -206,6 +207,7 @@ def fit_calibration(
     specs: list[SensorSpec] = []
     found: list[tuple[float, float, FloatArray]] = []
     for j, (name, given) in enumerate(named):
+        template = templates.get(name, base.sensors[0])
         level, theta, delta_low, mu_max = _magnitude(blocks, j, p, name, template.beta)
         low = float(min(0.0, data[:, j].min()))
         if given is not None:  # the given range, widened upwards if the rate needs it

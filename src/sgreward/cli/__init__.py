@@ -3,7 +3,10 @@
 Sub-commands register themselves from their own modules:
 
 * ``sgreward reproduce``: the paper's path-learning experiment (:mod:`sgreward.cli.reproduce`);
-* ``sgreward evaluate``: replay of a recorded sensor log (:mod:`sgreward.replay.report`).
+* ``sgreward evaluate``: replay of a recorded sensor log (:mod:`sgreward.replay.report`);
+* ``sgreward calibrate``: SGR constants from a log of normal operation
+  (:mod:`sgreward.cli.calibrate`);
+* ``sgreward sweep``: parameter sweeps, locally or on Dask (:mod:`sgreward.cli.sweep`).
 
 Exit status: 0 done; 2 bad input or an unwritable output (a one-line message, no
 traceback); 130 interrupted (Ctrl-C, SIGINT); 143 terminated (SIGTERM). Either signal
@@ -39,10 +42,12 @@ def build_parser() -> argparse.ArgumentParser:
     from sgreward.cli.calibrate import add_calibrate_parser
     from sgreward.cli.evaluate import add_evaluate_parser
     from sgreward.cli.reproduce import add_reproduce_parser
+    from sgreward.cli.sweep import add_sweep_parser
 
     add_reproduce_parser(sub)
     add_evaluate_parser(sub)
     add_calibrate_parser(sub)
+    add_sweep_parser(sub)
     return parser
 
 

@@ -74,8 +74,9 @@ def add_calibrate_parser(
     p.add_argument(
         "--config",
         metavar="FILE",
-        help="where gamma_e, the integration, beta, gamma_t and the predictor come from "
-        "(default: the paper's config)",
+        help="where gamma_e, the integration, beta, gamma_t and the predictor come from: a "
+        "sensor's own if FILE has a sensor of that name, else its first sensor's (default: "
+        "the paper's config)",
     )
     p.add_argument("--skip-bad", action="store_true", help="skip malformed rows and count them")
     p.add_argument("--no-plot", action="store_true", help="do not draw calibration.png")
@@ -117,7 +118,12 @@ def run_calibrate(args: argparse.Namespace) -> int:
     unknown = sorted(set(ranges) - set(names))
     if unknown:
         raise ConfigError(f"--range names {unknown}, which are not sensors {names}")
-    sensors = [SensorSpec(n, *ranges[n]) if n in ranges else n for n in names]
+    predictor = {spec.name: spec.predictor for spec in base.sensors}
+    default = base.sensors[0].predictor
+    sensors = [
+        SensorSpec(n, *ranges[n], predictor=predictor.get(n, default)) if n in ranges else n
+        for n in names
+    ]
     reader = read_blocks(
         log, tuple(names), args.inputs_per_action, args.action_column, args.skip_bad
     )

@@ -11,6 +11,10 @@ this package registers it as ``"sgreward/PathGrid-v0"``::
 
 Maps are text files (format in :mod:`sgreward.envs.maps`); :func:`default_map` is the
 reconstruction of the paper's Fig. 2.
+
+It also registers ``"sgreward/SensorAnt-v0"``, MuJoCo's Ant with its own sensors
+(:mod:`sgreward.envs.mujoco`, optional extra ``sgreward[mujoco]``); MuJoCo is imported
+only when that env is made.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from sgreward.envs.path_grid import SENSOR_NAMES, PathGridEnv, sensor_block
 
 __all__ = [
     "ACTION_NAMES",
+    "ANT_ENV_ID",
     "ENV_ID",
     "MAP_NAMES",
     "SENSOR_NAMES",
@@ -59,3 +64,11 @@ ENV_ID = "sgreward/PathGrid-v0"
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(id=ENV_ID, entry_point="sgreward.envs.path_grid:PathGridEnv")
+
+ANT_ENV_ID = "sgreward/SensorAnt-v0"
+"""The Gymnasium id of :class:`sgreward.envs.mujoco.SensorAntEnv` (needs ``sgreward[mujoco]``)."""
+
+if ANT_ENV_ID not in gymnasium.registry:
+    gymnasium.register(
+        id=ANT_ENV_ID, entry_point="sgreward.envs.mujoco:SensorAntEnv", max_episode_steps=1000
+    )

@@ -1,0 +1,79 @@
+"""``sgreward sweep``: a parameter sweep of the paper's experiment from a sweep file."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+from sgreward._io import output_folder
+from sgreward.sweep import BACKENDS, load_sweep, run_sweep, write_sweep
+
+__all__ = ["add_sweep_parser", "sweep"]
+
+DESCRIPTION = """\
+Run a sweep file (configs/sweeps/*.toml; layout in sgreward.sweep.spec): every cell
+(a combination of the varied fields' values) at every seed, one task per (cell, seed),
+each training all the cell's reward designs. Writes into DIR: results.csv (one row per
+cell x seed x design: summary metrics and fidelity to the paper), sweep.md (per cell:
+means and 95% intervals, and the pooled fidelity score and claims), <field>.png per varied
+field, sweep.toml (a copy of the sweep file) and sweep.json (its digest and the task of
+every cell and seed). Each task's result is saved under DIR/tasks/ as soon as it is done:
+rerunning the same command after an interruption runs only the missing tasks. The same
+sweep gives a byte-identical results.csv on every backend and any number of workers.
+"""
+
+
+def add_sweep_parser(sub: Any) -> None:
+    """Register ``sweep`` on an ``argparse`` sub-parser collection."""
+    p = sub.add_parser(
+        "sweep",
+        help="run a parameter sweep (cells x seeds) on this machine or a Dask cluster",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("sweep_file", metavar="SWEEP.toml", help="the sweep file")
+    p.add_argument("--out", type=Path, required=True, help="results folder (resumable)")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="loky",
+        help="loky: processes on this machine (default); dask: a Dask cluster (a "
+        "LocalCluster of --jobs workers, or --scheduler); needs sgreward[dask]",
+    )
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler")
+    p.add_argument("--jobs", type=int, default=None, help="workers (default: one per core)")
+    p.add_argument(
+        "--allow-changed",
+        action="store_true",
+        help="DIR was made by a different sweep file: reuse its unchanged tasks",
+    )
+    p.add_argument("--no-plots", action="store_true", help="do not draw the per-field plots")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=sweep)
+
+
+def sweep(args: argparse.Namespace) -> int:
+    """Run the sweep described by parsed arguments; returns the exit status."""
+    spec = load_sweep(args.sweep_file)
+    with output_folder(args.out):
+        start = time.perf_counter()
+        result = run_sweep(
+            spec,
+            args.out,
+            backend=args.backend,
+            jobs=args.jobs,
+            scheduler=args.scheduler,
+            allow_changed=args.allow_changed,
+            progress=not args.no_progress and None,
+        )
+        shutil.copyfile(args.sweep_file, args.out / "sweep.toml")
+        write_sweep(result, args.out, plots=not args.no_plots)
+    print(
+        f"wrote {args.out}/ in {time.perf_counter() - start:.1f} s: {len(spec.cells)} cells x "
+        f"{len(spec.seeds)} seeds; ran {result.ran} of {result.total} tasks "
+        f"({result.total - result.ran} were done); see {args.out / 'sweep.md'}"
+    )
+    return 0

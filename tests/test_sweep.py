@@ -1,0 +1,210 @@
+"""Sweeps: sweep files, tasks, backends (loky and a Dask LocalCluster), kill and resume."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sgreward.cli import main
+from sgreward.errors import ConfigError
+from sgreward.sweep import load_sweep, run_sweep, sweep_from_dict, write_sweep
+from sgreward.sweep.run import _task_for
+
+ROOT = Path(__file__).resolve().parent.parent
+
+TINY = """
+[sweep]
+seeds = 2
+methods = {methods}
+
+[settings]
+trials = {trials}
+probes = 3
+
+[vary]
+gamma_e = [0.01, 0.02]
+"""
+
+
+def _write(tmp_path: Path, trials: int = 50, methods: str = '["Manual2", "PropSGR"]') -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY.format(trials=trials, methods=methods))
+    return path
+
+
+def test_shipped_sweep_files_load():
+    rec = load_sweep(ROOT / "configs/sweeps/reconstruction.toml")
+    assert len(rec.cells) == 2 * 2 * 3 * 4 * 2 * 2
+    keys = {_task_for(c, s).key for c in rec.cells for s in rec.seeds}
+    assert len(keys) == 48 * 3  # label and probe are read from the same runs
+    sens = load_sweep(ROOT / "configs/sweeps/sensitivity.toml")
+    assert sens.mode == "one-at-a-time"
+    assert sens.cells[0].label == "base"
+    assert len(sens.cells) == 1 + 2 + 2 + 2 + 3 + 1
+
+
+def test_fields_reach_the_config_the_readings_and_the_settings():
+    spec = sweep_from_dict(
+        {
+            "sweep": {"seeds": [3, 4], "mode": "one-at-a-time"},
+            "vary": {
+                "integration.logarithmic.rho": {"start": 0.1, "stop": 10, "num": 3, "log": True},
+                "sensor.vibration.delta0": [4.0],
+                "sensor.temperature.predictor.window": [7],
+                "predictor.units": ["raw"],
+                "experiment.collision": ["whole"],
+                "settings.trials": [20],
+            },
+        }
+    )
+    by_label = {c.label: c for c in spec.cells}
+    assert [c.config.logarithmic.rho for c in spec.cells[1:4]] == [0.1, 1.0, 10.0]
+    vib = by_label["sensor.vibration.delta0=4"].config.sensors[0]
+    assert vib.name == "vibration"
+    assert vib.delta0 == 4.0
+    temp = by_label["sensor.temperature.predictor.window=7"].config.sensors[1]
+    assert temp.predictor.window == 7
+    assert {s.predictor.units for s in by_label["predictor.units=raw"].config.sensors} == {"raw"}
+    assert by_label["experiment.collision=whole"].settings.readings.collision == "whole"
+    assert by_label["settings.trials=20"].settings.trials == 20
+    assert all(c.settings.seeds == (3, 4) for c in spec.cells)
+
+
+@pytest.mark.parametrize(
+    ("doc", "message"),
+    [
+        ({"sweeps": {}}, "unknown table"),
+        ({"sweep": {"mode": "random"}}, "mode must be one of"),
+        ({"sweep": {"seeds": 0}}, "seeds must be in"),
+        ({"sweep": {"sped": 1}}, "unknown field"),
+        ({"vary": {"gamma_e": []}}, "at least one value"),
+        ({"vary": {"gamma_e": {"start": 0, "stop": 1}}}, "missing"),
+        ({"vary": {"gamma_e": {"start": 0, "stop": 1, "num": 3, "log": True}}}, "start, stop > 0"),
+        ({"vary": {"gamma_e": [-1.0]}}, "cell gamma_e=-1: "),
+        ({"vary": {"sensor.smell.n": [0.1]}}, "no sensor 'smell'"),
+        ({"vary": {"experiment.label": ["exit"]}}, "label"),
+        ({"vary": {"settings.trials": [0]}}, "trials"),
+        ({"vary": {"settings.speed": [1]}}, "unknown field(s) ['speed']"),
+        ({"vary": {"integration.logarithmic.rh": [1.0]}}, "rh"),
+        ({"sweep": {"methods": ["Manual9"]}}, "unknown method"),
+    ],
+)
+def test_bad_sweep_files_name_the_problem(doc, message):
+    with pytest.raises(ConfigError, match=None) as info:
+        sweep_from_dict(doc, source="bad.toml")
+    assert message in str(info.value)
+    assert str(info.value).startswith("bad.toml: ")
+
+
+def test_loky_and_dask_give_identical_results_csv(tmp_path):
+    pytest.importorskip("dask.distributed")
+    sweep = _write(tmp_path)
+    outs = {}
+    for backend in ("loky", "dask"):
+        out = tmp_path / backend
+        argv = [str(sweep), "--out", str(out), "--backend", backend, "--jobs", "2"]
+        assert main(["sweep", *argv, "--no-progress", "--no-plots"]) == 0
+        outs[backend] = (out / "results.csv").read_bytes()
+    assert outs["loky"] == outs["dask"]
+    rows = outs["loky"].decode().splitlines()
+    assert len(rows) == 1 + 2 * 2 * 2  # header + cells x seeds x designs
+    assert rows[0].startswith("cell,label,gamma_e,seed,method,ideal,")
+
+
+def test_one_worker_and_two_agree_and_a_rerun_runs_nothing(tmp_path, capsys):
+    spec = load_sweep(_write(tmp_path))
+    one = run_sweep(spec, tmp_path / "one", jobs=1, progress=False)
+    two = run_sweep(spec, tmp_path / "two", jobs=2, progress=False)
+    write_sweep(one, tmp_path / "one", plots=False)
+    write_sweep(two, tmp_path / "two", plots=True)
+    csv_one, csv_two = (tmp_path / d / "results.csv" for d in ("one", "two"))
+    assert csv_one.read_bytes() == csv_two.read_bytes()
+    assert (tmp_path / "two/gamma_e.png").stat().st_size > 0
+    assert (one.ran, one.total) == (4, 4)
+    again = run_sweep(spec, tmp_path / "one", jobs=2, progress=False)
+    assert (again.ran, again.total) == (0, 4)
+
+
+def test_a_changed_sweep_file_is_refused_unless_allowed(tmp_path):
+    out = tmp_path / "out"
+    run_sweep(load_sweep(_write(tmp_path)), out, jobs=1, progress=False)
+    changed = tmp_path / "changed.toml"
+    changed.write_text(_write(tmp_path).read_text().replace("[0.01, 0.02]", "[0.01, 0.03]"))
+    spec = load_sweep(changed)
+    with pytest.raises(ConfigError, match="different sweep"):
+        run_sweep(spec, out, jobs=1, progress=False)
+    result = run_sweep(spec, out, jobs=1, progress=False, allow_changed=True)
+    assert (result.ran, result.total) == (2, 4)  # gamma_e = 0.01 was reused
+
+
+def test_dask_without_distributed_says_how_to_install(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)
+    spec = load_sweep(_write(tmp_path))
+    with pytest.raises(ConfigError, match=r"pip install 'sgreward\[dask\]'"):
+        run_sweep(spec, tmp_path / "out", backend="dask", progress=False)
+
+
+def test_killed_sweep_resumes_with_the_missing_tasks_only(tmp_path):
+    sweep = tmp_path / "slow.toml"
+    sweep.write_text(
+        TINY.format(trials=150, methods='["Manual2", "PropSGR"]').replace(
+            "[0.01, 0.02]", "[0.005, 0.01, 0.02, 0.04]"
+        )
+    )
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "sgreward", "sweep", str(sweep), "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--jobs", "1", "--no-progress", "--no-plots"],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    tasks = out / "tasks"
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if tasks.is_dir() and len(list(tasks.glob("*.pkl"))) >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the sweep ended before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    done = {p.name: p.read_bytes() for p in tasks.glob("*.pkl")}
+    assert 2 <= len(done) < 8
+    assert not (out / "results.csv").exists()
+    rerun = subprocess.run(
+        [*cmd, "--jobs", "2", "--no-progress", "--no-plots"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    )
+    assert f"ran {8 - len(done)} of 8 tasks ({len(done)} were done)" in rerun.stdout
+    for name, data in done.items():  # finished tasks were kept, not rerun
+        assert (tasks / name).read_bytes() == data
+    assert not [p for p in tasks.iterdir() if p.suffix == ".tmp"]
+    clean = tmp_path / "clean"
+    subprocess.run(
+        [*cmd[:-1], str(clean), "--jobs", "2", "--no-progress", "--no-plots"],
+        capture_output=True,
+        timeout=600,
+        check=True,
+    )
+    assert (out / "results.csv").read_bytes() == (clean / "results.csv").read_bytes()
+
+
+def test_a_corrupt_task_file_is_named_with_the_fix(tmp_path):
+    spec = load_sweep(_write(tmp_path))
+    out = tmp_path / "out"
+    run_sweep(spec, out, jobs=1, progress=False)
+    victim = sorted((out / "tasks").glob("*.pkl"))[0]
+    victim.write_bytes(b"not a pickle")
+    with pytest.raises(ConfigError, match="unreadable task result.*delete it"):
+        run_sweep(spec, out, jobs=1, progress=False)
+    victim.unlink()
+    assert run_sweep(spec, out, jobs=1, progress=False).ran == 1
