@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip --disable-pip-version-check -q
 OUT    ?= results
 
-.PHONY: help install test lint typecheck pytest reproduce bench clean
+.PHONY: help install test lint typecheck pytest reproduce bench sweeps ant-config demo-ant clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -19,7 +19,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e '.[test,sb3]'
+	$(PIP) install -e '.[test,sb3,mujoco,dask]'
 	touch $@
 
 install: $(VENV)/.installed  ## create .venv and install sgreward
@@ -42,6 +42,19 @@ reproduce: $(VENV)/.installed  ## the paper's experiment, 10 seeds, on both map 
 
 bench: $(VENV)/.installed-test  ## benchmarks against the reference implementation
 	$(BIN)/python benchmarks/run.py
+
+sweeps: $(VENV)/.installed-test  ## the README's sensitivity and reconstruction studies (hours)
+	$(BIN)/sgreward sweep configs/sweeps/sensitivity.toml --out $(OUT)/sensitivity
+	$(BIN)/sgreward sweep configs/sweeps/reconstruction.toml --out $(OUT)/reconstruction
+
+ant-config: $(VENV)/.installed-test  ## rebuild configs/ant.toml: log normal walking, calibrate
+	$(BIN)/python examples/ant_walk_log.py --out $(OUT)/ant/walk.csv
+	$(BIN)/sgreward calibrate $(OUT)/ant/walk.csv --action-column action \
+		--config configs/ant-base.toml --range torso_touch=0:20 --out configs/ant.toml \
+		--report $(OUT)/ant
+
+demo-ant: $(VENV)/.installed-test  ## PPO on the self-rewarding MuJoCo Ant, 3 rewards x 3 seeds (~30 min)
+	$(BIN)/python examples/ant_sgr.py --out $(OUT)/ant
 
 clean:  ## remove the virtual environment and caches (numba's compiled kernels included)
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

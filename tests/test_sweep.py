@@ -204,7 +204,7 @@ def test_a_corrupt_task_file_is_named_with_the_fix(tmp_path):
     run_sweep(spec, out, jobs=1, progress=False)
     victim = sorted((out / "tasks").glob("*.pkl"))[0]
     victim.write_bytes(b"not a pickle")
-    with pytest.raises(ConfigError, match="unreadable task result.*delete it"):
+    with pytest.raises(ConfigError, match=r"unreadable task result.*delete it"):
         run_sweep(spec, out, jobs=1, progress=False)
     victim.unlink()
     assert run_sweep(spec, out, jobs=1, progress=False).ran == 1

@@ -136,18 +136,23 @@ def _plot(cal: Calibration, path: Path) -> None:
     fig.savefig(path, format="png", dpi=100)
 
 
-def write_calibration(cal: Calibration, out: Path, plot: bool = True) -> dict[str, Any]:
-    """Write the config to ``out`` and ``calibration.*`` beside it, atomically.
+def write_calibration(
+    cal: Calibration, out: Path, plot: bool = True, report: Path | None = None
+) -> dict[str, Any]:
+    """Write the config to ``out`` and ``calibration.*`` beside it (or in ``report``), atomically.
 
     Returns:
         The summary (``calibration.json``).
     """
-    folder = out.parent
+    folder = out.parent if report is None else report
+    folder.mkdir(parents=True, exist_ok=True)
     files = TempFiles(folder)
+    config_files = files if folder.resolve() == out.parent.resolve() else TempFiles(out.parent)
     summary = calibration_summary(cal)
     head = (
         f"# Calibrated by sgreward calibrate from {cal.n_actions} actions of normal "
-        f"operation, false-alarm rate {cal.false_alarm:g} per action (calibration.md).\n\n"
+        f"operation, false-alarm rate {cal.false_alarm:g} per action "
+        f"({'calibration.md' if report is None else folder / 'calibration.md'}).\n\n"
     )
     try:
         texts = {
@@ -162,11 +167,13 @@ def write_calibration(cal: Calibration, out: Path, plot: bool = True) -> dict[st
             tmp, fh = files.new("calibration.png")
             fh.close()
             _plot(cal, tmp)
-        _, fh = files.new(out.name)  # the config last
+        _, fh = config_files.new(out.name)  # the config last
         with fh:
             fh.write(head + dump_config(cal.config))
         files.commit()
+        config_files.commit()
     except BaseException:
         files.discard()
+        config_files.discard()
         raise
     return summary

@@ -78,6 +78,12 @@ def add_calibrate_parser(
         "sensor's own if FILE has a sensor of that name, else its first sensor's (default: "
         "the paper's config)",
     )
+    p.add_argument(
+        "--report",
+        type=Path,
+        metavar="DIR",
+        help="where calibration.png/.md/.json go (default: beside --out)",
+    )
     p.add_argument("--skip-bad", action="store_true", help="skip malformed rows and count them")
     p.add_argument("--no-plot", action="store_true", help="do not draw calibration.png")
     p.set_defaults(func=run_calibrate)
@@ -130,7 +136,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     blocks = [block for block, _, _ in reader.blocks()]
     with output_folder(out.parent if str(out.parent) else Path(".")):
         cal = fit_calibration(blocks, sensors, args.false_alarm, base=base)
-        write_calibration(cal, out, plot=not args.no_plot)
+        write_calibration(cal, out, plot=not args.no_plot, report=args.report)
     if reader.skipped:
         print(f"sgreward calibrate: skipped {reader.skipped} bad rows", file=sys.stderr)
     print(

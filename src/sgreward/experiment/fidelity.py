@@ -10,7 +10,7 @@ The score (``summary.json``'s ``fidelity``) is computed from the run itself:
 * ``manual2_mae``: as ``reward_mae`` for Manual2 against Table 4;
 * ``table4_exact``: Manual1's rewards equal Table 4 to 1e-9;
 * ``score``: the mean of the four MAEs of the SGR designs, which ranks the readings
-  (``benchmarks/reconstruction.py``); lower is closer;
+  (``configs/sweeps/reconstruction.toml``); lower is closer;
 * ``claims`` of section 4.4 (Figs. 3-4), each true, false or None (a design not run):
   ``all_converge``: every design reaches the goal by its greedy path in >= 90% of the
   seeds and its mean actions over the last 100 trials are within 10% of its greedy path's
