@@ -1,19 +1,27 @@
-"""Benchmarks of the fast engine against the plain reference implementation.
+"""``make bench``: the performance goals, each figure beside its target, measured in one run.
 
-Prints, measured in this run on this machine:
+1. One epsilon-SVR fit (RBF, L = 5, 95 pairs) on a noisy raw-units stream (most points
+   support vectors): ours against ``sklearn.svm.SVR.fit`` on the same data (target >= 10x),
+   and the largest prediction difference over the problems (target <= 1e-6).
+2. One seed of the experiment, whole process: ``sgreward reproduce --seeds 1`` after a
+   first run (target <= 5 s).
+3. Fast engine against the reference engine per SGR action of the experiment, in both
+   predictor units (target >= 100x).
+4. The first run on a fresh machine: compiling every kernel into an empty numba cache
+   (target <= 10 s).
+5. ``make reproduce``: 10 seeds on both maps (target <= 60 s, peak memory < 500 MB).
+6. Milliseconds per action by sensors x inputs per action, in both units (a table, and a
+   plot ``per_action_cost.png``).
 
-(a) sensor inputs per second of the batch evaluator, fast and reference, and their ratio;
-(b) wall time of one seed of the full paper experiment (4 designs x 1000 trials) per engine
-    (the reference engine extrapolated from a measured fraction of the trials, said so);
-(c) how the fast engine's cost grows with the number of sensors and inputs per action;
-(d) wall time and peak memory of the default 10-seed ``sgreward reproduce`` (skip: --quick).
-
-Usage: ``python benchmarks/run.py [--quick]`` (``make bench`` runs the full set).
+Also (a): sensor inputs per second of the batch evaluator, fast and reference.
+Everything goes to ``--out`` (``bench.json``, the plot). Usage: ``python benchmarks/run.py
+[--quick] [--out results/bench]``; ``--quick`` skips 2, 4 and 5 (the subprocess runs).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -22,26 +30,34 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import sgreward
 from sgreward import PredictorSpec, RewardGenerator, SensorSpec
 from sgreward.envs import default_map
-from sgreward.experiment import ExperimentSettings, run_experiment, run_one
+from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.testing.reference import ReferenceGenerator
 
+UNITS = ("range", "raw")
 
-def paper_like_blocks(
-    rng: np.random.Generator, n_actions: int, n_inputs: int = 100
-) -> list[np.ndarray]:
+
+def with_units(cfg: sgreward.SGRConfig, units: str) -> sgreward.SGRConfig:
+    sensors = tuple(
+        dataclasses.replace(s, predictor=dataclasses.replace(s.predictor, units=units))
+        for s in cfg.sensors
+    )
+    return cfg.replace(sensors=sensors)
+
+
+def paper_like_blocks(rng: np.random.Generator, n_actions: int, n_inputs: int = 100) -> list[Any]:
     """Blocks like the experiment's: two terrain halves, Eq. 20 noise, occasional collisions."""
     out = []
     half = n_inputs // 2
     for _ in range(n_actions):
-        vib = np.repeat(rng.choice([2.0, 8.0], 2), [half, n_inputs - half]) + 0.5 * rng.uniform(
-            -1, 1, n_inputs
-        )
+        levels = np.repeat(rng.choice([2.0, 8.0], 2), [half, n_inputs - half])
+        vib = levels + 0.5 * rng.uniform(-1, 1, n_inputs)
         temp = np.repeat(rng.choice([20.0, 70.0], 2), [half, n_inputs - half])
         coll = np.zeros(n_inputs)
         if rng.random() < 0.2:
@@ -50,172 +66,241 @@ def paper_like_blocks(
     return out
 
 
-def time_generator(gen: object, blocks: list[np.ndarray]) -> float:
+def time_generator(gen: Any, blocks: list[Any]) -> float:
     start = time.perf_counter()
     for block in blocks:
-        gen.evaluate_action(block)  # type: ignore[attr-defined]
+        gen.evaluate_action(block)
     return time.perf_counter() - start
 
 
-def bench_throughput(cfg: sgreward.SGRConfig) -> dict[str, float]:
+def goal1_svr(n: int = 400) -> dict[str, float]:
+    from sklearn.svm import SVR
+
+    from sgreward.core.predictors import training_pairs
+    from sgreward.core.svr_fit import SCALE, fit_rbf_svr, fit_svr_stream
+
     rng = np.random.default_rng(0)
-    warm = paper_like_blocks(rng, 5)
-    fast_blocks = paper_like_blocks(rng, 2000)
-    ref_blocks = fast_blocks[:60]
-    fast = RewardGenerator.from_config(cfg)
-    time_generator(fast, warm)  # compile
-    t_fast = time_generator(fast, fast_blocks)
-    ref = ReferenceGenerator.from_config(cfg)
-    time_generator(ref, warm)
-    t_ref = time_generator(ref, ref_blocks)
-    n_fast = sum(b.size for b in fast_blocks)
-    n_ref = sum(b.size for b in ref_blocks)
-    return {"fast_inputs_per_s": n_fast / t_fast, "reference_inputs_per_s": n_ref / t_ref}
-
-
-def bench_experiment(cfg: sgreward.SGRConfig, ref_trials: int) -> dict[str, object]:
-    grid = default_map()
-    out: dict[str, object] = {}
-    full = ExperimentSettings(trials=1000, probes=20, seeds=(0,))
-    run_one("PropSGR", 0, ExperimentSettings(trials=2, probes=1), cfg, grid)  # compile
-    per_design = {}
-    for method in full.methods:
-        start = time.perf_counter()
-        run = run_one(method, 0, full, cfg, grid)
-        per_design[method] = (time.perf_counter() - start, int(run.actions.sum()))
-    out["fast_per_design_s"] = {m: round(t, 2) for m, (t, _) in per_design.items()}
-    out["fast_actions"] = {m: a for m, (_, a) in per_design.items()}
-    out["fast_total_s"] = sum(t for t, _ in per_design.values())
-    # The goal's figure: one seed, all four designs, on the machine's cores (2 here).
+    streams = [2.0 + 0.5 * rng.uniform(-1, 1, 100) for _ in range(n)]  # paved vibration, raw
+    coef, index = np.zeros(100), np.zeros(100, dtype=np.int64)
+    fit_svr_stream(streams[0], 5, 1.0, 0.1, SCALE, coef, index)  # compile
     start = time.perf_counter()
-    run_experiment(full, cfg, grid, jobs=os.cpu_count(), progress=False)
-    out["fast_one_seed_all_cores_s"] = time.perf_counter() - start
-    # Reference: the same SGR designs for the first `ref_trials` trials, timed per action,
-    # extrapolated to the fast engine's action counts of the full run.
-    part = ExperimentSettings(trials=ref_trials, probes=1, seeds=(0,), engine="reference")
-    part_fast = ExperimentSettings(trials=ref_trials, probes=1, seeds=(0,))
-    ref_total = 0.0
-    ratios = {}
-    python_loop = {}
-    for method in ("PrevSGR", "PropSGR"):
-        start = time.perf_counter()
-        r = run_one(method, 0, part, cfg, grid)
-        t_ref = time.perf_counter() - start
-        start = time.perf_counter()
-        f = run_one(method, 0, part_fast, cfg, grid)
-        t_fast = time.perf_counter() - start
-        start = time.perf_counter()
-        py = run_one(method, 0, part_fast, cfg, grid, compiled=False)
-        t_py = time.perf_counter() - start
-        assert f.actions.tolist() == r.actions.tolist() == py.actions.tolist(), "diverged"
-        per_action_ref = t_ref / r.actions.sum()
-        ratios[method] = float((t_ref / r.actions.sum()) / (t_fast / f.actions.sum()))
-        python_loop[method] = float(t_py / t_fast)
-        ref_total += per_action_ref * per_design[method][1]
-    manual = sum(per_design[m][0] for m in ("Manual1", "Manual2"))
-    out["reference_total_s_extrapolated"] = ref_total + manual
-    out["reference_over_fast_per_action"] = {m: round(v, 1) for m, v in ratios.items()}
-    out["python_loop_over_compiled"] = {m: round(v, 1) for m, v in python_loop.items()}
-    out["reference_measured_trials"] = ref_trials
+    n_sv = 0
+    for s in streams:
+        n_sv += fit_svr_stream(s, 5, 1.0, 0.1, SCALE, coef, index)[2]
+    ours = (time.perf_counter() - start) / n
+    pairs = [training_pairs(s, 5) for s in streams]
+    start = time.perf_counter()
+    models = [SVR(kernel="rbf", C=1.0, epsilon=0.1, gamma="scale").fit(x, y) for x, y in pairs]
+    theirs = (time.perf_counter() - start) / n
+    worst = 0.0
+    for s, (x, _), model in zip(streams, pairs, models, strict=True):
+        sv, c, b, g = fit_rbf_svr(s, 5, 1.0, 0.1, "scale")
+        d2 = ((x[:, None, :] - sv[None, :, :]) ** 2).sum(-1)
+        ours_pred = np.exp(-g * d2) @ c + b
+        worst = max(worst, float(np.abs(ours_pred - model.predict(x)).max()))
+    return {
+        "ours_us": ours * 1e6,
+        "sklearn_us": theirs * 1e6,
+        "ratio": theirs / ours,
+        "support_vectors_mean": n_sv / n,
+        "max_prediction_diff": worst,
+        "problems": n,
+    }
+
+
+def goal3_engines(cfg: sgreward.SGRConfig, trials: dict[str, int]) -> dict[str, Any]:
+    """Reference / fast seconds per SGR action, on the first trials of one seed."""
+    grid = default_map()
+    out: dict[str, Any] = {}
+    for units in UNITS:
+        c = with_units(cfg, units)
+        n = trials[units]
+        fast = ExperimentSettings(trials=n, probes=1, seeds=(0,))
+        ref = dataclasses.replace(fast, engine="reference")
+        run_one("PropSGR", 0, ExperimentSettings(trials=1, probes=1), c, grid)  # compile
+        for method in ("PrevSGR", "PropSGR"):
+            start = time.perf_counter()
+            f = run_one(method, 0, fast, c, grid)
+            t_fast = (time.perf_counter() - start) / f.actions.sum()
+            start = time.perf_counter()
+            r = run_one(method, 0, ref, c, grid)
+            t_ref = (time.perf_counter() - start) / r.actions.sum()
+            assert f.actions.tolist() == r.actions.tolist(), "the engines diverged"
+            out[f"{units}/{method}"] = {
+                "fast_us_per_action": t_fast * 1e6,
+                "reference_us_per_action": t_ref * 1e6,
+                "ratio": t_ref / t_fast,
+                "trials": n,
+                "actions": int(f.actions.sum()),
+            }
     return out
 
 
-def bench_scaling() -> list[tuple[int, int, float]]:
+def throughput(cfg: sgreward.SGRConfig) -> dict[str, float]:
+    rng = np.random.default_rng(0)
+    warm, blocks = paper_like_blocks(rng, 5), paper_like_blocks(rng, 2000)
+    fast, ref = RewardGenerator.from_config(cfg), ReferenceGenerator.from_config(cfg)
+    time_generator(fast, warm)
+    time_generator(ref, warm)
+    t_fast = time_generator(fast, blocks)
+    t_ref = time_generator(ref, blocks[:40])
+    return {
+        "fast_inputs_per_s": sum(b.size for b in blocks) / t_fast,
+        "reference_inputs_per_s": sum(b.size for b in blocks[:40]) / t_ref,
+    }
+
+
+def goal6_scaling() -> list[dict[str, Any]]:
     rows = []
     rng = np.random.default_rng(1)
-    for n_sensors in (1, 4, 16, 64):
-        specs = [
-            SensorSpec(
-                f"s{i}", 0.0, 10.0, delta0=5.0, predictor=PredictorSpec(window=5, history=100)
-            )
-            for i in range(n_sensors)
-        ]
-        for n_inputs in (10, 100, 1000):
-            gen = RewardGenerator(specs)
-            blocks = [
-                np.repeat(
-                    rng.choice([2.0, 8.0], (2, n_sensors)),
-                    [n_inputs // 2, n_inputs - n_inputs // 2],
-                    axis=0,
-                )
-                + 0.5 * rng.uniform(-1, 1, (n_inputs, n_sensors))
-                for _ in range(12)
-            ]
-            time_generator(gen, blocks[:2])
-            t = time_generator(gen, blocks[2:])
-            rows.append((n_sensors, n_inputs, t / 10))
+    for units in UNITS:
+        for n_sensors in (1, 4, 16, 64):
+            predictor = PredictorSpec(window=5, history=100, units=units)
+            specs = [SensorSpec(f"s{i}", 0.0, 10.0, delta0=5.0, predictor=predictor)
+                     for i in range(n_sensors)]  # fmt: skip
+            for n_inputs in (10, 100, 1000):
+                gen = RewardGenerator(specs)
+                half = [n_inputs // 2, n_inputs - n_inputs // 2]
+                blocks = [
+                    np.repeat(rng.choice([2.0, 8.0], (2, n_sensors)), half, axis=0)
+                    + 0.5 * rng.uniform(-1, 1, (n_inputs, n_sensors))
+                    for _ in range(12)
+                ]
+                time_generator(gen, blocks[:2])
+                ms = time_generator(gen, blocks[2:]) / 10 * 1e3
+                rows.append({"units": units, "sensors": n_sensors, "inputs": n_inputs, "ms": ms})
     return rows
 
 
-def bench_reproduce() -> dict[str, object]:
+def plot_scaling(rows: list[dict[str, Any]], path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 3.6))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2, sharey=True)
+    for ax, units in zip(axes, UNITS, strict=True):
+        for n_inputs in (10, 100, 1000):
+            mine = [r for r in rows if r["units"] == units and r["inputs"] == n_inputs]
+            ax.loglog([r["sensors"] for r in mine], [r["ms"] for r in mine], "o-",
+                      label=f"{n_inputs} inputs/action")  # fmt: skip
+        ax.set_title(f"predictor units: {units}")
+        ax.set_xlabel("sensors (an SVR each)")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("ms per action")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Fast engine: cost per action (RewardGenerator.evaluate_action)")
+    fig.tight_layout()
+    fig.savefig(path, format="png", dpi=100)
+
+
+def _reproduce(args: list[str], env: dict[str, str] | None = None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "sgreward.cli", "reproduce", "--out", tmp, "--no-progress"]
+        cmd = [sys.executable, "-m", "sgreward", "reproduce", "--out", tmp, "--no-progress", *args]
         start = time.perf_counter()
-        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env=env)
         wall = time.perf_counter() - start
         info = json.loads((Path(tmp) / "run.json").read_text())
-    return {"wall_s": round(wall, 1), "peak_rss_mb": info["peak_rss_mb"], "jobs": info["jobs"]}
+    return {"wall_s": wall, "peak_rss_mb": info["peak_rss_mb"]}
+
+
+def goal4_first_run() -> dict[str, float]:
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        code = "from sgreward._warmup import warm_up; warm_up()"
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True, env=env)
+        compile_s = time.perf_counter() - start
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True, env=env)
+        cached_s = time.perf_counter() - start
+    return {"compile_all_kernels_s": compile_s, "load_from_cache_s": cached_s}
+
+
+def _line(goal: str, figure: str, target: str, met: bool | None) -> str:
+    verdict = "n/a" if met is None else ("met" if met else "NOT met")
+    return f"| {goal} | {figure} | {target} | {verdict} |"
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument(
-        "--quick", action="store_true", help="skip (d), the full 10-seed reproduction"
-    )
-    parser.add_argument(
-        "--ref-trials", type=int, default=20, help="trials measured on the reference engine"
-    )
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="skip goals 2, 4 and 5")
+    parser.add_argument("--out", type=Path, default=Path("results/bench"))
     args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
     cfg = sgreward.paper_config()
+    units = ",".join(sorted({s.predictor.units for s in cfg.sensors}))
     print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"Python {platform.python_version()}, numpy {np.__version__}"
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, numpy {np.__version__}; default predictor units: {units}"
     )
-
-    a = bench_throughput(cfg)
-    print("\n(a) batch evaluator, paper config (3 sensors, SVR refit every action, L=5, H=100)")
-    print(f"    fast      {a['fast_inputs_per_s']:>12,.0f} sensor inputs/s")
-    print(f"    reference {a['reference_inputs_per_s']:>12,.0f} sensor inputs/s")
-    print(f"    ratio     {a['fast_inputs_per_s'] / a['reference_inputs_per_s']:>12.1f}x")
-
-    b = bench_experiment(cfg, args.ref_trials)
-    print("\n(b) one seed of the paper experiment (4 designs x 1000 trials; per design: one core)")
-    for method, seconds in b["fast_per_design_s"].items():  # type: ignore[union-attr]
-        print(f"    fast {method:8s} {seconds:8.2f} s  ({b['fast_actions'][method]:,} actions)")  # type: ignore[index]
-    print(f"    fast total       {b['fast_total_s']:8.2f} s")
-    print(
-        f"    fast, one seed on all {os.cpu_count()} cores (run_experiment, incl. probes): "
-        f"{b['fast_one_seed_all_cores_s']:.2f} s wall"
-    )
-    print(
-        f"    reference total  {b['reference_total_s_extrapolated']:8.1f} s  (extrapolated: "
-        f"per-action time measured on the first {b['reference_measured_trials']} trials "
-        "of PrevSGR and PropSGR)"
-    )
-    print(f"    reference/fast per SGR action: {b['reference_over_fast_per_action']}")
-    print(
-        "    fast engine through the Python loop (Gymnasium wrappers) / compiled loop, "
-        f"same trials: {b['python_loop_over_compiled']}"
-    )
-
-    print("\n(c) fast engine, ms per action by sensors x inputs per action (SVR on every sensor)")
-    rows = bench_scaling()
-    inputs = sorted({r[1] for r in rows})
-    print("    sensors " + "".join(f"{n:>12d}" for n in inputs))
-    for s in sorted({r[0] for r in rows}):
-        cells = {r[1]: r[2] for r in rows if r[0] == s}
-        print(f"    {s:7d} " + "".join(f"{cells[n] * 1e3:12.3f}" for n in inputs))
-    per_input = [r[2] / (r[0] * r[1]) * 1e6 for r in rows]
-    print(f"    microseconds per sensor input: min {min(per_input):.2f}, max {max(per_input):.2f}")
-
+    results: dict[str, Any] = {"default_units": units}
+    results["a"] = throughput(cfg)
+    results["goal1"] = g1 = goal1_svr()
+    results["goal3"] = g3 = goal3_engines(cfg, {"range": 20, "raw": 3})
+    results["goal6"] = g6 = goal6_scaling()
+    plot_scaling(g6, args.out / "per_action_cost.png")
     if not args.quick:
-        d = bench_reproduce()
-        print(
-            f"\n(d) default `sgreward reproduce` (10 seeds, {d['jobs']} jobs): "
-            f"{d['wall_s']} s wall, peak RSS {d['peak_rss_mb']} MB (largest process)"
-        )
+        _reproduce(["--seeds", "1"])  # a first run: kernels compiled and cached
+        results["goal2"] = _reproduce(["--seeds", "1"])
+        results["goal4"] = goal4_first_run()
+        paper = _reproduce([])
+        branch = _reproduce(["--map", "branch-only"])
+        results["goal5"] = {
+            "paper_s": paper["wall_s"],
+            "branch_only_s": branch["wall_s"],
+            "total_s": paper["wall_s"] + branch["wall_s"],
+            "peak_rss_mb": max(paper["peak_rss_mb"] or 0, branch["peak_rss_mb"] or 0),
+        }
+    (args.out / "bench.json").write_text(json.dumps(results, indent=1) + "\n")
+
+    a = results["a"]
+    print(
+        f"\n(a) batch evaluator, paper config: fast {a['fast_inputs_per_s']:,.0f} inputs/s, "
+        f"reference {a['reference_inputs_per_s']:,.0f} inputs/s, "
+        f"{a['fast_inputs_per_s'] / a['reference_inputs_per_s']:.0f}x\n"
+    )
+    lines = ["| goal | measured | target | |", "|---|---|---|---|"]
+    lines.append(_line(
+        "1. SVR fit, 95 noisy raw pairs (sklearn.svm.SVR.fit / ours)",
+        f"{g1['ratio']:.1f}x ({g1['sklearn_us']:.0f} us / {g1['ours_us']:.0f} us, "
+        f"{g1['support_vectors_mean']:.0f} support vectors)", ">= 10x", g1["ratio"] >= 10,
+    ))  # fmt: skip
+    lines.append(_line(
+        f"1. largest prediction difference, {g1['problems']} problems",
+        f"{g1['max_prediction_diff']:.1e}", "<= 1e-6", g1["max_prediction_diff"] <= 1e-6,
+    ))  # fmt: skip
+    if "goal2" in results:
+        wall = results["goal2"]["wall_s"]
+        lines.append(_line("2. `sgreward reproduce --seeds 1`, whole process, 2nd run",
+                           f"{wall:.1f} s", "<= 5 s", wall <= 5))  # fmt: skip
+    for key, r in g3.items():
+        lines.append(_line(
+            f"3. reference / fast per SGR action, {key} ({r['trials']} trials)",
+            f"{r['ratio']:.0f}x ({r['reference_us_per_action']:.0f} us / "
+            f"{r['fast_us_per_action']:.1f} us)", ">= 100x", r["ratio"] >= 100,
+        ))  # fmt: skip
+    if "goal4" in results:
+        g4 = results["goal4"]
+        lines.append(_line("4. first run: compile every kernel into an empty cache",
+                           f"{g4['compile_all_kernels_s']:.1f} s (from cache: "
+                           f"{g4['load_from_cache_s']:.1f} s)", "<= 10 s",
+                           g4["compile_all_kernels_s"] <= 10))  # fmt: skip
+    if "goal5" in results:
+        g5 = results["goal5"]
+        split = f"{g5['paper_s']:.0f} + {g5['branch_only_s']:.0f}"
+        lines.append(_line("5. `make reproduce` (10 seeds, both maps)",
+                           f"{g5['total_s']:.0f} s ({split}), peak {g5['peak_rss_mb']:.0f} MB",
+                           "<= 60 s, < 500 MB",
+                           g5["total_s"] <= 60 and g5["peak_rss_mb"] < 500))  # fmt: skip
+    print("\n".join(lines))
+    print("\n6. ms per action (an SVR on every sensor), sensors x inputs per action:")
+    for u in UNITS:
+        print(f"   units {u}:   " + "".join(f"{n:>9d}" for n in (10, 100, 1000)))
+        for s in (1, 4, 16, 64):
+            cells = {r["inputs"]: r["ms"] for r in g6 if r["units"] == u and r["sensors"] == s}
+            print(f"   {s:10d}     " + "".join(f"{cells[n]:9.3f}" for n in (10, 100, 1000)))
+    print(f"\nwrote {args.out / 'bench.json'} and {args.out / 'per_action_cost.png'}")
 
 
 if __name__ == "__main__":

@@ -19,27 +19,36 @@ CONFIG = sgreward.paper_config()
 
 
 def _svr_problems(rng, n):
-    """Streams like the paper's (noise on one level, a jump, a 0/1 step) and pure noise."""
+    """Streams the sensors produce, in range units (noise on one level, a jump, pure noise,
+    a 0/1 step) and in raw units (paved vibration 2 +- 0.5, a 2 -> 8 jump, a constant 70
+    degrees), where the noise is wider than the tube and most pairs are support vectors."""
     for k in range(n):
-        kind = k % 4
+        kind = k % 7
         if kind == 0:
             stream = 0.2 + 0.05 * rng.uniform(-1, 1, 100)
         elif kind == 1:
             stream = np.repeat(rng.uniform(0, 1, 2), 50) + 0.05 * rng.uniform(-1, 1, 100)
         elif kind == 2:
             stream = rng.uniform(0, 1, 100)
-        else:
+        elif kind == 3:
             stream = np.repeat([0.0, rng.uniform(0.2, 1)], 50)
+        elif kind == 4:
+            stream = 2.0 + 0.5 * rng.uniform(-1, 1, 100)
+        elif kind == 5:
+            stream = np.repeat([2.0, 8.0], 50) + 0.5 * rng.uniform(-1, 1, 100)
+        else:
+            stream = np.full(100, 70.0)
         yield stream
 
 
 def test_compiled_svr_fit_equals_sklearn_svr():
-    """The transcription of libsvm gives SVR's solution on 400 problems, shrinking included."""
+    """The transcription of libsvm gives SVR's solution on 700 problems, shrinking included:
+    the same support vectors and iterations, coefficients to 1e-12, predictions to 1e-9."""
     from sklearn.svm import SVR
 
     rng = np.random.default_rng(0)
-    most_iterations = 0
-    for stream in _svr_problems(rng, 400):
+    most_iterations, most_sv = 0, 0
+    for stream in _svr_problems(rng, 700):
         x, y = training_pairs(stream, 5)
         model = SVR(kernel="rbf", C=1.0, epsilon=0.1, gamma="scale").fit(x, y)
         sv, coef, intercept, gamma = fit_rbf_svr(stream, 5, 1.0, 0.1, "scale")
@@ -50,7 +59,13 @@ def test_compiled_svr_fit_equals_sklearn_svr():
         iterations = solve_epsilon_svr(x, y, 1.0, 0.1, gamma)[2]
         assert iterations == model.n_iter_
         most_iterations = max(most_iterations, iterations)
+        most_sv = max(most_sv, sv.shape[0])
+        if sv.shape[0]:
+            d2 = ((x[:, None, :] - sv[None, :, :]) ** 2).sum(-1)
+            ours = np.exp(-gamma * d2) @ coef + intercept
+            np.testing.assert_allclose(ours, model.predict(x), rtol=0, atol=1e-9)
     assert most_iterations > 2 * 95  # some problems ran past libsvm's first shrinking
+    assert most_sv >= 80  # and some have most of their 95 pairs as support vectors
 
 
 @pytest.mark.parametrize("integration", ["logarithmic", "weighted_average"])
