@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip --disable-pip-version-check -q
 OUT    ?= results
 
-.PHONY: help install test lint typecheck pytest reproduce bench sweeps ant-config demo-ant clean
+.PHONY: help install test lint typecheck pytest reproduce bench sweeps paper-calibrated ant-config demo-ant clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -46,6 +46,13 @@ bench: $(VENV)/.installed-test  ## benchmarks against the reference implementati
 sweeps: $(VENV)/.installed-test  ## the README's sensitivity and reconstruction studies (hours)
 	$(BIN)/sgreward sweep configs/sweeps/sensitivity.toml --out $(OUT)/sensitivity
 	$(BIN)/sgreward sweep configs/sweeps/reconstruction.toml --out $(OUT)/reconstruction
+
+paper-calibrated: $(VENV)/.installed  ## calibrate the paper's sensors from paved driving; reproduce with it
+	$(BIN)/python examples/paved_log.py --out $(OUT)/paved/paved.csv
+	$(BIN)/sgreward calibrate $(OUT)/paved/paved.csv --inputs-per-action 100 \
+		--range temperature=0:100 --range collision=0:1 --out configs/paper-calibrated.toml \
+		--report $(OUT)/paved
+	$(BIN)/sgreward reproduce --config configs/paper-calibrated.toml --out $(OUT)/calibrated
 
 ant-config: $(VENV)/.installed-test  ## rebuild configs/ant.toml: log normal walking, calibrate
 	$(BIN)/python examples/ant_walk_log.py --out $(OUT)/ant/walk.csv
