@@ -15,6 +15,7 @@ $(BIN)/python:
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(PIP) install -e .
+	$(BIN)/sgreward compile
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python

@@ -6,7 +6,9 @@ Sub-commands register themselves from their own modules:
 * ``sgreward evaluate``: replay of a recorded sensor log (:mod:`sgreward.replay.report`);
 * ``sgreward calibrate``: SGR constants from a log of normal operation
   (:mod:`sgreward.cli.calibrate`);
-* ``sgreward sweep``: parameter sweeps, locally or on Dask (:mod:`sgreward.cli.sweep`).
+* ``sgreward sweep``: parameter sweeps, locally or on Dask (:mod:`sgreward.cli.sweep`);
+* ``sgreward compile``: compile the numba kernels into the cache ahead of use
+  (:mod:`sgreward.cli.compile`).
 
 Exit status: 0 done; 2 bad input or an unwritable output (a one-line message, no
 traceback); 130 interrupted (Ctrl-C, SIGINT); 143 terminated (SIGTERM). Either signal
@@ -40,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"sgreward {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     from sgreward.cli.calibrate import add_calibrate_parser
+    from sgreward.cli.compile import add_compile_parser
     from sgreward.cli.evaluate import add_evaluate_parser
     from sgreward.cli.reproduce import add_reproduce_parser
     from sgreward.cli.sweep import add_sweep_parser
@@ -48,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_evaluate_parser(sub)
     add_calibrate_parser(sub)
     add_sweep_parser(sub)
+    add_compile_parser(sub)
     return parser
 
 
