@@ -233,3 +233,8 @@ def test_on_the_branch_only_map_propsgr_learns_the_ideal_path_at_the_papers_rho(
     run = run_one("PropSGR", 0, ExperimentSettings(probes=2), CONFIG, BRANCH_ONLY)
     assert run.ideal
     assert abs(run.actions[-100:].mean() - 16) <= 1.6  # converged: within 10%
+
+
+def test_cli_compile_loads_or_compiles_every_kernel(capsys):
+    assert main(["compile"]) == 0
+    assert "kernels compiled (or loaded from the cache)" in capsys.readouterr().out
