@@ -25,6 +25,8 @@ runs, and the step cannot fail on validated input.
 from __future__ import annotations
 
 import copy
+import dataclasses
+import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +37,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from sgreward._types import FloatArray, IntArray
 from sgreward._validation import ReadingRules, check_number, config_error
-from sgreward.core.integration import Integration, LogarithmicIntegration
+from sgreward.core.integration import (
+    INTEGRATIONS,
+    Integration,
+    LogarithmicIntegration,
+    WeightedAverageIntegration,
+)
+from sgreward.core.predictors import PredictorSpec
 from sgreward.core.sensor import TRACE_FIELDS, SensorSpec
 from sgreward.core.state import (
     GeneratorState,
@@ -400,9 +408,10 @@ class RewardGenerator:
         self._state.glob[1] = 0.0
 
     def save(self, path: str | Path) -> None:
-        """Save the whole learned state and the config to ``path`` (a NumPy ``.npz``).
+        """Save the whole learned state and the sensors to ``path`` (a NumPy ``.npz``).
 
-        :meth:`load` restores it bit for bit. No pickle is involved.
+        :meth:`load` restores it bit for bit. No pickle is involved: the sensors, the
+        integration and ``gamma_e`` are stored as JSON, the state as arrays.
 
         Raises:
             ActionStateError: If a streaming action is open.
@@ -410,18 +419,21 @@ class RewardGenerator:
         """
         if self._in_action:
             raise ActionStateError("save() inside a streaming action; call end_action() first")
-        from sgreward.config import SGRConfig, dump_config
-
-        name = getattr(self.integration, "name", None)
-        if name not in ("logarithmic", "weighted_average"):
+        integration = self.integration
+        if not isinstance(integration, LogarithmicIntegration | WeightedAverageIntegration):
+            name = getattr(integration, "name", type(integration).__name__)
             raise config_error(
                 "RewardGenerator.save", "integration", f"cannot save integration {name!r}"
             )
-        kwargs = {name: self.integration}
-        config = SGRConfig(self.specs, self.gamma_e, name, **kwargs)  # type: ignore[arg-type]
+        meta = {
+            "format": 1,
+            "gamma_e": self.gamma_e,
+            "integration": {"name": integration.name, **dataclasses.asdict(integration)},
+            "sensors": [dataclasses.asdict(spec) for spec in self.specs],
+        }
         arrays = {f"state_{k}": v for k, v in self._state._asdict().items()}
         with open(path, "wb") as fh:
-            np.savez(fh, config=np.array(dump_config(config)), format=np.array(1), **arrays)
+            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> RewardGenerator:
@@ -430,17 +442,19 @@ class RewardGenerator:
         Raises:
             ConfigError: If the file is not such a file.
         """
-        import tomllib
-
-        from sgreward.config import config_from_dict
-
         try:
             with np.load(path, allow_pickle=False) as data:
-                text = str(data["config"])
+                meta = json.loads(str(data["meta"]))
                 arrays = {k[len("state_") :]: data[k] for k in data.files if k.startswith("state_")}
-        except (OSError, ValueError, KeyError) as exc:
+            integ = dict(meta["integration"])
+            integration = INTEGRATIONS[integ.pop("name")](**integ)
+            specs = [
+                SensorSpec(**{**s, "predictor": PredictorSpec(**s["predictor"])})
+                for s in meta["sensors"]
+            ]
+            gen = cls(specs, integration, float(meta["gamma_e"]))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
             raise ConfigError(f"{path}: not a saved generator: {exc}", field="path") from None
-        gen = cls.from_config(config_from_dict(tomllib.loads(text)))
         fields = GeneratorState._fields
         if set(arrays) != set(fields):
             raise ConfigError(f"{path}: the saved state has other fields than {fields}")

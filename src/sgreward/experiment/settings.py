@@ -42,7 +42,8 @@ class Readings:
 
     The SGR-side readings live in the SGR config: ``gamma_e`` (Eq. 12) and the
     predictor's ``units``. The README ("How we read the paper") scores each combination
-    against Tables 5-7.
+    against Tables 5-7; the defaults are those of the best-scoring combination, as in the
+    shipped ``configs/paper.toml``.
 
     Attributes:
         label: Where a tabulated action ``((r,c), move)`` starts: ``"entered"``, the move
@@ -55,7 +56,7 @@ class Readings:
         map: A packaged map (``paper``, ``branch-only``, ``minimal``) or a map file.
     """
 
-    label: str = "entered"
+    label: str = "start"
     collision: str = "second_half"
     probe: str = "final_state"
     map: str = "paper"

@@ -142,7 +142,8 @@ def _markdown(result: SweepResult, rows: list[dict[str, Any]], cells: list[dict[
                   f"(score {best['fidelity']['score']:.4f})."]  # fmt: skip
     lines += [
         "",
-        f"## Per design (mean and 95% interval over {n} seeds)",
+        f"## Per design (seeds of {n} with the property; last-100 actions: mean and 95% "
+        "interval over seeds)",
         "",
         "| cell | design | ideal path | reaches goal | last-100 actions | "
         + " | ".join(_RANK_NAMES)
@@ -154,13 +155,14 @@ def _markdown(result: SweepResult, rows: list[dict[str, Any]], cells: list[dict[
             mine = [r for r in rows if r["cell"] == cell.index and r["method"] == method]
             cols = []
             for key in ("ideal", "reached_goal", "final_actions_mean", *_RANK_NAMES):
-                mean, half = _interval([r[key] for r in mine])
-                pct = key != "final_actions_mean"
-                cols.append(
-                    "n/a"
-                    if math.isnan(mean)
-                    else (f"{mean:.0%} ± {half:.0%}" if pct else f"{mean:.1f} ± {half:.1f}")
-                )
+                values = [r[key] for r in mine if r[key] is not None]
+                if not values:
+                    cols.append("n/a")
+                elif key == "final_actions_mean":
+                    mean, half = _interval(values)
+                    cols.append(f"{mean:.1f} ± {half:.1f}")
+                else:  # a yes/no per seed: how many seeds
+                    cols.append(f"{int(sum(values))}/{len(values)}")
             lines.append(f"| {cell.label} | {method} | " + " | ".join(cols) + " |")
     return "\n".join(lines) + "\n"
 
