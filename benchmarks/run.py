@@ -10,7 +10,8 @@
 4. The first run on a fresh machine: ``make install`` compiles every kernel into numba's
    cache (``sgreward compile``, timed into an empty cache), so the first run only loads
    it (target <= 10 s of compilation in the first run).
-5. ``make reproduce``: 10 seeds on both maps (target <= 60 s, peak memory < 500 MB).
+5. ``make reproduce``: 10 seeds at the default readings and at the all-claims readings
+   (target <= 60 s, peak memory < 500 MB).
 6. Milliseconds per action by sensors x inputs per action, in both units (a table, and a
    plot ``per_action_cost.png``).
 
@@ -42,6 +43,7 @@ from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.testing.reference import ReferenceGenerator
 
 UNITS = ("range", "raw")
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def with_units(cfg: sgreward.SGRConfig, units: str) -> sgreward.SGRConfig:
@@ -246,12 +248,12 @@ def main() -> None:
         results["goal2"] = _reproduce(["--seeds", "1"])
         results["goal4"] = goal4_first_run()
         paper = _reproduce([])
-        branch = _reproduce(["--map", "branch-only"])
+        claims = _reproduce(["--config", str(ROOT / "configs" / "readings" / "all-claims.toml")])
         results["goal5"] = {
-            "paper_s": paper["wall_s"],
-            "branch_only_s": branch["wall_s"],
-            "total_s": paper["wall_s"] + branch["wall_s"],
-            "peak_rss_mb": max(paper["peak_rss_mb"] or 0, branch["peak_rss_mb"] or 0),
+            "default_s": paper["wall_s"],
+            "all_claims_s": claims["wall_s"],
+            "total_s": paper["wall_s"] + claims["wall_s"],
+            "peak_rss_mb": max(paper["peak_rss_mb"] or 0, claims["peak_rss_mb"] or 0),
         }
     (args.out / "bench.json").write_text(json.dumps(results, indent=1) + "\n")
 
@@ -289,8 +291,8 @@ def main() -> None:
                            g4["load_from_cache_s"] <= 10))  # fmt: skip
     if "goal5" in results:
         g5 = results["goal5"]
-        split = f"{g5['paper_s']:.0f} + {g5['branch_only_s']:.0f}"
-        lines.append(_line("5. `make reproduce` (10 seeds, both maps)",
+        split = f"{g5['default_s']:.0f} + {g5['all_claims_s']:.0f}"
+        lines.append(_line("5. `make reproduce` (10 seeds, default and all-claims readings)",
                            f"{g5['total_s']:.0f} s ({split}), peak {g5['peak_rss_mb']:.0f} MB",
                            "<= 60 s, < 500 MB",
                            g5["total_s"] <= 60 and g5["peak_rss_mb"] < 500))  # fmt: skip

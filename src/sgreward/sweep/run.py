@@ -6,7 +6,8 @@ differ only in how the results are read (``experiment.label``, ``experiment.prob
 share their tasks: every run measures both readings.
 
 Tasks are keyed by a hash of what they run (config, settings, map, seed, sgreward's
-version and kernel sources), and each result is written under ``DIR/tasks/<key>.pkl``
+version and the compiled kernels' sources; not the rest of the Python code: after editing
+the experiment itself, use a new folder), and each result is written under ``DIR/tasks/<key>.pkl``
 atomically as soon as it arrives, so a sweep that was killed resumes with the missing
 tasks only, and results never depend on the backend, the number of workers or the order
 in which tasks finished. ``DIR/sweep.json`` ties the folder to the sweep file's digest: a
