@@ -16,7 +16,8 @@
    plot ``per_action_cost.png``).
 
 Also (a): sensor inputs per second of the batch evaluator, fast and reference.
-Everything goes to ``--out`` (``bench.json``, the plot). Usage: ``python benchmarks/run.py
+Everything goes to ``--out`` (``bench.json``, the plot, and goal 5's two reproductions in
+``reproduce-default/`` and ``reproduce-all-claims/``). Usage: ``python benchmarks/run.py
 [--quick] [--out results/bench]``; ``--quick`` skips 2, 4 and 5 (the subprocess runs).
 """
 
@@ -197,13 +198,16 @@ def plot_scaling(rows: list[dict[str, Any]], path: Path) -> None:
     fig.savefig(path, format="png", dpi=100)
 
 
-def _reproduce(args: list[str], env: dict[str, str] | None = None) -> dict[str, Any]:
+def _reproduce(args: list[str], out: Path | None = None) -> dict[str, Any]:
+    """Time ``sgreward reproduce ARGS`` as a whole process; its results go to ``out`` if given."""
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "sgreward", "reproduce", "--out", tmp, "--no-progress", *args]
+        where = str(out or tmp)
+        cmd = [sys.executable, "-m", "sgreward", "reproduce", "--no-progress", "--out", where]
+        cmd += args
         start = time.perf_counter()
-        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env=env)
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         wall = time.perf_counter() - start
-        info = json.loads((Path(tmp) / "run.json").read_text())
+        info = json.loads((Path(where) / "run.json").read_text())
     return {"wall_s": wall, "peak_rss_mb": info["peak_rss_mb"]}
 
 
@@ -247,8 +251,9 @@ def main() -> None:
         _reproduce(["--seeds", "1"])  # a first run: kernels compiled and cached
         results["goal2"] = _reproduce(["--seeds", "1"])
         results["goal4"] = goal4_first_run()
-        paper = _reproduce([])
-        claims = _reproduce(["--config", str(ROOT / "configs" / "readings" / "all-claims.toml")])
+        paper = _reproduce([], args.out / "reproduce-default")
+        claims_cfg = str(ROOT / "configs" / "readings" / "all-claims.toml")
+        claims = _reproduce(["--config", claims_cfg], args.out / "reproduce-all-claims")
         results["goal5"] = {
             "default_s": paper["wall_s"],
             "all_claims_s": claims["wall_s"],
