@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import io
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -35,6 +36,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sgreward._io import write_atomic
 from sgreward._types import FloatArray, IntArray
 from sgreward._validation import ReadingRules, check_number, config_error
 from sgreward.core.integration import (
@@ -432,8 +434,9 @@ class RewardGenerator:
             "sensors": [dataclasses.asdict(spec) for spec in self.specs],
         }
         arrays = {f"state_{k}": v for k, v in self._state._asdict().items()}
-        with open(path, "wb") as fh:
-            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+        buffer = io.BytesIO()
+        np.savez(buffer, meta=np.array(json.dumps(meta)), **arrays)
+        write_atomic(Path(path), buffer.getvalue())  # never a half-written file
 
     @classmethod
     def load(cls, path: str | Path) -> RewardGenerator:
