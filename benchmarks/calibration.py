@@ -60,16 +60,20 @@ def synthetic(rate: float, args: argparse.Namespace) -> dict[str, object]:
     spread = np.ptp(np.concatenate(held_out[:1000]), axis=0)
     rng = np.random.default_rng(5)
     detection: dict[str, dict[str, float]] = {}
+    clipped: dict[str, dict[str, float]] = {}  # anomalous actions with a reading clipped
     for kind in ANOMALIES:
         # the busy sensors; the bump switch is normally 0 and its range is [0, 1]: SGR sees
         # no departure of a switch, stuck closed included (README, "What SGR cannot see")
         for column, name in enumerate(SYNTHETIC_SENSORS[:3]):
-            hits = 0
+            hits = clips = 0
             for _ in range(args.anomalies):
                 twin = gen.copy()
                 block = inject(robot.action(), kind, column, float(spread[column]), rng)
-                hits += bool(twin.evaluate_action(block).active[column])
+                result = twin.evaluate_action(block)
+                hits += bool(result.active[column])
+                clips += bool(result.clipped[column])
             detection.setdefault(kind, {})[name] = hits / args.anomalies
+            clipped.setdefault(kind, {})[name] = clips / args.anomalies
     return {
         "rate": rate,
         "calibration_actions": args.calibration_actions,
@@ -80,6 +84,7 @@ def synthetic(rate: float, args: argparse.Namespace) -> dict[str, object]:
         "held_out_rate": alarms / args.actions,
         "within_2x": alarms / args.actions <= 2 * rate,
         "detection": detection,
+        "clipped": clipped,
     }
 
 
