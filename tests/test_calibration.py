@@ -92,6 +92,26 @@ def test_injected_anomalies_are_caught_by_the_sensor_concerned(calibrated, kind)
         assert caught >= 99, (kind, name, caught)
 
 
+def test_calibrated_sensors_keep_readings_above_max_so_a_spike_keeps_its_size():
+    """max is Eq. 1's crossing here, not a bound: a spike above it must reach Eq. 4 whole."""
+    robot = SyntheticRobot(np.random.default_rng(8))
+    cal = fit_calibration(
+        robot.actions(4000), robot.sensors(), false_alarm=1e-3, base=_linear_base()
+    )
+    assert [s.out_of_range for s in cal.config.sensors] == ["keep"] * 4
+    gen = sgreward.RewardGenerator.from_config(cal.config)
+    for block in robot.actions(200):
+        gen.evaluate_action(block)
+    rng = np.random.default_rng(9)
+    caught = beyond = 0
+    for _ in range(100):
+        result = gen.copy().evaluate_action(inject(robot.action(), "spike", 0, 1.0, rng))
+        caught += bool(result.active[0])
+        beyond += bool(result.clipped[0])
+    assert beyond == 100  # every spike lies above the calibrated max
+    assert caught >= 99
+
+
 def test_every_calibrated_constant_is_a_valid_config(calibrated, tmp_path):
     cal, _ = calibrated
     path = tmp_path / "sensors.toml"

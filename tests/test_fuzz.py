@@ -339,7 +339,7 @@ def _integration_case(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) ->
 # ---------------------------------------------------------------------- configs
 _FIELD_VALUES: list[Any] = [
     0, 1, -1, 0.5, 1e-300, 1e308, -1e308, math.nan, math.inf, 10**30, True, "x", "svr",
-    "linear", "last", "scale", [1], {"a": 1}, 2.0, 100, 5000, 1e6, 1e-6, "clip", "error",
+    "linear", "last", "scale", [1], {"a": 1}, 2.0, 100, 5000, 1e6, 1e-6, "clip", "error", "keep",
 ]  # fmt: skip
 
 

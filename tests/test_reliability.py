@@ -88,8 +88,55 @@ def test_1_out_of_range_error_mode_refuses_with_the_sensor_and_index():
     with pytest.raises(SensorInputError, match=r"sensor 'vibration' input 7 is 11.0, outside"):
         gen.evaluate_action(block)
     assert gen.state_dict().keys() == before.keys()
-    with pytest.raises(ConfigError, match="out_of_range must be one of clip, error"):
+    with pytest.raises(ConfigError, match="out_of_range must be one of clip, error, keep"):
         SensorSpec("v", 0.0, 1.0, out_of_range="wrap")  # type: ignore[arg-type]
+
+
+def _kept(engine: str) -> sgreward.SGRGenerator:
+    keep = dataclasses.replace(CONFIG.sensors[0], out_of_range="keep")
+    return make_generator(CONFIG.replace(sensors=(keep, *CONFIG.sensors[1:])), engine=engine)
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_1_keep_mode_passes_a_reading_beyond_max_to_eq4_and_counts_it(engine):
+    clip, keep = make_generator(CONFIG, engine=engine), _kept(engine)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        block = _paved(rng)
+        clip.evaluate_action(block)
+        keep.evaluate_action(block)
+    spike = _paved(rng)
+    spike[60, 0] = 14.0  # vibration's max is 10
+    clipped, kept = clip.evaluate_action(spike), keep.evaluate_action(spike)
+    assert clipped.clipped[0] == kept.clipped[0] == 1
+    # the prediction error is 12 rather than 8: a lower Eq. 4 indicator, a lower M_E
+    assert kept.evaluations[0] < clipped.evaluations[0]
+    assert kept.evaluations[1:].tolist() == clipped.evaluations[1:].tolist()
+    far = _paved(rng)
+    far[:, 0] = 30.0  # a whole action far above max: Eq. 3's threshold stops at max
+    for _ in range(3):
+        result = keep.evaluate_action(far)
+        assert result.active[0]
+        assert result.evaluations[0] < 0.5
+    assert keep.sensors[0].delta <= CONFIG.sensors[0].max  # type: ignore[attr-defined]
+
+
+def test_1_keep_mode_is_the_same_on_both_engines_and_saturates_far_out():
+    fast, ref, far = _kept("fast"), _kept("reference"), _kept("fast")
+    rng = np.random.default_rng(4)
+    span = CONFIG.sensors[0].span
+    for i in range(6):
+        block = _paved(rng)
+        if i >= 3:
+            block[50 + i, 0] = 1e300 if i == 5 else 10.0 + 3.0 * i
+        a, b = fast.evaluate_action(block), ref.evaluate_action(block)
+        assert a.reward == pytest.approx(b.reward, abs=1e-9)
+        np.testing.assert_allclose(a.evaluations, b.evaluations, atol=1e-9, rtol=0)
+        if i == 5:  # 1e300 reads as max + KEEP_SPANS spans
+            block[55, 0] = CONFIG.sensors[0].max + sgreward.core.sensor.KEEP_SPANS * span
+        c = far.evaluate_action(block)
+        assert c.reward == a.reward
+        assert math.isfinite(a.reward)
 
 
 # ---------------------------------------------------------------------- 2. accepted configs

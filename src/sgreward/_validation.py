@@ -130,6 +130,8 @@ class _RangedSensor(Protocol):
     def max(self) -> float: ...
     @property
     def out_of_range(self) -> str: ...
+    @property
+    def clip_bounds(self) -> tuple[float, float]: ...
 
 
 @dataclass(frozen=True)
@@ -141,20 +143,25 @@ class ReadingRules:
     ``{name: values}``. Refused with :class:`~sgreward.errors.SensorInputError`, before any
     state changes: NaN or inf, booleans, complex numbers, dates, strings and bytes, masked
     arrays, unknown or missing sensors, wrong shapes, no inputs. A reading outside a
-    sensor's ``[min, max]`` is clipped to it and counted, or refused if that sensor's
-    ``out_of_range`` is ``"error"``.
+    sensor's ``[min, max]`` is counted, and clipped to the range (``out_of_range =
+    "clip"``), refused (``"error"``) or kept, saturating only far beyond it (``"keep"``,
+    :attr:`~sgreward.core.sensor.SensorSpec.clip_bounds`).
 
     Attributes:
         names: Sensor names, in column order.
         lo: Each sensor's ``min``, shape ``(n_sensors,)``.
         hi: Each sensor's ``max``, shape ``(n_sensors,)``.
         strict: Whether each sensor refuses out-of-range readings, shape ``(n_sensors,)``.
+        low: Where each sensor's readings saturate, from below, shape ``(n_sensors,)``.
+        high: The same from above, shape ``(n_sensors,)``.
     """
 
     names: tuple[str, ...]
     lo: FloatArray
     hi: FloatArray
     strict: BoolArray
+    low: FloatArray
+    high: FloatArray
 
     @classmethod
     def from_specs(cls, specs: Sequence[_RangedSensor]) -> ReadingRules:
@@ -164,18 +171,21 @@ class ReadingRules:
             np.array([s.min for s in specs], dtype=np.float64),
             np.array([s.max for s in specs], dtype=np.float64),
             np.array([s.out_of_range == "error" for s in specs], dtype=np.bool_),
+            np.array([s.clip_bounds[0] for s in specs], dtype=np.float64),
+            np.array([s.clip_bounds[1] for s in specs], dtype=np.float64),
         )
 
     def check(self, readings: object, single: bool) -> tuple[FloatArray, IntArray]:
-        """Validate readings; returns the block ``(n_inputs, n_sensors)`` and clip counts.
+        """Validate readings; returns the block ``(n_inputs, n_sensors)`` and range counts.
 
         Args:
             readings: A block, a single reading, or a mapping of either by sensor name.
             single: One input per sensor (``observe``) rather than a block.
 
         Returns:
-            ``(block, clipped)``: float64 block within every sensor's range, and how many
-            inputs of each sensor were clipped, shape ``(n_sensors,)``.
+            ``(block, clipped)``: float64 block within every sensor's ``clip_bounds``, and
+            how many inputs of each sensor were outside its ``[min, max]``, shape
+            ``(n_sensors,)``.
 
         Raises:
             SensorInputError: Naming the sensor and the input where one can be named.
@@ -206,7 +216,7 @@ class ReadingRules:
                     f"[{self.lo[column]!r}, {self.hi[column]!r}] (out_of_range = 'error'; "
                     "set out_of_range = 'clip' to saturate such readings)",
                 )
-            block = np.clip(block, self.lo, self.hi)
+            block = np.clip(block, self.low, self.high)
         return block, clipped
 
     def _error(self, column: int, index: int | None, detail: str) -> SensorInputError:

@@ -230,7 +230,9 @@ def fit_calibration(
                 s=1e30,
                 k=1e6,
                 gamma_t=template.gamma_t,
-                out_of_range=template.out_of_range,
+                # max is Eq. 1's parameter here, not a bound: readings above it keep their
+                # size for Eq. 4 (a spike), unless the template refuses them
+                out_of_range="error" if template.out_of_range == "error" else "keep",
                 predictor=predictor,
             )
         )

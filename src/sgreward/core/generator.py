@@ -120,8 +120,8 @@ class ActionEvaluation:
         active: Whether each sensor indicated danger at some input, shape ``(n_sensors,)``.
         sensor_names: Names of the sensors, in column order.
         n_inputs: Number of inputs per sensor in the action.
-        clipped: Inputs of each sensor outside its ``[min, max]`` that were clipped to it,
-            shape ``(n_sensors,)``.
+        clipped: Inputs of each sensor outside its ``[min, max]``: clipped to it, or kept
+            for ``out_of_range = "keep"``; shape ``(n_sensors,)``.
         trace: Per-input traces, when requested.
     """
 

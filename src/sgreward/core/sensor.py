@@ -37,13 +37,23 @@ from sgreward.core.indicators import (
 )
 from sgreward.core.predictors import PredictorSpec
 
-__all__ = ["OUT_OF_RANGE", "RANGE_LIMIT", "TRACE_FIELDS", "SensorSpec", "sensor_pass"]
+__all__ = [
+    "KEEP_SPANS",
+    "OUT_OF_RANGE",
+    "RANGE_LIMIT",
+    "TRACE_FIELDS",
+    "SensorSpec",
+    "sensor_pass",
+]
 
 #: Largest magnitude of a sensor's ``min`` and ``max``.
 RANGE_LIMIT = 1e12
 #: What a reading outside ``[min, max]`` does.
-OUT_OF_RANGE: tuple[str, ...] = ("clip", "error")
-OutOfRange = Literal["clip", "error"]
+OUT_OF_RANGE: tuple[str, ...] = ("clip", "error", "keep")
+OutOfRange = Literal["clip", "error", "keep"]
+#: How far beyond ``[min, max]``, in spans ``max - min``, ``out_of_range = "keep"`` keeps a
+#: reading before it saturates (so that sums and squared errors stay finite).
+KEEP_SPANS = 1000.0
 
 
 #: An exponent below this gives ``exp(-x) > 0.50002``, no danger (0.6931 < ln 2).
@@ -70,7 +80,11 @@ class SensorSpec:
         out_of_range: What a reading outside ``[min, max]`` does: ``"clip"`` (default)
             saturates it to the range, as a sensor's converter would, and counts it in
             :attr:`~sgreward.ActionEvaluation.clipped`; ``"error"`` rejects the reading
-            with :class:`~sgreward.errors.SensorInputError`.
+            with :class:`~sgreward.errors.SensorInputError`; ``"keep"`` passes it on as it
+            is (counted too), saturating only :data:`KEEP_SPANS` spans beyond the range: for
+            a ``max`` that is Eq. 1's parameter rather than a physical bound, as
+            :func:`sgreward.calibrate` sets it, so that a spike above it keeps its size for
+            Eq. 4.
         predictor: Settings of the input predictor (Eqs. 5-6).
     """
 
@@ -116,6 +130,13 @@ class SensorSpec:
     def span(self) -> float:
         """``max - min``, the range that scales the predictor's data."""
         return self.max - self.min
+
+    @property
+    def clip_bounds(self) -> tuple[float, float]:
+        """Where readings saturate: ``(min, max)``, or :data:`KEEP_SPANS` spans beyond."""
+        if self.out_of_range != "keep":
+            return self.min, self.max
+        return self.min - KEEP_SPANS * self.span, self.max + KEEP_SPANS * self.span
 
 
 @jit
@@ -171,7 +192,9 @@ def sensor_pass(
         # below 0.6931 < ln 2 in Eqs. 4 and 7) the exp is skipped and 1.0 stands in.
         e_m = logistic(z) if (z > 0.0 or keep) else 1.0
         threshold = delta
-        delta = delta + beta * (mu - delta)  # Eq. 3
+        # Eq. 3; a mean above max (out_of_range = "keep") counts as max, so that delta
+        # never passes max and turns Eq. 1's sigmoid round (identical for "clip", mu <= max)
+        delta = delta + beta * (min(mu, vmax) - delta)
         p = prediction[j]
         e_p = 1.0
         if not math.isnan(p):

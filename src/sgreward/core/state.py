@@ -35,7 +35,7 @@ __all__ = ["CACHE_SLOTS", "GeneratorState", "begin_action", "new_state", "observ
 CACHE_SLOTS = 8
 
 # Columns of GeneratorState.par and .ipar.
-_LO, _SPAN, _MAX, _N, _BETA, _S, _K, _GAMMA_T, _C, _EPS, _GAMMA, _RIDGE, _MIN = range(13)
+_LO, _SPAN, _MAX, _N, _BETA, _S, _K, _GAMMA_T, _C, _EPS, _GAMMA, _RIDGE, _LOW, _HIGH = range(14)
 _WINDOW, _HISTORY, _KIND = range(3)
 KIND_LAST = KIND_CODES["last"]
 
@@ -44,9 +44,11 @@ class GeneratorState(NamedTuple):
     """A generator's constants and learned state, one row per sensor.
 
     Constants: ``par[i]`` = ``(lo, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma,
-    ridge, min)``, where the predictor sees ``(x - lo) / span``: ``(min, max - min)``, or
-    ``(0, 1)`` for ``units = "raw"``, and ``gamma`` is :data:`sgreward.core.svr_fit.SCALE`
-    for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``; ``glob`` = ``(gamma_e, frozen)``:
+    ridge, low, high)``, where the predictor sees ``(x - lo) / span``: ``(min, max - min)``,
+    or ``(0, 1)`` for ``units = "raw"``; readings saturate at ``[low, high]``
+    (:attr:`~sgreward.core.sensor.SensorSpec.clip_bounds`); and ``gamma`` is
+    :data:`sgreward.core.svr_fit.SCALE` for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``;
+    ``glob`` = ``(gamma_e, frozen)``:
     while ``frozen`` is 1 the thresholds (Eq. 3) and the predictors' fits stay as they are.
 
     Learned state: ``hist (n, W)`` with ``hist_len (n,)``: the last ``H`` inputs; ``delta``
@@ -96,13 +98,13 @@ def new_state(specs: Sequence[SensorSpec], gamma_e: float, capacity: int = 128) 
     """
     n = len(specs)
     width = max(s.predictor.history for s in specs)
-    par = np.empty((n, 13))
+    par = np.empty((n, 14))
     ipar = np.empty((n, 3), dtype=np.int64)
     for i, s in enumerate(specs):
         p = s.predictor
         lo, span = (s.min, s.span) if p.units == "range" else (0.0, 1.0)
         par[i, :_C] = (lo, span, s.max, s.n, s.beta, s.s, s.k, s.gamma_t)
-        par[i, _C:] = (p.c, p.epsilon, p.gamma_code, p.ridge, s.min)
+        par[i, _C:] = (p.c, p.epsilon, p.gamma_code, p.ridge, *s.clip_bounds)
         ipar[i] = (p.window, p.history, KIND_CODES[p.kind])
     k = CACHE_SLOTS
     return GeneratorState(
@@ -202,7 +204,8 @@ def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArr
         st: The state (changed in place).
         rows: The inputs, one row per sensor: shape ``(n_sensors, n_inputs)``, finite
             (as :class:`sgreward._validation.ReadingRules` makes them); ``n_inputs`` within
-            ``scratch``'s capacity. Values outside a sensor's range are clipped in place.
+            ``scratch``'s capacity. Values beyond a sensor's ``clip_bounds`` are clipped in
+            place.
         trace: Per-input traces, shape ``(n_sensors, 9, n_inputs)``, or
             ``(n_sensors, 9, 0)`` for none.
     """
@@ -210,8 +213,8 @@ def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArr
     prediction = st.scratch[0, :n_in]
     for i in range(rows.shape[0]):
         x = rows[i]
-        low, high = st.par[i, _MIN], st.par[i, _MAX]
-        for t in range(n_in):  # readings beyond the range saturate (as ReadingRules clips)
+        low, high = st.par[i, _LOW], st.par[i, _HIGH]
+        for t in range(n_in):  # readings beyond the bounds saturate (as ReadingRules clips)
             x[t] = min(max(x[t], low), high)
         window, kind, n = st.ipar[i, _WINDOW], st.ipar[i, _KIND], st.hist_len[i]
         lo, span = st.par[i, _LO], st.par[i, _SPAN]

@@ -185,7 +185,7 @@ class ReferenceGenerator:
             step = math.copysign(math.inf, num) if num != 0.0 else 0.0
             z = num / den if den != 0.0 else step
             e_m = 1.0 / (1.0 + math.exp(z)) if z < 700 else 0.0
-            s.delta = s.delta + spec.beta * (mu - s.delta)
+            s.delta = s.delta + spec.beta * (min(mu, spec.max) - s.delta)  # never past max
             # Eqs. 4-6: predict from the L inputs before this one.
             e_p = 1.0
             window = spec.predictor.window
