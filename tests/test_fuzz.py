@@ -403,11 +403,18 @@ def _config_case(rng: np.random.Generator, tmp: Path, k: int) -> object:
 
 
 def _use_config(config: sgreward.SGRConfig, rng: np.random.Generator) -> None:
+    strict = {s.name for s in config.sensors if s.out_of_range == "error"}
     for integration in ("logarithmic", "weighted_average"):
         gen = sgreward.RewardGenerator.from_config(config, integration)
         for _ in range(3):
             block = rng.uniform(-5, 110, size=(20, len(config.sensors)))
-            _check_result(gen.evaluate_action(block), integration)
+            try:
+                result = gen.evaluate_action(block)
+            except SensorInputError as exc:  # out of range for a sensor that refuses that
+                assert exc.sensor in strict, str(exc)
+                assert "outside its range" in str(exc), str(exc)
+                continue
+            _check_result(result, integration)
         _finite_state(gen)
 
 

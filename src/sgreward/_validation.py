@@ -213,8 +213,9 @@ class ReadingRules:
                     column,
                     None if single else index,
                     f"is {float(block[index, column])!r}, outside its range "
-                    f"[{self.lo[column]!r}, {self.hi[column]!r}] (out_of_range = 'error'; "
-                    "set out_of_range = 'clip' to saturate such readings)",
+                    f"[{float(self.lo[column])!r}, {float(self.hi[column])!r}] (out_of_range "
+                    "= 'error'; set out_of_range = 'clip' to saturate such readings, or "
+                    "'keep' to pass them on)",
                 )
             block = np.clip(block, self.low, self.high)
         return block, clipped
