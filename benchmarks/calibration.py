@@ -10,7 +10,7 @@ below 0.5. With ``--ant LOG.csv`` it also measures the Ant's calibrated config
 (``configs/ant.toml``) on held-out walks (``examples/ant_walk_log.py --seed 100``).
 
 Usage: ``python benchmarks/calibration.py [--rates 1e-2 1e-3] [--actions 100000]
-[--predictor svr|linear] [--ant results/ant/heldout.csv]``
+[--predictor auto|svr|linear] [--ant results/ant/heldout.csv]``
 """
 
 from __future__ import annotations
@@ -51,7 +51,11 @@ def synthetic(rate: float, args: argparse.Namespace) -> dict[str, object]:
     robot = SyntheticRobot(np.random.default_rng(0))
     start = time.perf_counter()
     cal = fit_calibration(
-        robot.actions(args.calibration_actions), robot.sensors(), rate, base=_base(args.predictor)
+        robot.actions(args.calibration_actions),
+        robot.sensors(),
+        rate,
+        base=_base("linear" if args.predictor == "linear" else "svr"),
+        choose_predictor=args.predictor == "auto",
     )
     seconds = time.perf_counter() - start
     gen = RewardGenerator.from_config(cal.config)
@@ -78,6 +82,7 @@ def synthetic(rate: float, args: argparse.Namespace) -> dict[str, object]:
         "rate": rate,
         "calibration_actions": args.calibration_actions,
         "calibration_s": round(seconds, 1),
+        "predictors": {spec.name: spec.predictor.kind for spec in cal.config.sensors},
         "in_sample": cal.measured,
         "held_out_actions": args.actions,
         "held_out_alarms": alarms,
@@ -105,7 +110,13 @@ def main() -> None:
     parser.add_argument("--calibration-actions", type=int, default=100_000)
     parser.add_argument("--actions", type=int, default=100_000, help="held-out normal actions")
     parser.add_argument("--anomalies", type=int, default=200, help="per kind and sensor")
-    parser.add_argument("--predictor", choices=["svr", "linear"], default="svr")
+    parser.add_argument(
+        "--predictor",
+        choices=["auto", "svr", "linear"],
+        default="auto",
+        help="auto: the SVR, replaced by the linear AR where its normal errors are narrower "
+        "(sgreward calibrate's default); svr: the SVR kept (--keep-svr)",
+    )
     parser.add_argument("--ant", type=Path, default=None, help="a held-out Ant walk log")
     parser.add_argument("--out", type=Path, default=Path("results/calibration.json"))
     args = parser.parse_args()

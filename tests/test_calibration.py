@@ -189,3 +189,22 @@ def test_calibrated_on_paved_driving_propsgr_ranks_the_branches_as_table_5():
     assert (ours["((3,f),up)"] > ours["((5,f),down)"]) == (
         paper["((3,f),up)"] > paper["((5,f),down)"]
     )
+
+
+def test_the_linear_predictor_replaces_an_svr_whose_normal_errors_are_wider():
+    """The RBF SVR extrapolates badly along a drift: calibrate keeps the better predictor."""
+    robot = SyntheticRobot(np.random.default_rng(10))
+    blocks = robot.actions(1500)
+    chosen = fit_calibration(blocks, robot.sensors(), false_alarm=1e-2)  # the paper's SVR
+    kept = fit_calibration(blocks, robot.sensors(), false_alarm=1e-2, choose_predictor=False)
+    by_name = {c.name: c for c in chosen.sensors}
+    current = chosen.config.sensors[2]
+    assert current.name == "current"
+    assert current.predictor.kind == "linear"
+    assert kept.config.sensors[2].predictor.kind == "svr"
+    replaced = by_name["current"].replaced
+    assert replaced is not None
+    assert by_name["current"].error < replaced  # a narrower tail than the SVR's
+    assert replaced == pytest.approx(kept.sensors[2].error)
+    for c, spec in zip(chosen.sensors, chosen.config.sensors, strict=True):
+        assert (c.replaced is None) == (spec.predictor.kind == "svr")

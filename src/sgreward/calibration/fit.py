@@ -76,6 +76,8 @@ class SensorCalibration:
         rate: The rate each test was set to (:data:`INDICATORS`; 0 for a test that is off).
         measured: The share of the normal actions each test fired on, in sample.
         maxima: Per-action maxima of ``mu``, ``D`` and ``d`` (for the report's plot).
+        replaced: The error above which the SVR's Eq. 4 would have fired, where the linear
+            predictor replaced it (``choose_predictor``); else ``None``.
     """
 
     name: str
@@ -87,6 +89,7 @@ class SensorCalibration:
     rate: tuple[float, float, float]
     measured: tuple[float, float, float]
     maxima: tuple[FloatArray, FloatArray, FloatArray]
+    replaced: float | None = None
 
 
 @dataclass(frozen=True)
@@ -159,6 +162,7 @@ def fit_calibration(
     false_alarm: float = 1e-3,
     inputs_per_action: int | None = None,
     base: SGRConfig | None = None,
+    choose_predictor: bool = True,
 ) -> Calibration:
     """Calibrate every sensor from normal operation; see the module docstring.
 
@@ -174,6 +178,11 @@ def fit_calibration(
         base: Where ``gamma_e``, the integration, ``beta``, ``gamma_t`` and the predictor
             come from (default: the paper's config): a sensor's own, if ``base`` has a
             sensor of that name, else those of its first sensor.
+        choose_predictor: Where a sensor's predictor is the SVR, also fit the linear AR
+            predictor (Eq. 5's window and history) on the same log, and keep whichever
+            has the narrower tail of normal prediction errors (the smaller ``D_q``, so
+            that Eq. 4 sees more of an anomaly): the RBF SVR extrapolates badly along a
+            drift and fits white noise, where the linear AR does neither.
 
     Raises:
         ConfigError: On too little data for the rate, a constant sensor without a given
@@ -238,6 +247,19 @@ def fit_calibration(
         )
         found.append((level, theta, mu_max))
     err_max, zero_max = _errors_and_zeros(blocks, specs, base)
+    replaced: list[float | None] = [None] * len(specs)
+    svr = [j for j, spec in enumerate(specs) if spec.predictor.kind == "svr"]
+    if choose_predictor and svr:
+        linear = [
+            dataclasses.replace(s, predictor=dataclasses.replace(s.predictor, kind="linear"))
+            for s in specs
+        ]
+        err_linear, _ = _errors_and_zeros(blocks, linear, base)
+        for j in svr:
+            what = f"prediction error of {specs[j].name!r}"
+            q_svr = upper_quantile(err_max[j], p, what)
+            if upper_quantile(err_linear[j], p, what) < q_svr:
+                specs[j], err_max[j], replaced[j] = linear[j], err_linear[j], q_svr
     final, calibrated = [], []
     for j, spec in enumerate(specs):
         level, theta, mu_max = found[j]
@@ -260,7 +282,9 @@ def fit_calibration(
         rate = (p, p, p if kind == "busy" else 0.0)
         maxima = (found[j][2], err_max[j], zero_max[j])
         out.append(
-            SensorCalibration(name, kind, level, theta, error, zeros, rate, measured[j], maxima)
+            SensorCalibration(
+                name, kind, level, theta, error, zeros, rate, measured[j], maxima, replaced[j]
+            )
         )
     return Calibration(config, tuple(out), alpha, len(blocks), any_rate)
 
@@ -271,9 +295,11 @@ def calibrate(
     false_alarm: float = 1e-3,
     inputs_per_action: int | None = None,
     base: SGRConfig | None = None,
+    choose_predictor: bool = True,
 ) -> SGRConfig:
     """The SGR config :func:`fit_calibration` sets from normal operation (same arguments)."""
-    return fit_calibration(normal, sensors, false_alarm, inputs_per_action, base).config
+    cal = fit_calibration(normal, sensors, false_alarm, inputs_per_action, base, choose_predictor)
+    return cal.config
 
 
 def _magnitude(

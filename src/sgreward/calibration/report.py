@@ -39,7 +39,9 @@ def calibration_summary(cal: Calibration) -> dict[str, Any]:
                 "kind": found.kind,
                 "level": found.level,
                 "magnitude_threshold": found.theta,
+                "predictor": spec.predictor.kind,
                 "prediction_error_threshold": found.error,
+                "svr_error_threshold_replaced": found.replaced,
                 "zero_run_threshold": None if math.isinf(found.zeros) else found.zeros,
                 "set": {
                     k: v
@@ -73,17 +75,21 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
         f"{cal.false_alarm:g} per action over all sensors and indicators; measured on the "
         f"same data: {cal.measured:.2e}.",
         "",
-        "| sensor | kind | level | Eq. 1 fires above (mean) | Eq. 4 above (error) | "
+        "| sensor | kind | level | Eq. 1 fires above (mean) | predictor | Eq. 4 above (error) | "
         "Eq. 7 above (zeros) | rate set M / P / T | measured M / P / T |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary["sensors"]:
         zeros = "off" if s["zero_run_threshold"] is None else f"{s['zero_run_threshold']:.1f}"
         rates = " / ".join(_rate(v) for v in s["rate_set"].values())
         measured = " / ".join(f"{v:.2e}" for v in s["rate_measured"].values())
+        predictor = s["predictor"]
+        if s["svr_error_threshold_replaced"] is not None:
+            predictor += f" (SVR's errors up to {s['svr_error_threshold_replaced']:.6g})"
         lines.append(
             f"| {s['name']} | {s['kind']} | {s['level']:.6g} | {s['magnitude_threshold']:.6g} "
-            f"| {s['prediction_error_threshold']:.6g} | {zeros} | {rates} | {measured} |"
+            f"| {predictor} | {s['prediction_error_threshold']:.6g} | {zeros} | {rates} "
+            f"| {measured} |"
         )
     lines += [
         "",

@@ -84,6 +84,12 @@ def add_calibrate_parser(
         metavar="DIR",
         help="where calibration.png/.md/.json go (default: beside --out)",
     )
+    p.add_argument(
+        "--keep-svr",
+        action="store_true",
+        help="keep an SVR predictor even where the linear AR predicts the normal log better "
+        "(default: the predictor with the narrower tail of normal errors is kept)",
+    )
     p.add_argument("--skip-bad", action="store_true", help="skip malformed rows and count them")
     p.add_argument("--no-plot", action="store_true", help="do not draw calibration.png")
     p.set_defaults(func=run_calibrate)
@@ -135,10 +141,18 @@ def run_calibrate(args: argparse.Namespace) -> int:
     )
     blocks = [block for block, _, _ in reader.blocks()]
     with output_folder(out.parent if str(out.parent) else Path(".")):
-        cal = fit_calibration(blocks, sensors, args.false_alarm, base=base)
+        cal = fit_calibration(
+            blocks, sensors, args.false_alarm, base=base, choose_predictor=not args.keep_svr
+        )
         write_calibration(cal, out, plot=not args.no_plot, report=args.report)
     if reader.skipped:
         print(f"sgreward calibrate: skipped {reader.skipped} bad rows", file=sys.stderr)
+    for c in cal.sensors:
+        if c.replaced is not None:
+            print(
+                f"sensor {c.name!r}: the linear predictor replaces the SVR (normal errors up to "
+                f"{c.error:.4g} against {c.replaced:.4g}; --keep-svr keeps the SVR)"
+            )
     print(
         f"calibrated {len(names)} sensors from {cal.n_actions} actions ({reader.rows} rows); "
         f"normal actions indicating danger: {cal.measured:.2e} (requested "
