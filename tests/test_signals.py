@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -45,9 +46,38 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _default_sigint() -> None:
+    # A suite started as a background job of a non-interactive shell inherits SIGINT
+    # ignored, and a program started so rightly keeps it ignored; the run under test
+    # gets the default disposition, as from a terminal.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+_STARTED: list[subprocess.Popen[str]] = []
+
+
 def _start(out: Path, *extra: str) -> subprocess.Popen[str]:
     cmd = [sys.executable, "-m", "sgreward", "reproduce", "--out", str(out), *extra]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+    )
+    _STARTED.append(proc)
+    return proc
+
+
+@pytest.fixture(autouse=True)
+def _no_orphans() -> Iterator[None]:
+    """Kill a run a failed test left behind (its workers die with it)."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
 
 
 def _wait_for_workers(proc: subprocess.Popen[str], n: int = 2) -> set[int]:
@@ -91,13 +121,28 @@ def test_a_signal_stops_the_run_its_workers_and_leaves_nothing(tmp_path, signum,
     assert not out.exists()  # the run created it and it stayed empty
 
 
+def _catches(pid: int, signum: int) -> bool:
+    status = Path(f"/proc/{pid}/status").read_text()
+    caught = int(
+        next(line for line in status.splitlines() if line.startswith("SigCgt:")).split()[1], 16
+    )
+    return bool(caught >> (signum - 1) & 1)
+
+
 def test_sigint_during_start_up_prints_no_traceback(tmp_path):
+    """From the moment ``main`` starts (it catches SIGTERM first), still importing."""
     proc = _start(tmp_path / "out", *LONG_RUN)
-    time.sleep(0.05)  # still importing, or just started
+    deadline = time.monotonic() + 60
+    while not _catches(proc.pid, signal.SIGTERM):
+        assert time.monotonic() < deadline, "main() never started"
+        time.sleep(0.001)
+    # Before main(), the interpreter and the package's own lazy __init__ are starting, and
+    # a SIGINT there is Python's (a KeyboardInterrupt during import): not ours to handle.
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode in (130, -signal.SIGINT), err
+    assert proc.returncode == 130, err
     assert "Traceback" not in err, err
+    assert "interrupted" in err, err
 
 
 def test_workers_die_with_a_killed_parent_and_stale_temp_files_are_removed(tmp_path):
