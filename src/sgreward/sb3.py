@@ -20,7 +20,6 @@ from __future__ import annotations
 from collections import defaultdict
 from typing import Any
 
-import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 __all__ = ["SGRLoggerCallback"]
@@ -58,13 +57,11 @@ class SGRLoggerCallback(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        for key, total in self._sums.items():
-            self.logger.record(key, total / max(self._counts[key], 1))
+        for key, mean in self.means().items():
+            self.logger.record(key, mean)
         self._sums.clear()
         self._counts.clear()
 
     def means(self) -> dict[str, float]:
-        """The means accumulated since the last rollout's end (for tests and notebooks)."""
-        return {k: v / max(self._counts[k], 1) for k, v in self._sums.items()} | {
-            "_steps": float(np.sum(list(self._counts.values())) if self._counts else 0.0)
-        }
+        """The means accumulated since the last rollout's end, by logger key."""
+        return {k: v / max(self._counts[k], 1) for k, v in self._sums.items()}

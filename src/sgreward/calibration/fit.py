@@ -247,6 +247,10 @@ def fit_calibration(
         )
         found.append((level, theta, mu_max))
     err_max, zero_max = _errors_and_zeros(blocks, specs, base)
+    errors = [
+        upper_quantile(e, p, f"prediction error of {spec.name!r}")
+        for spec, e in zip(specs, err_max, strict=True)
+    ]
     replaced: list[float | None] = [None] * len(specs)
     svr = [j for j, spec in enumerate(specs) if spec.predictor.kind == "svr"]
     if choose_predictor and svr:
@@ -256,16 +260,15 @@ def fit_calibration(
         ]
         err_linear, _ = _errors_and_zeros(blocks, linear, base)
         for j in svr:
-            what = f"prediction error of {specs[j].name!r}"
-            q_svr = upper_quantile(err_max[j], p, what)
-            if upper_quantile(err_linear[j], p, what) < q_svr:
-                specs[j], err_max[j], replaced[j] = linear[j], err_linear[j], q_svr
+            q_linear = upper_quantile(err_linear[j], p, f"prediction error of {specs[j].name!r}")
+            if q_linear < errors[j]:
+                replaced[j], errors[j] = errors[j], q_linear
+                specs[j], err_max[j] = linear[j], err_linear[j]
     final, calibrated = [], []
     for j, spec in enumerate(specs):
         level, theta, mu_max = found[j]
         span = spec.max - spec.min
-        error = upper_quantile(err_max[j], p, f"prediction error of {spec.name!r}")
-        error = max(error, 1e-6 * span)
+        error = max(errors[j], 1e-6 * span)
         if kinds[j] == "busy":
             zeros = max(upper_quantile(zero_max[j], p, f"zero runs of {spec.name!r}"),
                         float(zero_max[j].max())) + 1.0  # fmt: skip

@@ -24,6 +24,7 @@ from sgreward._io import TempFiles
 from sgreward._types import FloatArray
 from sgreward.calibration.fit import INDICATORS, Calibration, SensorCalibration
 from sgreward.config import dump_config
+from sgreward.core.indicators import magnitude, no_input, predictability
 from sgreward.core.sensor import SensorSpec
 
 __all__ = ["calibration_summary", "write_calibration"]
@@ -102,12 +103,11 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
 def _lowest(found: SensorCalibration, spec: SensorSpec) -> list[FloatArray]:
     """Per action, the lowest value of each indicator implied by the per-action maxima."""
     mu, err, zeros = found.maxima
-    width = spec.n * (spec.max - spec.delta0)
-    with np.errstate(over="ignore"):
-        e_m = 1.0 / (1.0 + np.exp((mu - (spec.max + spec.delta0) / 2.0) / width))
-        e_p = np.exp(-(err * err) / spec.s)
-        e_t = np.exp(-zeros / spec.k)
-    return [e_m, e_p, e_t]
+    return [
+        magnitude(mu, spec.delta0, spec.max, spec.n),  # Eq. 1
+        predictability(err, spec.s),  # Eq. 4
+        no_input(zeros, spec.k),  # Eq. 7
+    ]
 
 
 def _plot(cal: Calibration, path: Path) -> None:

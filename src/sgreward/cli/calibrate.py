@@ -8,7 +8,6 @@ A thin layer over :func:`sgreward.replay.log.read_blocks`,
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
@@ -18,7 +17,7 @@ from sgreward.calibration.report import write_calibration
 from sgreward.config import load_config, paper_config
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.replay.log import read_blocks
+from sgreward.replay.log import log_header, read_blocks
 
 __all__ = ["add_calibrate_parser", "run_calibrate"]
 
@@ -96,14 +95,6 @@ def add_calibrate_parser(
     return p
 
 
-def _header(path: Path) -> list[str]:
-    try:
-        with open(path, newline="", encoding="utf-8-sig", errors="surrogateescape") as fh:
-            return [h.strip() for h in next(csv.reader(fh), [])]
-    except OSError as exc:
-        raise SensorInputError(f"{path}: cannot read the log: {exc.strerror}") from None
-
-
 def _ranges(items: list[str]) -> dict[str, tuple[float, float]]:
     out = {}
     for item in items:
@@ -123,7 +114,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     log, out = Path(args.log), Path(args.out)
     base = paper_config() if args.config is None else load_config(args.config)
     skip = {c for c in (args.action_column, args.time_column) if c}
-    names = args.sensors or [h for h in _header(log) if h and h not in skip]
+    names = args.sensors or [h for h in log_header(log) if h and h not in skip]
     if not names:
         raise SensorInputError(f"{log}:1: no sensor columns in the header")
     ranges = _ranges(args.range)
