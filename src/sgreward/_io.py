@@ -1,16 +1,17 @@
-"""Output helpers shared by the command lines: output folders and atomic file sets.
+"""File helpers shared by the command lines: output folders, atomic file sets, sensor logs.
 
 Results are first written under temporary names in their final folder and renamed into
 place only when every file is complete, so an error, Ctrl-C or SIGTERM leaves no partial
 result. A temporary name carries the writing process's id
 (``.NAME.<pid>.<random>.tmp``); a later run removes those whose process is gone (killed
 with SIGKILL, say), and an output folder that a failed run created is removed again if
-it stayed empty.
+it stayed empty. Sensor logs are opened in one way for every reader (:func:`open_log`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import csv
 import os
 import re
 import tempfile
@@ -18,11 +19,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-from sgreward.errors import ConfigError
+from sgreward.errors import ConfigError, SensorInputError
 
 __all__ = [
     "TempFiles",
     "check_writable",
+    "log_header",
+    "open_log",
     "output_folder",
     "remove_stale_temp_files",
     "write_atomic",
@@ -156,3 +159,27 @@ def output_folder(out: Path) -> Iterator[Path]:
             with contextlib.suppress(OSError):
                 folder.rmdir()  # only if empty
         raise
+
+
+def open_log(path: str | os.PathLike[str]) -> IO[str]:
+    """Open a CSV sensor log for reading (UTF-8, a BOM skipped).
+
+    Raises:
+        SensorInputError: If the file cannot be opened, naming it.
+    """
+    # Bytes that are not UTF-8 decode to surrogate escapes instead of failing a whole
+    # decode chunk, so each is reported (or skipped) on its own line (LogReplay._undecodable).
+    try:
+        return open(path, newline="", encoding="utf-8-sig", errors="surrogateescape")
+    except OSError as exc:
+        raise SensorInputError(f"{path}: cannot read the log: {exc.strerror}") from None
+
+
+def log_header(path: str | os.PathLike[str]) -> list[str]:
+    """The column names of a log's header row, as the replay reads them ([] if empty).
+
+    Raises:
+        SensorInputError: If the file cannot be read.
+    """
+    with open_log(path) as fh:
+        return [h.strip() for h in next(csv.reader(fh), [])]

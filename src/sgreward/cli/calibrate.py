@@ -11,13 +11,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from sgreward._io import output_folder
+from sgreward._io import log_header, output_folder
 from sgreward.calibration.fit import fit_calibration
 from sgreward.calibration.report import write_calibration
 from sgreward.config import load_config, paper_config
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.replay.log import log_header, read_blocks
+from sgreward.replay.log import read_blocks
 
 __all__ = ["add_calibrate_parser", "run_calibrate"]
 

@@ -39,6 +39,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from sgreward._io import open_log
 from sgreward._types import FloatArray
 from sgreward.core.generator import ActionEvaluation
 from sgreward.engines import SGRGenerator
@@ -48,7 +49,6 @@ __all__ = [
     "ActionRecord",
     "LogReplay",
     "evaluate_log",
-    "log_header",
     "read_blocks",
 ]
 
@@ -288,7 +288,7 @@ class LogReplay(Iterator[ActionRecord]):
         return record
 
     def _open(self) -> IO[str]:
-        return _open_log(self.path)
+        return open_log(self.path)
 
     def _undecodable(self, row: list[str], line: int) -> _BadRow | None:
         for j, cell in enumerate(row):
@@ -434,25 +434,6 @@ class LogReplay(Iterator[ActionRecord]):
             else:
                 yield np.array(rows, dtype=np.float64), first, last
                 rows = []
-
-
-def _open_log(path: str | os.PathLike[str]) -> IO[str]:
-    # Bytes that are not UTF-8 decode to surrogate escapes instead of failing a whole
-    # decode chunk, so each is reported (or skipped) on its own line (_undecodable).
-    try:
-        return open(path, newline="", encoding="utf-8-sig", errors="surrogateescape")
-    except OSError as exc:
-        raise SensorInputError(f"{path}: cannot read the log: {exc.strerror}") from None
-
-
-def log_header(path: str | os.PathLike[str]) -> list[str]:
-    """The column names of a log's header row, as the replay reads them ([] if empty).
-
-    Raises:
-        SensorInputError: If the file cannot be read.
-    """
-    with _open_log(path) as fh:
-        return [h.strip() for h in next(csv.reader(fh), [])]
 
 
 def read_blocks(
