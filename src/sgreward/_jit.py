@@ -30,6 +30,7 @@ KERNEL_MODULES: tuple[str, ...] = (
     "core/indicators.py",
     "core/integration.py",
     "core/predictors.py",
+    "core/rbf.py",
     "core/sensor.py",
     "core/state.py",
     "core/svr.py",
@@ -77,28 +78,37 @@ def jit(fn: F) -> F: ...
 
 
 @overload
-def jit(*, inline: bool = False) -> Callable[[F], F]: ...
+def jit(*, inline: bool = False, contract: bool = False) -> Callable[[F], F]: ...
 
 
-def jit(fn: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
+def jit(
+    fn: F | None = None, *, inline: bool = False, contract: bool = False
+) -> F | Callable[[F], F]:
     """``numba.njit(nogil=True)`` with an on-disk cache keyed on all kernel sources.
 
     Args:
         fn: The function (``@jit``), or None for ``@jit(inline=True)``.
         inline: Inline the function into its compiled callers (numba's IR inlining), for
             small kernels called in inner loops.
+        contract: Let LLVM fuse a multiply and an add into one FMA (numba's
+            ``fastmath={"contract"}``, no other fast-math flag): rounding changes, so only
+            for code whose accuracy is stated without it (an exponential's Horner steps).
     """
     if fn is None:
 
         def decorate(f: F) -> F:
-            return _compile(f, inline)
+            return _compile(f, inline, contract)
 
         return decorate
-    return _compile(fn, inline)
+    return _compile(fn, inline, contract)
 
 
-def _compile(fn: F, inline: bool) -> F:
-    dispatcher = numba.njit(nogil=True, inline="always" if inline else "never")(fn)
+def _compile(fn: F, inline: bool, contract: bool = False) -> F:
+    dispatcher = numba.njit(
+        nogil=True,
+        inline="always" if inline else "never",
+        fastmath={"contract"} if contract else False,
+    )(fn)
     if _KERNEL_CACHE is not None and hasattr(dispatcher, "_cache"):
         dispatcher._cache = _KERNEL_CACHE(fn)
     else:  # pragma: no cover

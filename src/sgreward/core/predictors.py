@@ -33,7 +33,8 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
-from sgreward.core.svr import MAX_SVR_ITERATIONS, exp_neg
+from sgreward.core.rbf import exp_neg
+from sgreward.core.svr import MAX_SVR_ITERATIONS
 from sgreward.core.svr_fit import SCALE, fit_svr_stream
 
 __all__ = [

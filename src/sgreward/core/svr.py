@@ -7,18 +7,29 @@ The paper's predictor (Eqs. 5-6) is refitted at every action on about a hundred
 the same second-order working-set selection (WSS 3), the same shrinking heuristic, the same
 single-precision kernel entries (``Qfloat``), the same ``rho`` and the same ``max_iter``.
 It follows libsvm's iterates step by step, so it returns ``SVR(kernel="rbf")``'s solution,
-not merely another solution within the tolerance (``tests/test_engines.py`` compares them
-on 480 problems).
+not merely another solution within the tolerance (``tests/test_engines.py`` and
+``tests/test_svr.py`` compare them on 900 problems).
 
 What differs is only how the work is done, for problems this small:
 
-* the kernel matrix is computed in full, once, when the solver first needs a row
-  (libsvm computes rows on demand into a cache), with its symmetry ``K(a, b) = K(b, a)``
-  (bit for bit, as libsvm computes both) and a vectorizable exponential accurate to one
-  ulp (:func:`exp_neg`), so the single-precision entries equal libsvm's;
-* the per-iteration steps (selection, the two-variable update, the gradient updates) are
-  written out in one loop over plain arrays: a compiled call with array arguments costs a
-  reference-count update per array, which dominated the time of the first transcription.
+* the whole ``2 n x 2 n`` matrix ``Q = [[K, -K], [-K, K]]`` (float32, libsvm's entries) is
+  computed once, when the solver first needs a row (libsvm computes rows on demand into a
+  cache), and kept in the solver's current order of variables: shrinking's
+  ``swap_index`` swaps its rows and columns, so every row the iterations read is
+  contiguous (no gather through the permutation, the first cost of the previous
+  transcription);
+* the kernel's exponential (:mod:`sgreward.core.rbf`) is vectorizable and within one ulp
+  of libm's, compiled with fused multiply-adds for the matrix, so its float32 entries are
+  libsvm's (tested on 10^5 arguments);
+* the working-set selection's maxima and minimum are taken over integer keys that order
+  as the floats do (:func:`_order_key`): numba vectorizes an integer maximum, not a float
+  one. The gradient update computes the next selection's maxima in the same loop;
+* everything per iteration is written out in one function over plain arrays: a compiled
+  call with array arguments costs a reference-count update per array.
+
+The exact transcription is the reason it is not faster still: each of libsvm's iterations
+reads the whole active set twice (the second index's objective, with a division per
+variable, and the gradient update), a few hundred iterations per fit.
 
 Only what the package needs is transcribed: RBF kernel, unit sample weights, shrinking.
 """
@@ -31,8 +42,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sgreward._jit import jit
+from sgreward.core.rbf import bits_float, float_bits, q_matrix
 
-__all__ = ["MAX_SVR_ITERATIONS", "exp_neg", "solve_epsilon_svr"]
+__all__ = ["MAX_SVR_ITERATIONS", "solve_epsilon_svr"]
 
 _TAU = 1e-12  # libsvm's TAU
 #: Iteration cap of every fit (scikit-learn's ``max_iter``): a fit that reaches it stops
@@ -40,68 +52,6 @@ _TAU = 1e-12  # libsvm's TAU
 #: Problems of the paper's size need a few hundred to a few thousand iterations.
 MAX_SVR_ITERATIONS = 100_000
 _LOWER, _UPPER, _FREE = 0, 1, 2
-
-_LOG2E = 1.4426950408889634
-_LN2_HI = 6.93147180369123816490e-01  # ln 2 split for Cody-Waite range reduction
-_LN2_LO = 1.90821492927058770002e-10
-#: Inputs below this are clamped (2^k stays a normal number); exp there is below 1e-307.
-_EXP_FLOOR = -708.0
-_POW2 = np.array([2.0**k for k in range(-1022, 1)])
-
-
-@jit(inline=True)
-def exp_neg(v: float) -> float:
-    """``exp(v)`` for ``v <= 0``, within one ulp of libm's, branch-free (vectorizable).
-
-    ``v`` below :data:`_EXP_FLOOR` is clamped (the result is then ``exp(-708)``, about
-    3e-308, instead of a smaller number or 0).
-    """
-    v = max(v, _EXP_FLOOR)
-    k = math.floor(v * _LOG2E + 0.5)
-    r = (v - k * _LN2_HI) - k * _LN2_LO  # |r| <= ln(2) / 2
-    p = 1.0 / 6227020800.0  # Taylor series of exp(r) to r^13 (error < 1e-16)
-    p = p * r + 1.0 / 479001600.0
-    p = p * r + 1.0 / 39916800.0
-    p = p * r + 1.0 / 3628800.0
-    p = p * r + 1.0 / 362880.0
-    p = p * r + 1.0 / 40320.0
-    p = p * r + 1.0 / 5040.0
-    p = p * r + 1.0 / 720.0
-    p = p * r + 1.0 / 120.0
-    p = p * r + 1.0 / 24.0
-    p = p * r + 1.0 / 6.0
-    p = p * r + 0.5
-    p = p * r + 1.0
-    p = p * r + 1.0
-    return float(p * _POW2[int(k) + 1022])
-
-
-@jit
-def _kernel_matrix(
-    x: NDArray[np.float64], x_square: NDArray[np.float64], gamma: float
-) -> NDArray[np.float32]:
-    """``K(x_a, x_b) = exp(-gamma (|x_a|^2 + |x_b|^2 - 2 x_a . x_b))`` as float32, ``(n, n)``.
-
-    Each entry is computed with libsvm's operations in libsvm's order (the dot product
-    summed over features in order), so ``K`` is libsvm's, and symmetric bit for bit; the
-    loops over ``b`` are written to vectorize.
-    """
-    n, width = x.shape
-    xt = np.ascontiguousarray(x.T)
-    k = np.empty((n, n), dtype=np.float32)
-    dot = np.empty(n)
-    for a in range(n):
-        dot[a:] = 0.0
-        for col in range(width):
-            xa = x[a, col]
-            for b in range(a, n):
-                dot[b] += xa * xt[col, b]
-        for b in range(a, n):
-            k[a, b] = np.float32(exp_neg(-gamma * (x_square[a] + x_square[b] - 2.0 * dot[b])))
-    for a in range(n):
-        for b in range(a):
-            k[a, b] = k[b, a]
-    return k
 
 
 @jit
@@ -120,84 +70,62 @@ def _optimal_at_start(y: NDArray[np.int8], g: NDArray[np.float64], tol: float) -
     return not found or gmax + gmax2 < tol
 
 
+@jit(inline=True)
+def _order_key(v: float) -> np.int64:
+    """An int64 that orders as ``v`` does (NaN-free; -0.0 sorts below 0.0).
+
+    numba vectorizes an integer maximum but not a floating-point one, so the solver's
+    maxima and minima are taken over these keys. The solver's arrays never hold -0.0
+    beside 0.0 (``x + 0.0`` is never -0.0; the objective is never 0.0), so the order is
+    the floats' order there. The map is its own inverse (:func:`_from_key`).
+    """
+    bits = float_bits(v)
+    return bits ^ ((bits >> 63) & np.int64(0x7FFFFFFFFFFFFFFF))
+
+
+@jit(inline=True)
+def _from_key(key: np.int64) -> float:
+    """The float whose :func:`_order_key` is ``key``."""
+    return float(bits_float(key ^ ((key >> 63) & np.int64(0x7FFFFFFFFFFFFFFF))))
+
+
+_KEY_MIN = np.int64(-0x7FFFFFFFFFFFFFFF - 1)
+_KEY_MAX = np.int64(0x7FFFFFFFFFFFFFFF)
+
+
 @jit
-def _select_i(
+def _gradient_maxima(
     yf: NDArray[np.float64],
     g: NDArray[np.float64],
     upm: NDArray[np.float64],
     lowm: NDArray[np.float64],
+    up_grad: NDArray[np.float64],
     n: int,
-) -> tuple[float, int, float]:
-    """WSS 3's first index: the last maximum of -y g over I_up, and max of y g over I_low.
+) -> tuple[float, float]:
+    """WSS 3's ``max {-y_t G_t | t in I_up}`` and ``max {y_t G_t | t in I_low}`` over ``[0, n)``.
 
-    Four interleaved lanes break the loop's dependency chain; the lanes' results are
-    combined so that the index is the last one holding the maximum, as in libsvm.
+    Also writes ``up_grad[t] = -y_t G_t`` (``-inf`` outside I_up), for :func:`_last_equal`.
+    The gradient update computes the same after each step (in ``solve_epsilon_svr``).
     """
-    b0 = b1 = b2 = b3 = -math.inf
-    i0 = i1 = i2 = i3 = -1
-    m0 = m1 = m2 = m3 = -math.inf
-    t = 0
-    while t + 4 <= n:
-        v0 = -yf[t] * g[t] + upm[t]
-        v1 = -yf[t + 1] * g[t + 1] + upm[t + 1]
-        v2 = -yf[t + 2] * g[t + 2] + upm[t + 2]
-        v3 = -yf[t + 3] * g[t + 3] + upm[t + 3]
-        if v0 >= b0:
-            b0, i0 = v0, t
-        if v1 >= b1:
-            b1, i1 = v1, t + 1
-        if v2 >= b2:
-            b2, i2 = v2, t + 2
-        if v3 >= b3:
-            b3, i3 = v3, t + 3
-        m0 = max(m0, yf[t] * g[t] + lowm[t])
-        m1 = max(m1, yf[t + 1] * g[t + 1] + lowm[t + 1])
-        m2 = max(m2, yf[t + 2] * g[t + 2] + lowm[t + 2])
-        m3 = max(m3, yf[t + 3] * g[t + 3] + lowm[t + 3])
-        t += 4
-    while t < n:
-        v0 = -yf[t] * g[t] + upm[t]
-        if v0 >= b0:
-            b0, i0 = v0, t
-        m0 = max(m0, yf[t] * g[t] + lowm[t])
-        t += 1
-    best, idx = b0, i0
-    for b, k in ((b1, i1), (b2, i2), (b3, i3)):
-        if b > best or (b == best and k > idx):
-            best, idx = b, k
-    if best == -math.inf:
-        idx = -1
-    return best, idx, max(max(m0, m1), max(m2, m3))
+    up = low = _KEY_MIN
+    for t in range(n):
+        v = -yf[t] * g[t] + upm[t]
+        up_grad[t] = v
+        up = max(up, _order_key(v))
+        low = max(low, _order_key(yf[t] * g[t] + lowm[t]))
+    return _from_key(up), _from_key(low)
 
 
-@jit
-def _last_min(values: NDArray[np.float64], n: int) -> int:
-    """The last index of the minimum of ``values[:n]`` if it is finite, else -1."""
-    b0 = b1 = b2 = b3 = math.inf
-    i0 = i1 = i2 = i3 = -1
-    t = 0
-    while t + 4 <= n:
-        if values[t] <= b0:
-            b0, i0 = values[t], t
-        if values[t + 1] <= b1:
-            b1, i1 = values[t + 1], t + 1
-        if values[t + 2] <= b2:
-            b2, i2 = values[t + 2], t + 2
-        if values[t + 3] <= b3:
-            b3, i3 = values[t + 3], t + 3
-        t += 4
-    while t < n:
-        if values[t] <= b0:
-            b0, i0 = values[t], t
-        t += 1
-    best, idx = b0, i0
-    for b, k in ((b1, i1), (b2, i2), (b3, i3)):
-        if b < best or (b == best and k > idx):
-            best, idx = b, k
-    return idx if best < math.inf else -1
+@jit(inline=True)
+def _last_equal(values: NDArray[np.float64], n: int, value: float) -> int:
+    """The last ``t < n`` with ``values[t] == value``, or -1 (a vectorizable maximum)."""
+    last = -1
+    for t in range(n):
+        last = max(last, t if values[t] == value else -1)
+    return last
 
 
-@jit
+@jit(inline=True)
 def _masks(y: int, status: int) -> tuple[float, float]:
     """0 or -inf: whether a variable is in I_up (may increase) and in I_low (may decrease)."""
     up = status != _UPPER if y == 1 else status != _LOWER
@@ -205,7 +133,7 @@ def _masks(y: int, status: int) -> tuple[float, float]:
     return (0.0 if up else -math.inf), (0.0 if low else -math.inf)
 
 
-@jit
+@jit(inline=True)
 def _shrink_candidate(status: int, y: int, g: float, gmax1: float, gmax2: float) -> bool:
     """``Solver::be_shrunk`` for one variable."""
     if status == _UPPER:
@@ -217,9 +145,7 @@ def _shrink_candidate(status: int, y: int, g: float, gmax1: float, gmax2: float)
 
 @jit
 def _reconstruct(
-    kmat: NDArray[np.float32],
-    sign: NDArray[np.int8],
-    sample: NDArray[np.int64],
+    q: NDArray[np.float32],
     status: NDArray[np.int8],
     alpha: NDArray[np.float64],
     g: NDArray[np.float64],
@@ -239,18 +165,27 @@ def _reconstruct(
             nr_free += 1
     if nr_free * l2 > 2 * active_size * (l2 - active_size):
         for i in range(active_size, l2):
-            row, si = sample[i], np.float32(sign[i])
+            q_i = q[i]
             for j in range(active_size):
                 if status[j] == _FREE:
-                    q = si * np.float32(sign[j]) * kmat[row, sample[j]]
-                    g[i] += alpha[j] * np.float64(q)
+                    g[i] += alpha[j] * np.float64(q_i[j])
     else:
         for i in range(active_size):
             if status[i] == _FREE:
-                row, si, alpha_i = sample[i], np.float32(sign[i]), alpha[i]
+                q_i, alpha_i = q[i], alpha[i]
                 for j in range(active_size, l2):
-                    q = si * np.float32(sign[j]) * kmat[row, sample[j]]
-                    g[j] += alpha_i * np.float64(q)
+                    g[j] += alpha_i * np.float64(q_i[j])
+
+
+@jit
+def _swap(q: NDArray[np.float32], t: int, u: int) -> None:
+    """``Solver::swap_index`` on ``Q``: rows ``t``, ``u`` and columns ``t``, ``u`` exchanged."""
+    l2 = q.shape[0]
+    row_t, row_u = q[t], q[u]
+    for k in range(l2):
+        row_t[k], row_u[k] = row_u[k], row_t[k]
+    for k in range(l2):
+        q[k, t], q[k, u] = q[k, u], q[k, t]
 
 
 @jit
@@ -286,9 +221,8 @@ def solve_epsilon_svr(
         for col in range(x.shape[1]):
             s += x[t, col] * x[t, col]
         x_square[t] = s
-    # Variable t of the dual is sample[t] with sign[t]; shrinking permutes all of these.
-    sign = np.empty(l2, dtype=np.int8)
-    sample = np.empty(l2, dtype=np.int64)
+    # Variable t is alpha_t (y = +1) for t < n and alpha*_{t-n} (y = -1) after; shrinking
+    # permutes the variables, and active_set[t] is the variable now at position t.
     qd = np.empty(l2)
     y = np.empty(l2, dtype=np.int8)
     p = np.empty(l2)
@@ -298,8 +232,6 @@ def solve_epsilon_svr(
     alpha = np.zeros(l2)
     active_set = np.arange(l2)
     for t in range(n):
-        sign[t], sign[t + n] = 1, -1
-        sample[t], sample[t + n] = t, t
         # K(x_t, x_t) as libsvm computes it: exp(-0.0) = 1 unless |x_t|^2 overflowed
         arg = x_square[t] + x_square[t] - 2.0 * x_square[t]
         qd[t] = 1.0 if arg == 0.0 else math.exp(-gamma * arg)
@@ -310,21 +242,19 @@ def solve_epsilon_svr(
         g[t] = p[t]  # alpha = 0: the gradient is the linear term
     # An already optimal problem needs no kernel (e.g. every target inside the tube).
     start_optimal = _optimal_at_start(y, g, tol)
-    kmat = np.zeros((1, 1), dtype=np.float32)
+    q = np.zeros((1, 1), dtype=np.float32)
     if not start_optimal:
-        kmat = _kernel_matrix(x, x_square, gamma)
+        q = q_matrix(x, x_square, gamma)
     yf = np.empty(l2)  # y as a float, and the membership of I_up and I_low as 0 / -inf
     upm = np.empty(l2)
     lowm = np.empty(l2)
     for t in range(l2):
         yf[t] = y[t]
         upm[t], lowm[t] = _masks(y[t], status[t])
-    obj_buf = np.empty(l2)
-    signf = np.empty(l2, dtype=np.float32)
-    for t in range(l2):
-        signf[t] = sign[t]
-    q_i = np.empty(l2, dtype=np.float32)
-    q_j = np.empty(l2, dtype=np.float32)
+    obj = np.empty(l2)
+    up_grad = np.empty(l2)
+    fresh = False  # whether gmax, gmax2 and up_grad are those of the current gradient
+    gmax = gmax2 = -math.inf
     active_size = l2
     unshrink = False
     iterations = 0
@@ -335,6 +265,7 @@ def solve_epsilon_svr(
         counter -= 1
         if counter == 0:  # Solver::do_shrinking
             counter = min(l2, 1000)
+            fresh = False
             gmax1 = -math.inf  # max { -y_t grad_t | t in I_up }
             gmax2 = -math.inf  # max { y_t grad_t | t in I_low }
             for t in range(active_size):
@@ -350,7 +281,7 @@ def solve_epsilon_svr(
                         gmax1 = g[t]
             if not unshrink and gmax1 + gmax2 <= tol * 10:
                 unshrink = True
-                _reconstruct(kmat, sign, sample, status, alpha, g, g_bar, p, active_size)
+                _reconstruct(q, status, alpha, g, g_bar, p, active_size)
                 active_size = l2
             t = 0
             while t < active_size:
@@ -359,11 +290,9 @@ def solve_epsilon_svr(
                     while active_size > t:
                         u = active_size
                         if not _shrink_candidate(status[u], y[u], g[u], gmax1, gmax2):
-                            # Solver::swap_index (with SVR_Q::swap_index)
-                            sign[t], sign[u] = sign[u], sign[t]
+                            _swap(q, t, u)
                             y[t], y[u] = y[u], y[t]
                             status[t], status[u] = status[u], status[t]
-                            sample[t], sample[u] = sample[u], sample[t]
                             active_set[t], active_set[u] = active_set[u], active_set[t]
                             qd[t], qd[u] = qd[u], qd[t]
                             g[t], g[u] = g[u], g[t]
@@ -371,7 +300,6 @@ def solve_epsilon_svr(
                             p[t], p[u] = p[u], p[t]
                             g_bar[t], g_bar[u] = g_bar[u], g_bar[t]
                             yf[t], yf[u] = yf[u], yf[t]
-                            signf[t], signf[u] = signf[u], signf[t]
                             upm[t], upm[u] = upm[u], upm[t]
                             lowm[t], lowm[u] = lowm[u], lowm[t]
                             break
@@ -380,39 +308,41 @@ def solve_epsilon_svr(
         # Solver::select_working_set (WSS 3), once or, after reconstructing, twice
         i = j = -1
         for attempt in range(2):
-            # gmax over I_up of -y g (libsvm keeps the last maximum), gmax2 over I_low of y g
-            gmax, i, gmax2 = _select_i(yf, g, upm, lowm, active_size)
+            # gmax over I_up of -y g (libsvm keeps the last maximum), gmax2 over I_low of y g;
+            # after a step the gradient update has computed them
+            if not fresh:
+                gmax, gmax2 = _gradient_maxima(yf, g, upm, lowm, up_grad, active_size)
+            fresh = False
+            i = _last_equal(up_grad, active_size, gmax) if gmax > -math.inf else -1
             j = -1
             if gmax + gmax2 >= tol and i != -1:
-                row, si, yi = sample[i], np.float32(sign[i]), yf[i]
+                yi, qdi = yf[i], qd[i]
                 two_yi = 2.0 * yi
-                qdi = qd[i]
-                for t in range(active_size):
-                    q = si * signf[t] * kmat[row, sample[t]]
-                    q_i[t] = q
+                least = _KEY_MAX
+                for t in range(active_size):  # the second index: the largest decrease
                     grad_diff = gmax + yf[t] * g[t]
-                    quad = (qdi + qd[t]) - (two_yi * yf[t]) * np.float64(q)
+                    quad = (qdi + qd[t]) - (two_yi * yf[t]) * np.float64(q[i, t])
                     quad = quad if quad > 0 else _TAU
-                    obj = -(grad_diff * grad_diff) / quad
-                    obj_buf[t] = obj if (grad_diff > 0 and lowm[t] == 0.0) else math.inf
-                j = _last_min(obj_buf, active_size)
+                    value = -(grad_diff * grad_diff) / quad
+                    value = value if (grad_diff > 0 and lowm[t] == 0.0) else math.inf
+                    obj[t] = value
+                    least = min(least, _order_key(value))
+                lowest = _from_key(least)  # libsvm keeps the last minimum
+                j = _last_equal(obj, active_size, lowest) if lowest < math.inf else -1
             if j != -1 or attempt == 1:
                 break
             # optimal on the active set: reconstruct the whole gradient and check again
             if active_size < l2:
-                _reconstruct(kmat, sign, sample, status, alpha, g, g_bar, p, active_size)
+                _reconstruct(q, status, alpha, g, g_bar, p, active_size)
             active_size = l2
             counter = 1  # shrink at the next iteration
         if j == -1:
             break
         iterations += 1
         # the two-variable step, bounds handled as libsvm does (unit weights: C_i = C_j)
-        row_j, sj = sample[j], np.float32(sign[j])
-        for t in range(active_size):
-            q_j[t] = sj * signf[t] * kmat[row_j, sample[t]]
         old_i, old_j = alpha[i], alpha[j]
         if y[i] != y[j]:
-            quad = qd[i] + qd[j] + 2.0 * np.float64(q_i[j])
+            quad = qd[i] + qd[j] + 2.0 * np.float64(q[i, j])
             delta = (-g[i] - g[j]) / (quad if quad > 0.0 else _TAU)
             diff = alpha[i] - alpha[j]
             alpha[i] += delta
@@ -428,7 +358,7 @@ def solve_epsilon_svr(
             elif alpha[j] > c:
                 alpha[j], alpha[i] = c, c + diff
         else:
-            quad = qd[i] + qd[j] - 2.0 * np.float64(q_i[j])
+            quad = qd[i] + qd[j] - 2.0 * np.float64(q[i, j])
             delta = (g[i] - g[j]) / (quad if quad > 0.0 else _TAU)
             total = alpha[i] + alpha[j]
             alpha[i] -= delta
@@ -444,18 +374,26 @@ def solve_epsilon_svr(
             elif alpha[i] < 0:
                 alpha[i], alpha[j] = 0.0, total
         d_i, d_j = alpha[i] - old_i, alpha[j] - old_j
-        for t in range(active_size):
-            g[t] += np.float64(q_i[t]) * d_i + np.float64(q_j[t]) * d_j
-        # alpha_status and G_bar
+        # alpha_status and G_bar (libsvm updates them after G; neither depends on G)
         for v, old_status in ((i, status[i]), (j, status[j])):
             status[v] = _UPPER if alpha[v] >= c else (_LOWER if alpha[v] <= 0.0 else _FREE)
             upm[v], lowm[v] = _masks(y[v], status[v])
             was_upper = old_status == _UPPER
             if was_upper != (status[v] == _UPPER):
-                row, sv = sample[v], np.float32(sign[v])
+                step = -c if was_upper else c
                 for t in range(l2):
-                    q = np.float64(sv * np.float32(sign[t]) * kmat[row, sample[t]])
-                    g_bar[t] += -c * q if was_upper else c * q
+                    g_bar[t] += step * np.float64(q[v, t])
+        # the gradient, and the next selection's maxima with it
+        up = low = _KEY_MIN
+        for t in range(active_size):
+            gt = g[t] + (np.float64(q[i, t]) * d_i + np.float64(q[j, t]) * d_j)
+            g[t] = gt
+            v = -yf[t] * gt + upm[t]
+            up_grad[t] = v
+            up = max(up, _order_key(v))
+            low = max(low, _order_key(yf[t] * gt + lowm[t]))
+        gmax, gmax2 = _from_key(up), _from_key(low)
+        fresh = True
     # Solver::calculate_rho
     nr_free = 0
     ub = math.inf

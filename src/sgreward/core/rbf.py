@@ -1,0 +1,144 @@
+"""The RBF kernel of Eq. 6 as libsvm computes it, for the solver in :mod:`sgreward.core.svr`.
+
+:func:`exp_neg` is the exponential of every compiled RBF kernel (the fit's matrix and the
+predictions): vectorizable, within one ulp of libm's ``exp``. :func:`q_matrix` is the
+epsilon-SVR dual's ``Q`` with libsvm's float32 entries, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, cast
+
+import numpy as np
+from numba import types
+from numba.core.extending import intrinsic
+from numpy.typing import NDArray
+
+from sgreward._jit import jit
+
+__all__ = ["bits_float", "exp_float32", "exp_neg", "float_bits", "q_matrix"]
+
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 split for Cody-Waite range reduction
+_LN2_LO = 1.90821492927058770002e-10
+#: Inputs below this are clamped (2^k stays a normal number); exp there is below 1e-307.
+_EXP_FLOOR = -708.0
+
+
+def _bitcast(src: Any, dst: Any) -> Any:
+    """A numba intrinsic reinterpreting a 64-bit value's bits (an LLVM bitcast, vectorizable)."""
+
+    def typer(typingctx: Any, x: Any) -> Any:
+        def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+            return builder.bitcast(args[0], context.get_value_type(dst))
+
+        return dst(src), codegen
+
+    return intrinsic(typer)
+
+
+#: The bits of a float64 as an int64, and back.
+float_bits = cast(Callable[[float], np.int64], _bitcast(types.float64, types.int64))
+bits_float = cast(Callable[[np.int64], float], _bitcast(types.int64, types.float64))
+
+
+@jit(inline=True)
+def exp_neg(v: float) -> float:
+    """``exp(v)`` for ``v <= 0``, within one ulp of libm's, branch-free (vectorizable).
+
+    ``v`` below :data:`_EXP_FLOOR` is clamped (the result is then ``exp(-708)``, about
+    3e-308, instead of a smaller number or 0).
+    """
+    v = max(v, _EXP_FLOOR)
+    k = math.floor(v * _LOG2E + 0.5)
+    r = (v - k * _LN2_HI) - k * _LN2_LO  # |r| <= ln(2) / 2
+    p = 1.0 / 6227020800.0  # Taylor series of exp(r) to r^13 (error < 1e-16)
+    p = p * r + 1.0 / 479001600.0
+    p = p * r + 1.0 / 39916800.0
+    p = p * r + 1.0 / 3628800.0
+    p = p * r + 1.0 / 362880.0
+    p = p * r + 1.0 / 40320.0
+    p = p * r + 1.0 / 5040.0
+    p = p * r + 1.0 / 720.0
+    p = p * r + 1.0 / 120.0
+    p = p * r + 1.0 / 24.0
+    p = p * r + 1.0 / 6.0
+    p = p * r + 0.5
+    p = p * r + 1.0
+    p = p * r + 1.0
+    return float(p * bits_float((np.int64(k) + 1023) << 52))  # p 2^k
+
+
+@jit(contract=True)
+def exp_float32(args: NDArray[np.float64], out: NDArray[np.float32]) -> None:
+    """``out = float32(exp(args))`` for ``args <= 0``, by :func:`exp_neg`.
+
+    Compiled with multiply-adds fused (FMA) in :func:`exp_neg`'s Horner steps, which halves
+    their cost and stays within one ulp of libm's ``exp`` (tested), so that the float32
+    entries are libsvm's.
+    """
+    for t in range(args.shape[0]):
+        out[t] = np.float32(exp_neg(args[t]))
+
+
+@jit
+def q_matrix(
+    x: NDArray[np.float64], x_square: NDArray[np.float64], gamma: float
+) -> NDArray[np.float32]:
+    """The dual's ``Q = [[K, -K], [-K, K]]`` in float32, shape ``(2 n, 2 n)``.
+
+    ``K(x_a, x_b) = exp(-gamma (|x_a|^2 + |x_b|^2 - 2 x_a . x_b))`` with libsvm's operations
+    in libsvm's order (the dot product summed over features in order, from 0), so each
+    entry is libsvm's ``Qfloat``, and ``K(a, b)`` and ``K(b, a)`` are the same operations
+    (bit for bit symmetric, as in libsvm). Every loop runs over a whole row (they vectorize).
+    """
+    n, width = x.shape
+    xt = np.ascontiguousarray(x.T)
+    args = np.empty((n, n))
+    dot = np.empty(n)
+    for a in range(n):
+        # features two at a time, each pair added in order: ((0 + p0) + p1) + p2 ...
+        col = 0
+        x0 = xt[0]
+        x1 = xt[min(1, width - 1)]
+        if width >= 2:
+            a0, a1 = x0[a], x1[a]
+            for b in range(n):
+                dot[b] = (0.0 + a0 * x0[b]) + a1 * x1[b]
+            col = 2
+        else:
+            a0 = x0[a]
+            for b in range(n):
+                dot[b] = 0.0 + a0 * x0[b]
+            col = 1
+        while col + 2 <= width:
+            x0, x1 = xt[col], xt[col + 1]
+            a0, a1 = x0[a], x1[a]
+            for b in range(n):
+                dot[b] = (dot[b] + a0 * x0[b]) + a1 * x1[b]
+            col += 2
+        row, sa = args[a], x_square[a]
+        if col < width:
+            x0 = xt[col]
+            a0 = x0[a]
+            for b in range(n):
+                row[b] = -gamma * (sa + x_square[b] - 2.0 * (dot[b] + a0 * x0[b]))
+        else:
+            for b in range(n):
+                row[b] = -gamma * (sa + x_square[b] - 2.0 * dot[b])
+    values = np.empty((n, n), dtype=np.float32)
+    exp_float32(args.reshape(-1), values.reshape(-1))
+    q = np.empty((2 * n, 2 * n), dtype=np.float32)
+    for a in range(n):
+        k, top, bottom = values[a], q[a], q[a + n]
+        for b in range(n):  # four loops: one with four stores does not vectorize
+            top[b] = k[b]
+        for b in range(n):
+            top[b + n] = -k[b]
+        for b in range(n):
+            bottom[b] = -k[b]
+        for b in range(n):
+            bottom[b + n] = k[b]
+    return q
