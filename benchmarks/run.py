@@ -96,6 +96,18 @@ def goal1_svr(n: int = 400) -> dict[str, float]:
     start = time.perf_counter()
     models = [SVR(kernel="rbf", C=1.0, epsilon=0.1, gamma="scale").fit(x, y) for x, y in pairs]
     theirs = (time.perf_counter() - start) / n
+    # where our fit's time goes: the kernel matrix, and libsvm's iterations (the same count)
+    from sgreward.core.rbf import q_matrix
+    from sgreward.core.svr import solve_epsilon_svr
+    from sgreward.core.svr_fit import scale_gamma
+
+    problems = [(x, y, scale_gamma(x), (x * x).sum(1)) for x, y in pairs]
+    q_matrix(problems[0][0], problems[0][3], problems[0][2])
+    start = time.perf_counter()
+    for x, _, g, x_square in problems:
+        q_matrix(x, x_square, g)
+    kernel = (time.perf_counter() - start) / n
+    iterations = sum(solve_epsilon_svr(x, y, 1.0, 0.1, g)[2] for x, y, g, _ in problems) / n
     worst = 0.0
     for s, (x, _), model in zip(streams, pairs, models, strict=True):
         sv, c, b, g = fit_rbf_svr(s, 5, 1.0, 0.1, "scale")
@@ -107,6 +119,9 @@ def goal1_svr(n: int = 400) -> dict[str, float]:
         "sklearn_us": theirs * 1e6,
         "ratio": theirs / ours,
         "support_vectors_mean": n_sv / n,
+        "kernel_us": kernel * 1e6,
+        "iterations_mean": iterations,
+        "per_iteration_ns": (ours - kernel) / iterations * 1e9,
         "max_prediction_diff": worst,
         "problems": n,
     }
@@ -273,6 +288,11 @@ def main() -> None:
         "1. SVR fit, 95 noisy raw pairs (sklearn.svm.SVR.fit / ours)",
         f"{g1['ratio']:.1f}x ({g1['sklearn_us']:.0f} us / {g1['ours_us']:.0f} us, "
         f"{g1['support_vectors_mean']:.0f} support vectors)", ">= 10x", g1["ratio"] >= 10,
+    ))  # fmt: skip
+    lines.append(_line(
+        "1. where our fit's time goes",
+        f"kernel matrix {g1['kernel_us']:.0f} us; the rest over {g1['iterations_mean']:.0f} "
+        f"libsvm iterations, {g1['per_iteration_ns']:.0f} ns each", "-", None,
     ))  # fmt: skip
     lines.append(_line(
         f"1. largest prediction difference, {g1['problems']} problems",
