@@ -62,15 +62,15 @@ def test_q_matrix_is_libsvms_kernel_in_float32(width):
     np.testing.assert_array_equal(q, q.T)
 
 
+@numba.njit
+def _keys(a: float, b: float) -> tuple[int, int]:
+    return _order_key(a), _order_key(b)
+
+
 @given(st.lists(st.floats(allow_nan=False), min_size=2, max_size=2))
 def test_order_keys_order_as_the_floats(pair):
     a, b = pair
-
-    @numba.njit
-    def keys(a: float, b: float) -> tuple[int, int]:
-        return _order_key(a), _order_key(b)
-
-    ka, kb = keys(a, b)
+    ka, kb = _keys(a, b)
     if a < b:
         assert ka < kb
     elif a > b:
@@ -94,3 +94,34 @@ def test_solver_equals_sklearn_at_other_windows_and_constants(window):
         np.testing.assert_allclose(coef, model.dual_coef_[0], rtol=0, atol=1e-12)
         assert intercept == pytest.approx(model.intercept_[0], abs=1e-12)
         assert solve_epsilon_svr(x, y, c, epsilon, gamma)[2] == model.n_iter_
+
+
+@pytest.mark.parametrize("level", [1e9, 1e12, 1e15])
+def test_raw_streams_of_large_magnitude_give_finite_fits(level):
+    """libsvm's ``|a|^2 + |b|^2 - 2 a.b`` rounds to positive values here (scikit-learn's SVR
+    then refuses the data: non-finite coefficients); ours clamps the kernel to at most 1
+    (the previous transcription read past its table of powers of 2 and could crash)."""
+    stream = level + 0.5 * np.random.default_rng(3).uniform(-1, 1, 100)
+    x, y = training_pairs(stream, 5)
+    coef, rho, _ = solve_epsilon_svr(x, y, 1.0, 0.1, 1.0 / (5 * x.var()))
+    assert np.isfinite(coef).all()
+    assert np.isfinite(rho)
+    x_square = np.array([sum(row[c] * row[c] for c in range(5)) for row in x])
+    q = q_matrix(x, x_square, 1.0 / (5 * x.var()))
+    assert np.isfinite(q).all()
+    assert np.abs(q).max() <= 1.0
+
+
+def test_solver_equals_sklearn_on_a_large_problem():
+    """The largest history (3,990 variables): shrinking runs every 1,000 iterations, with
+    over a thousand swaps of Q's rows and columns (columns deferred to the end of each)."""
+    from sklearn.svm import SVR
+
+    stream = 2.0 + 0.5 * np.random.default_rng(4).uniform(-1, 1, 2000)
+    x, y = training_pairs(stream, 5)
+    model = SVR(kernel="rbf", C=1.0, epsilon=0.1, gamma="scale").fit(x, y)
+    sv, coef, intercept, gamma = fit_rbf_svr(stream, 5, 1.0, 0.1, "scale")
+    np.testing.assert_array_equal(sv, model.support_vectors_)
+    np.testing.assert_allclose(coef, model.dual_coef_[0], rtol=0, atol=1e-12)
+    assert intercept == pytest.approx(model.intercept_[0], abs=1e-12)
+    assert solve_epsilon_svr(x, y, 1.0, 0.1, gamma)[2] == model.n_iter_ > 3 * 1000

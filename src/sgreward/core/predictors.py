@@ -62,7 +62,8 @@ UNITS: tuple[str, ...] = ("range", "raw")
 #: The kinds' codes in the compiled kernels.
 KIND_CODES: dict[str, int] = {"svr": 0, "linear": 1, "last": 2}
 _SVR, _LINEAR, _LAST = 0, 1, 2
-#: Largest ``history``: the SVR solver holds a ``history x history`` kernel matrix.
+#: Largest ``history``: the SVR solver holds a ``2 history x 2 history`` float32 matrix
+#: (64 MB at 2000).
 MAX_HISTORY = 2000
 
 
@@ -389,6 +390,9 @@ class PredictorSpec:
         units: ``"range"``: the predictor sees ``(x - min) / (max - min)``, so its
             constants do not depend on the sensor's units; ``"raw"``: the sensor's own
             values, so ``epsilon`` is in sensor units (scikit-learn's defaults as they are).
+            The SVR's kernel in libsvm's form ``|a|^2 + |b|^2 - 2 a.b`` loses the
+            distances of raw readings that are large against their spread (near 1e9,
+            varying by 1): such a sensor wants ``"range"``.
     """
 
     kind: PredictorKind = "svr"
@@ -408,8 +412,9 @@ class PredictorSpec:
             )
         check_integer(owner, "window", self.window, ge=1, le=1000, why="features per sample")
         check_integer(
-            owner, "history", self.history, ge=1, le=MAX_HISTORY, why="the SVR's kernel is H x H"
-        )
+            owner, "history", self.history, ge=1, le=MAX_HISTORY,
+            why="the SVR's matrix is 2H x 2H float32, 64 MB at 2000",
+        )  # fmt: skip
         if self.history <= self.window:
             raise config_error(
                 owner, "history", f"history must be > window ({self.window}), got {self.history}"

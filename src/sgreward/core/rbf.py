@@ -25,6 +25,8 @@ _LN2_HI = 6.93147180369123816490e-01  # ln 2 split for Cody-Waite range reductio
 _LN2_LO = 1.90821492927058770002e-10
 #: Inputs below this are clamped (2^k stays a normal number); exp there is below 1e-307.
 _EXP_FLOOR = -708.0
+#: Rows of the kernel matrix computed per call of :func:`exp_float32` (bounds the buffers).
+_BLOCK = 16
 
 
 def _bitcast(src: Any, dst: Any) -> Any:
@@ -48,10 +50,13 @@ bits_float = cast(Callable[[np.int64], float], _bitcast(types.int64, types.float
 def exp_neg(v: float) -> float:
     """``exp(v)`` for ``v <= 0``, within one ulp of libm's, branch-free (vectorizable).
 
-    ``v`` below :data:`_EXP_FLOOR` is clamped (the result is then ``exp(-708)``, about
-    3e-308, instead of a smaller number or 0).
+    ``v`` is clamped to ``[_EXP_FLOOR, 0]``: below, the result is ``exp(-708)`` (about
+    3e-308) instead of a smaller number or 0; above 0 it is 1. An RBF kernel's argument
+    ``-gamma |a - b|^2`` is never positive, but libsvm's form ``|a|^2 + |b|^2 - 2 a.b``
+    can round to a positive value (readings of large magnitude and small spread), where
+    ``exp`` would exceed the kernel's bound of 1, or overflow.
     """
-    v = max(v, _EXP_FLOOR)
+    v = min(max(v, _EXP_FLOOR), 0.0)
     k = math.floor(v * _LOG2E + 0.5)
     r = (v - k * _LN2_HI) - k * _LN2_LO  # |r| <= ln(2) / 2
     p = 1.0 / 6227020800.0  # Taylor series of exp(r) to r^13 (error < 1e-16)
@@ -96,49 +101,53 @@ def q_matrix(
     """
     n, width = x.shape
     xt = np.ascontiguousarray(x.T)
-    args = np.empty((n, n))
-    dot = np.empty(n)
-    for a in range(n):
-        # features two at a time, each pair added in order: ((0 + p0) + p1) + p2 ...
-        col = 0
-        x0 = xt[0]
-        x1 = xt[min(1, width - 1)]
-        if width >= 2:
-            a0, a1 = x0[a], x1[a]
-            for b in range(n):
-                dot[b] = (0.0 + a0 * x0[b]) + a1 * x1[b]
-            col = 2
-        else:
-            a0 = x0[a]
-            for b in range(n):
-                dot[b] = 0.0 + a0 * x0[b]
-            col = 1
-        while col + 2 <= width:
-            x0, x1 = xt[col], xt[col + 1]
-            a0, a1 = x0[a], x1[a]
-            for b in range(n):
-                dot[b] = (dot[b] + a0 * x0[b]) + a1 * x1[b]
-            col += 2
-        row, sa = args[a], x_square[a]
-        if col < width:
-            x0 = xt[col]
-            a0 = x0[a]
-            for b in range(n):
-                row[b] = -gamma * (sa + x_square[b] - 2.0 * (dot[b] + a0 * x0[b]))
-        else:
-            for b in range(n):
-                row[b] = -gamma * (sa + x_square[b] - 2.0 * dot[b])
-    values = np.empty((n, n), dtype=np.float32)
-    exp_float32(args.reshape(-1), values.reshape(-1))
     q = np.empty((2 * n, 2 * n), dtype=np.float32)
-    for a in range(n):
-        k, top, bottom = values[a], q[a], q[a + n]
-        for b in range(n):  # four loops: one with four stores does not vectorize
-            top[b] = k[b]
-        for b in range(n):
-            top[b + n] = -k[b]
-        for b in range(n):
-            bottom[b] = -k[b]
-        for b in range(n):
-            bottom[b + n] = k[b]
+    block = min(n, _BLOCK)  # rows at a time: one call of the exponential per block
+    args = np.empty((block, n))
+    values = np.empty((block, n), dtype=np.float32)
+    dot = np.empty(n)
+    for first in range(0, n, block):
+        rows = min(block, n - first)
+        for r in range(rows):
+            a = first + r
+            # features two at a time, each pair added in order: ((0 + p0) + p1) + p2 ...
+            col = 0
+            x0 = xt[0]
+            x1 = xt[min(1, width - 1)]
+            if width >= 2:
+                a0, a1 = x0[a], x1[a]
+                for b in range(n):
+                    dot[b] = (0.0 + a0 * x0[b]) + a1 * x1[b]
+                col = 2
+            else:
+                a0 = x0[a]
+                for b in range(n):
+                    dot[b] = 0.0 + a0 * x0[b]
+                col = 1
+            while col + 2 <= width:
+                x0, x1 = xt[col], xt[col + 1]
+                a0, a1 = x0[a], x1[a]
+                for b in range(n):
+                    dot[b] = (dot[b] + a0 * x0[b]) + a1 * x1[b]
+                col += 2
+            row, sa = args[r], x_square[a]
+            if col < width:
+                x0 = xt[col]
+                a0 = x0[a]
+                for b in range(n):
+                    row[b] = -gamma * (sa + x_square[b] - 2.0 * (dot[b] + a0 * x0[b]))
+            else:
+                for b in range(n):
+                    row[b] = -gamma * (sa + x_square[b] - 2.0 * dot[b])
+        exp_float32(args[:rows].reshape(-1), values[:rows].reshape(-1))
+        for r in range(rows):
+            k, top, bottom = values[r], q[first + r], q[first + r + n]
+            for b in range(n):  # four loops: one with four stores does not vectorize
+                top[b] = k[b]
+            for b in range(n):
+                top[b + n] = -k[b]
+            for b in range(n):
+                bottom[b] = -k[b]
+            for b in range(n):
+                bottom[b + n] = k[b]
     return q

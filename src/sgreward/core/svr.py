@@ -15,9 +15,10 @@ What differs is only how the work is done, for problems this small:
 * the whole ``2 n x 2 n`` matrix ``Q = [[K, -K], [-K, K]]`` (float32, libsvm's entries) is
   computed once, when the solver first needs a row (libsvm computes rows on demand into a
   cache), and kept in the solver's current order of variables: shrinking's
-  ``swap_index`` swaps its rows and columns, so every row the iterations read is
-  contiguous (no gather through the permutation, the first cost of the previous
-  transcription);
+  ``swap_index`` swaps its rows (at once) and columns (row by row, after each shrinking),
+  so every row the iterations read is contiguous (no gather through the permutation, the
+  first cost of the previous transcription). It is four times libsvm's kernel matrix
+  (64 MB at the largest history), which at that size costs as much as it saves;
 * the kernel's exponential (:mod:`sgreward.core.rbf`) is vectorizable and within one ulp
   of libm's, compiled with fused multiply-adds for the matrix, so its float32 entries are
   libsvm's (tested on 10^5 arguments);
@@ -178,14 +179,20 @@ def _reconstruct(
 
 
 @jit
-def _swap(q: NDArray[np.float32], t: int, u: int) -> None:
-    """``Solver::swap_index`` on ``Q``: rows ``t``, ``u`` and columns ``t``, ``u`` exchanged."""
-    l2 = q.shape[0]
-    row_t, row_u = q[t], q[u]
-    for k in range(l2):
-        row_t[k], row_u[k] = row_u[k], row_t[k]
-    for k in range(l2):
-        q[k, t], q[k, u] = q[k, u], q[k, t]
+def _swap_columns(
+    q: NDArray[np.float32], first: NDArray[np.int64], second: NDArray[np.int64], m: int
+) -> None:
+    """The column half of ``m`` swaps of ``Solver::swap_index``, row by row.
+
+    Shrinking swaps rows at once (they are contiguous) and columns here, afterwards, in one
+    pass over the rows: a column swap alone walks the matrix with a stride of a row, which
+    for large problems costs a cache and TLB miss per row and swap.
+    """
+    for r in range(q.shape[0]):
+        row = q[r]
+        for k in range(m):
+            t, u = first[k], second[k]
+            row[t], row[u] = row[u], row[t]
 
 
 @jit
@@ -253,6 +260,8 @@ def solve_epsilon_svr(
         upm[t], lowm[t] = _masks(y[t], status[t])
     obj = np.empty(l2)
     up_grad = np.empty(l2)
+    swap_first = np.empty(l2, dtype=np.int64)  # one shrinking's swaps
+    swap_second = np.empty(l2, dtype=np.int64)
     fresh = False  # whether gmax, gmax2 and up_grad are those of the current gradient
     gmax = gmax2 = -math.inf
     active_size = l2
@@ -266,6 +275,7 @@ def solve_epsilon_svr(
         if counter == 0:  # Solver::do_shrinking
             counter = min(l2, 1000)
             fresh = False
+            swaps = 0
             gmax1 = -math.inf  # max { -y_t grad_t | t in I_up }
             gmax2 = -math.inf  # max { y_t grad_t | t in I_low }
             for t in range(active_size):
@@ -290,7 +300,12 @@ def solve_epsilon_svr(
                     while active_size > t:
                         u = active_size
                         if not _shrink_candidate(status[u], y[u], g[u], gmax1, gmax2):
-                            _swap(q, t, u)
+                            # Solver::swap_index: Q's rows now, its columns below
+                            row_t, row_u = q[t], q[u]
+                            for k in range(l2):
+                                row_t[k], row_u[k] = row_u[k], row_t[k]
+                            swap_first[swaps], swap_second[swaps] = t, u
+                            swaps += 1
                             y[t], y[u] = y[u], y[t]
                             status[t], status[u] = status[u], status[t]
                             active_set[t], active_set[u] = active_set[u], active_set[t]
@@ -305,6 +320,7 @@ def solve_epsilon_svr(
                             break
                         active_size -= 1
                 t += 1
+            _swap_columns(q, swap_first, swap_second, swaps)
         # Solver::select_working_set (WSS 3), once or, after reconstructing, twice
         i = j = -1
         for attempt in range(2):
