@@ -306,3 +306,21 @@ def test_freeze_stops_learning_and_changes_nothing_else(paper_config):
     gen.unfreeze()
     gen.evaluate_action(blocks[0])
     assert not np.array_equal(gen.state.delta, delta)
+
+
+@pytest.mark.parametrize("level", [1e9, 1e12 - 20.0])
+def test_raw_units_svr_far_from_zero_gives_finite_rewards(level):
+    """A raw-units SVR sensor whose range lies far from zero (up to the range limit): its
+    fits' kernel rounds to positive arguments (0.3.0's solver read past a table of powers
+    of 2 on such data, and crashed at 1e12); every reward is finite and in [-1, 0]."""
+    sensor = SensorSpec(
+        "far", min=level - 10.0, max=level + 10.0, delta0=level,
+        predictor=PredictorSpec(units="raw"),
+    )  # fmt: skip
+    gen = RewardGenerator([sensor])
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        ev = gen.evaluate_action((level + 0.5 * rng.uniform(-1, 1, 100))[:, None])
+        assert math.isfinite(ev.reward)
+        assert -1.0 <= ev.reward <= 0.0
+        assert np.isfinite(ev.evaluations).all()
