@@ -34,6 +34,11 @@ def _exp_all(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def _libsvm_square(x: np.ndarray) -> np.ndarray:
+    """``|x_a|^2`` summed over features in order, as libsvm's ``x_square``."""
+    return np.array([sum(row[c] * row[c] for c in range(x.shape[1])) for row in x])
+
+
 def _ulps(ours: np.ndarray, libm: np.ndarray) -> float:
     return float(np.max(np.abs(ours - libm) / np.spacing(libm)))
 
@@ -53,7 +58,7 @@ def test_the_fused_exponential_rounds_to_libm_in_float32():
 def test_q_matrix_is_libsvms_kernel_in_float32(width):
     rng = np.random.default_rng(width)
     x = rng.normal(2.0, 0.5, (37, width))
-    x_square = np.array([sum(row[c] * row[c] for c in range(width)) for row in x])
+    x_square = _libsvm_square(x)
     dot = np.array([[sum(a[c] * b[c] for c in range(width)) for b in x] for a in x])
     gamma = 0.7
     k = np.exp(-gamma * (x_square[:, None] + x_square[None, :] - 2.0 * dot)).astype(np.float32)
@@ -106,8 +111,7 @@ def test_raw_streams_of_large_magnitude_give_finite_fits(level):
     coef, rho, _ = solve_epsilon_svr(x, y, 1.0, 0.1, 1.0 / (5 * x.var()))
     assert np.isfinite(coef).all()
     assert np.isfinite(rho)
-    x_square = np.array([sum(row[c] * row[c] for c in range(5)) for row in x])
-    q = q_matrix(x, x_square, 1.0 / (5 * x.var()))
+    q = q_matrix(x, _libsvm_square(x), 1.0 / (5 * x.var()))
     assert np.isfinite(q).all()
     assert np.abs(q).max() <= 1.0
 

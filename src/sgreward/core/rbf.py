@@ -110,20 +110,10 @@ def q_matrix(
         rows = min(block, n - first)
         for r in range(rows):
             a = first + r
-            # features two at a time, each pair added in order: ((0 + p0) + p1) + p2 ...
+            # features two at a time, each added in order: ((0 + p0) + p1) + p2 ...
+            for b in range(n):
+                dot[b] = 0.0
             col = 0
-            x0 = xt[0]
-            x1 = xt[min(1, width - 1)]
-            if width >= 2:
-                a0, a1 = x0[a], x1[a]
-                for b in range(n):
-                    dot[b] = (0.0 + a0 * x0[b]) + a1 * x1[b]
-                col = 2
-            else:
-                a0 = x0[a]
-                for b in range(n):
-                    dot[b] = 0.0 + a0 * x0[b]
-                col = 1
             while col + 2 <= width:
                 x0, x1 = xt[col], xt[col + 1]
                 a0, a1 = x0[a], x1[a]

@@ -94,6 +94,19 @@ _KEY_MIN = np.int64(-0x7FFFFFFFFFFFFFFF - 1)
 _KEY_MAX = np.int64(0x7FFFFFFFFFFFFFFF)
 
 
+@jit(inline=True)
+def _selection_keys(
+    y: float, g: float, upm: float, lowm: float
+) -> tuple[float, np.int64, np.int64]:
+    """One variable's part in WSS 3's maxima.
+
+    Returns ``-y G`` (``-inf`` outside I_up) and the :func:`_order_key` of it and of
+    ``y G`` (``-inf`` outside I_low).
+    """
+    v = -y * g + upm
+    return v, _order_key(v), _order_key(y * g + lowm)
+
+
 @jit
 def _gradient_maxima(
     yf: NDArray[np.float64],
@@ -110,10 +123,8 @@ def _gradient_maxima(
     """
     up = low = _KEY_MIN
     for t in range(n):
-        v = -yf[t] * g[t] + upm[t]
-        up_grad[t] = v
-        up = max(up, _order_key(v))
-        low = max(low, _order_key(yf[t] * g[t] + lowm[t]))
+        up_grad[t], key_up, key_low = _selection_keys(yf[t], g[t], upm[t], lowm[t])
+        up, low = max(up, key_up), max(low, key_low)
     return _from_key(up), _from_key(low)
 
 
@@ -404,10 +415,8 @@ def solve_epsilon_svr(
         for t in range(active_size):
             gt = g[t] + (np.float64(q[i, t]) * d_i + np.float64(q[j, t]) * d_j)
             g[t] = gt
-            v = -yf[t] * gt + upm[t]
-            up_grad[t] = v
-            up = max(up, _order_key(v))
-            low = max(low, _order_key(yf[t] * gt + lowm[t]))
+            up_grad[t], key_up, key_low = _selection_keys(yf[t], gt, upm[t], lowm[t])
+            up, low = max(up, key_up), max(low, key_low)
         gmax, gmax2 = _from_key(up), _from_key(low)
         fresh = True
     # Solver::calculate_rho
