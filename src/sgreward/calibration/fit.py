@@ -254,16 +254,19 @@ def fit_calibration(
     replaced: list[float | None] = [None] * len(specs)
     svr = [j for j, spec in enumerate(specs) if spec.predictor.kind == "svr"]
     if choose_predictor and svr:
+        # the SVR sensors alone (each sensor's predictions are its own)
         linear = [
-            dataclasses.replace(s, predictor=dataclasses.replace(s.predictor, kind="linear"))
-            for s in specs
+            dataclasses.replace(
+                specs[j], predictor=dataclasses.replace(specs[j].predictor, kind="linear")
+            )
+            for j in svr
         ]
-        err_linear, _ = _errors_and_zeros(blocks, linear, base)
-        for j in svr:
-            q_linear = upper_quantile(err_linear[j], p, f"prediction error of {specs[j].name!r}")
+        err_linear, _ = _errors_and_zeros([block[:, svr] for block in blocks], linear, base)
+        for j, spec_linear, err in zip(svr, linear, err_linear, strict=True):
+            q_linear = upper_quantile(err, p, f"prediction error of {specs[j].name!r}")
             if q_linear < errors[j]:
                 replaced[j], errors[j] = errors[j], q_linear
-                specs[j], err_max[j] = linear[j], err_linear[j]
+                specs[j], err_max[j] = spec_linear, err
     final, calibrated = [], []
     for j, spec in enumerate(specs):
         level, theta, mu_max = found[j]
