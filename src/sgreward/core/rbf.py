@@ -7,7 +7,6 @@ epsilon-SVR dual's ``Q`` with libsvm's float32 entries, bit for bit.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any, cast
 
@@ -25,7 +24,11 @@ _LN2_HI = 6.93147180369123816490e-01  # ln 2 split for Cody-Waite range reductio
 _LN2_LO = 1.90821492927058770002e-10
 #: Inputs below this are clamped (2^k stays a normal number); exp there is below 1e-307.
 _EXP_FLOOR = -708.0
-#: Rows of the kernel matrix computed per call of :func:`exp_float32` (bounds the buffers).
+#: ``k + _EXP_SHIFT`` holds ``k + 1023`` in its low mantissa bits (integer-valued ``k``
+#: with ``-1022 < k <= 0``): shifted left by 52, those are the bits of ``2^k``.
+_EXP_SHIFT = 4503599627370496.0 + 1023.0  # 2^52 + 1023
+#: Entries of the kernel matrix per call of :func:`exp_float32`: this many full rows' worth
+#: (bounds the buffers).
 _BLOCK = 16
 
 
@@ -57,7 +60,9 @@ def exp_neg(v: float) -> float:
     ``exp`` would exceed the kernel's bound of 1, or overflow.
     """
     v = min(max(v, _EXP_FLOOR), 0.0)
-    k = math.floor(v * _LOG2E + 0.5)
+    # np.floor, not math.floor: numba's math.floor returns an int64, and converting
+    # float64 to int64 has no vector instruction without AVX-512 (the loop ran scalar)
+    k = np.floor(v * _LOG2E + 0.5)
     r = (v - k * _LN2_HI) - k * _LN2_LO  # |r| <= ln(2) / 2
     p = 1.0 / 6227020800.0  # Taylor series of exp(r) to r^13 (error < 1e-16)
     p = p * r + 1.0 / 479001600.0
@@ -73,7 +78,7 @@ def exp_neg(v: float) -> float:
     p = p * r + 0.5
     p = p * r + 1.0
     p = p * r + 1.0
-    return float(p * bits_float((np.int64(k) + 1023) << 52))  # p 2^k
+    return float(p * bits_float(float_bits(k + _EXP_SHIFT) << 52))  # p 2^k
 
 
 @jit(contract=True)
@@ -96,48 +101,62 @@ def q_matrix(
 
     ``K(x_a, x_b) = exp(-gamma (|x_a|^2 + |x_b|^2 - 2 x_a . x_b))`` with libsvm's operations
     in libsvm's order (the dot product summed over features in order, from 0), so each
-    entry is libsvm's ``Qfloat``, and ``K(a, b)`` and ``K(b, a)`` are the same operations
-    (bit for bit symmetric, as in libsvm). Every loop runs over a whole row (they vectorize).
+    entry is libsvm's ``Qfloat``. ``K(a, b)`` and ``K(b, a)`` are the same operations (bit
+    for bit symmetric, as in libsvm), so only ``b >= a`` is computed and the rest copied.
+    Every loop runs over a whole row or a row's part (they vectorize).
     """
     n, width = x.shape
     xt = np.ascontiguousarray(x.T)
     q = np.empty((2 * n, 2 * n), dtype=np.float32)
-    block = min(n, _BLOCK)  # rows at a time: one call of the exponential per block
-    args = np.empty((block, n))
-    values = np.empty((block, n), dtype=np.float32)
+    size = min(n, _BLOCK) * n  # the upper triangle's rows in batches of this many entries
+    args = np.empty(size)
+    values = np.empty(size, dtype=np.float32)
     dot = np.empty(n)
-    for first in range(0, n, block):
-        rows = min(block, n - first)
-        for r in range(rows):
-            a = first + r
+    first = 0
+    while first < n:
+        used, last = 0, first  # rows [first, last) of the triangle, in args[:used]
+        while last < n and used + (n - last) <= size:
+            a, m = last, n - last  # row a's entries b = a .. n - 1
             # features two at a time, each added in order: ((0 + p0) + p1) + p2 ...
-            for b in range(n):
+            for b in range(m):
                 dot[b] = 0.0
             col = 0
             while col + 2 <= width:
-                x0, x1 = xt[col], xt[col + 1]
-                a0, a1 = x0[a], x1[a]
-                for b in range(n):
+                x0, x1 = xt[col, a:], xt[col + 1, a:]
+                a0, a1 = x0[0], x1[0]
+                for b in range(m):
                     dot[b] = (dot[b] + a0 * x0[b]) + a1 * x1[b]
                 col += 2
-            row, sa = args[r], x_square[a]
+            row, sa, sb = args[used : used + m], x_square[a], x_square[a:]
             if col < width:
-                x0 = xt[col]
-                a0 = x0[a]
-                for b in range(n):
-                    row[b] = -gamma * (sa + x_square[b] - 2.0 * (dot[b] + a0 * x0[b]))
+                x0 = xt[col, a:]
+                a0 = x0[0]
+                for b in range(m):
+                    row[b] = -gamma * (sa + sb[b] - 2.0 * (dot[b] + a0 * x0[b]))
             else:
-                for b in range(n):
-                    row[b] = -gamma * (sa + x_square[b] - 2.0 * dot[b])
-        exp_float32(args[:rows].reshape(-1), values[:rows].reshape(-1))
-        for r in range(rows):
-            k, top, bottom = values[r], q[first + r], q[first + r + n]
-            for b in range(n):  # four loops: one with four stores does not vectorize
+                for b in range(m):
+                    row[b] = -gamma * (sa + sb[b] - 2.0 * dot[b])
+            used += m
+            last += 1
+        exp_float32(args[:used], values[:used])
+        used = 0
+        for a in range(first, last):
+            m = n - a
+            k, top = values[used : used + m], q[a, a:n]
+            for b in range(m):
                 top[b] = k[b]
-            for b in range(n):
-                top[b + n] = -k[b]
-            for b in range(n):
-                bottom[b] = -k[b]
-            for b in range(n):
-                bottom[b + n] = k[b]
+            used += m
+        first = last
+    for a in range(1, n):  # the lower triangle of K
+        top = q[a]
+        for b in range(a):
+            top[b] = q[b, a]
+    for a in range(n):
+        top, bottom = q[a], q[a + n]
+        for b in range(n):  # four loops: one with three stores did not vectorize
+            top[b + n] = -top[b]
+        for b in range(n):
+            bottom[b] = -top[b]
+        for b in range(n):
+            bottom[b + n] = top[b]
     return q

@@ -343,15 +343,15 @@ def solve_epsilon_svr(
             i = _last_equal(up_grad, active_size, gmax) if gmax > -math.inf else -1
             j = -1
             if gmax + gmax2 >= tol and i != -1:
-                yi, qdi = yf[i], qd[i]
-                two_yi = 2.0 * yi
+                two_yi, qdi, q_i = 2.0 * yf[i], qd[i], q[i]
                 least = _KEY_MAX
                 for t in range(active_size):  # the second index: the largest decrease
                     grad_diff = gmax + yf[t] * g[t]
-                    quad = (qdi + qd[t]) - (two_yi * yf[t]) * np.float64(q[i, t])
+                    quad = (qdi + qd[t]) - (two_yi * yf[t]) * np.float64(q_i[t])
                     quad = quad if quad > 0 else _TAU
                     value = -(grad_diff * grad_diff) / quad
-                    value = value if (grad_diff > 0 and lowm[t] == 0.0) else math.inf
+                    # `&`, not `and`: a short circuit makes the loop load lowm under a mask
+                    value = value if (grad_diff > 0) & (lowm[t] == 0.0) else math.inf
                     obj[t] = value
                     least = min(least, _order_key(value))
                 lowest = _from_key(least)  # libsvm keeps the last minimum
