@@ -13,7 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sgreward.core.predictors import training_pairs
-from sgreward.core.rbf import exp_float32, exp_neg, q_matrix
+from sgreward.core.rbf import exp_float32, exp_neg, q_matrix, rbf_expansion
 from sgreward.core.svr import _order_key, solve_epsilon_svr
 from sgreward.core.svr_fit import fit_rbf_svr
 
@@ -52,6 +52,37 @@ def test_the_fused_exponential_rounds_to_libm_in_float32():
     out = np.empty(_ARGS.shape[0], dtype=np.float32)
     exp_float32(_ARGS, out)
     np.testing.assert_array_equal(out, np.exp(_ARGS).astype(np.float32))
+
+
+@numba.njit
+def _expansion_one_by_one(scaled, starts, window, svt, coef, gamma):
+    """Eq. 6's sum window by window, term by term: the plain form of ``rbf_expansion``."""
+    out = np.empty(starts.shape[0])
+    for k in range(starts.shape[0]):
+        acc = 0.0
+        for q in range(svt.shape[1]):
+            d = 0.0
+            for col in range(window):
+                t = scaled[starts[k] + col] - svt[col, q]
+                d += t * t
+            acc += coef[q] * exp_neg(-gamma * d)
+        out[k] = acc
+    return out
+
+
+@pytest.mark.parametrize("n_windows", [1, 3, 4, 5, 31, 32, 33, 37, 100])
+@pytest.mark.parametrize("window", [1, 5])
+def test_rbf_expansion_is_the_window_by_window_sum(n_windows, window):
+    """Blocks of 32 windows, four sums side by side: the same bits as one window at a time."""
+    rng = np.random.default_rng(n_windows * 10 + window)
+    scaled = 2.0 + 0.5 * rng.uniform(-1.0, 1.0, n_windows + window + 20)
+    starts = np.sort(rng.choice(n_windows + 20, n_windows, replace=False)).astype(np.int64)
+    svt = rng.uniform(1.5, 2.5, (window, 23))
+    coef = rng.normal(size=23)
+    out = np.full(n_windows, np.nan)
+    rbf_expansion(scaled, starts, window, svt, coef, 0.7, out)
+    expected = _expansion_one_by_one(scaled, starts, window, svt, coef, 0.7)
+    np.testing.assert_array_equal(out.view(np.int64), expected.view(np.int64))
 
 
 @pytest.mark.parametrize("width", [1, 2, 3, 4, 5, 8])

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
-from sgreward.core.rbf import exp_neg
+from sgreward.core.rbf import rbf_expansion
 from sgreward.core.svr import MAX_SVR_ITERATIONS
 from sgreward.core.svr_fit import SCALE, fit_svr_stream
 
@@ -189,13 +189,12 @@ def predict_stream(
         first: Index in ``out`` of window 0.
     """
     n_windows = stream.shape[0] - window + 1
-    scaled = np.empty(window)
-    if kind == _SVR:  # the support vectors by column, so the loop over them vectorizes
-        svt = np.empty((window, n_terms))
-        for q in range(n_terms):
-            for col in range(window):
-                svt[col, q] = support[index[q] + col]
-        arg = np.empty(n_terms)
+    if n_windows <= 0:
+        return
+    # windows unlike the one before; the others copy its prediction (the same operations)
+    distinct = np.empty(n_windows, dtype=np.int64)
+    repeat = np.zeros(n_windows, dtype=np.bool_)
+    m = 0
     for i in range(n_windows):
         if i > 0:
             same = True
@@ -204,29 +203,34 @@ def predict_stream(
                     same = False
                     break
             if same:
-                out[first + i] = out[first + i - 1]
+                repeat[i] = True
                 continue
+        distinct[m] = i
+        m += 1
+    scaled = np.empty(stream.shape[0])
+    for t in range(stream.shape[0]):
+        scaled[t] = (stream[t] - lo) / span
+    values = np.empty(m)
+    if kind == _SVR:  # sum_q alpha_q exp(-gamma |w - sv_q|^2), in sample order
+        svt = np.empty((window, n_terms))  # the support vectors by column
+        for q in range(n_terms):
+            for col in range(window):
+                svt[col, q] = support[index[q] + col]
+        rbf_expansion(scaled, distinct[:m], window, svt, coef, gamma, values)
+    for k in range(m):
+        i = distinct[k]
         if kind == _LAST:
-            out[first + i] = lo + span * ((stream[i + window - 1] - lo) / span)
+            out[first + i] = lo + span * scaled[i + window - 1]
             continue
-        for col in range(window):
-            scaled[col] = (stream[i + col] - lo) / span
-        acc = 0.0
-        if kind == _LINEAR:  # a^T w + b
+        if kind == _LINEAR:  # a^T w
+            acc = 0.0
             for col in range(window):
-                acc += coef[col] * scaled[col]
-        else:  # the SVR: sum_q alpha_q exp(-gamma |w - sv_q|^2) + b, in sample order
-            arg[:] = 0.0
-            for col in range(window):
-                w = scaled[col]
-                for q in range(n_terms):
-                    t = w - svt[col, q]
-                    arg[q] += t * t
-            for q in range(n_terms):
-                arg[q] = exp_neg(-gamma * arg[q])
-            for q in range(n_terms):
-                acc += coef[q] * arg[q]
-        out[first + i] = lo + span * (acc + intercept)
+                acc += coef[col] * scaled[i + col]
+            values[k] = acc
+        out[first + i] = lo + span * (values[k] + intercept)
+    for i in range(1, n_windows):
+        if repeat[i]:
+            out[first + i] = out[first + i - 1]
 
 
 @jit

@@ -2,7 +2,8 @@
 
 :func:`exp_neg` is the exponential of every compiled RBF kernel (the fit's matrix and the
 predictions): vectorizable, within one ulp of libm's ``exp``. :func:`q_matrix` is the
-epsilon-SVR dual's ``Q`` with libsvm's float32 entries, bit for bit.
+epsilon-SVR dual's ``Q`` with libsvm's float32 entries, bit for bit. :func:`rbf_expansion`
+is Eq. 6's kernel expansion, the SVR's prediction.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from numpy.typing import NDArray
 
 from sgreward._jit import jit
 
-__all__ = ["bits_float", "exp_float32", "exp_neg", "float_bits", "q_matrix"]
+__all__ = ["bits_float", "exp_float32", "exp_neg", "float_bits", "q_matrix", "rbf_expansion"]
 
 _LOG2E = 1.4426950408889634
 _LN2_HI = 6.93147180369123816490e-01  # ln 2 split for Cody-Waite range reduction
@@ -27,6 +28,8 @@ _EXP_FLOOR = -708.0
 #: ``k + _EXP_SHIFT`` holds ``k + 1023`` in its low mantissa bits (integer-valued ``k``
 #: with ``-1022 < k <= 0``): shifted left by 52, those are the bits of ``2^k``.
 _EXP_SHIFT = 4503599627370496.0 + 1023.0  # 2^52 + 1023
+#: Windows per block of :func:`rbf_expansion` (its inner loops run over a block).
+_WINDOWS = 32
 #: Entries of the kernel matrix per call of :func:`exp_float32`: this many full rows' worth
 #: (bounds the buffers).
 _BLOCK = 16
@@ -160,3 +163,65 @@ def q_matrix(
         for b in range(n):
             bottom[b + n] = top[b]
     return q
+
+
+@jit
+def rbf_expansion(
+    scaled: NDArray[np.float64],
+    starts: NDArray[np.int64],
+    window: int,
+    svt: NDArray[np.float64],
+    coef: NDArray[np.float64],
+    gamma: float,
+    out: NDArray[np.float64],
+) -> None:
+    """Eq. 6's sum ``sum_q coef_q exp(-gamma |w - sv_q|^2)`` for windows of a stream.
+
+    Window ``k`` is ``scaled[starts[k] : starts[k] + L]``; ``out[k]`` gets its sum (without
+    the intercept). Each window's operations are those of one window alone, in the same
+    order (``|w - sv_q|^2`` summed over the window from its first input, the terms added
+    in support vector order from 0), so a window's sum does not depend on the others.
+    Windows go in blocks of :data:`_WINDOWS`: one exponential loop over a block's kernel
+    values, and four windows' in-order sums side by side (each sum is a chain of
+    dependent additions; four chains overlap).
+
+    Args:
+        scaled: Inputs in the predictor's units, shape ``(n,)``.
+        starts: First input of each window, shape ``(m,)``, each ``<= n - L``.
+        window: ``L``.
+        svt: Support vectors by column, shape ``(L, n_sv)``.
+        coef: Dual coefficients, shape ``(>= n_sv,)``.
+        gamma: RBF coefficient.
+        out: Sums, shape ``(>= m,)``.
+    """
+    n_terms = svt.shape[1]
+    arg = np.empty(_WINDOWS * n_terms)  # window w's kernel values at arg[w n_sv :]
+    for first in range(0, starts.shape[0], _WINDOWS):
+        size = min(_WINDOWS, starts.shape[0] - first)
+        for w in range(size):
+            row, start = arg[w * n_terms : (w + 1) * n_terms], starts[first + w]
+            for q in range(n_terms):
+                row[q] = 0.0
+            for col in range(window):
+                value, sv = scaled[start + col], svt[col]
+                for q in range(n_terms):
+                    t = value - sv[q]
+                    row[q] += t * t
+        for u in range(size * n_terms):
+            arg[u] = exp_neg(-gamma * arg[u])
+        quads = size - size % 4
+        for w in range(0, quads, 4):
+            r0, r1, r2, r3 = w * n_terms, (w + 1) * n_terms, (w + 2) * n_terms, (w + 3) * n_terms
+            a0 = a1 = a2 = a3 = 0.0
+            for q in range(n_terms):
+                c = coef[q]
+                a0 += c * arg[r0 + q]
+                a1 += c * arg[r1 + q]
+                a2 += c * arg[r2 + q]
+                a3 += c * arg[r3 + q]
+            out[first + w : first + w + 4] = a0, a1, a2, a3
+        for w in range(quads, size):
+            r0, a0 = w * n_terms, 0.0
+            for q in range(n_terms):
+                a0 += coef[q] * arg[r0 + q]
+            out[first + w] = a0
