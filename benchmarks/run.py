@@ -239,6 +239,16 @@ def goal4_first_run() -> dict[str, float]:
     return {"compile_all_kernels_s": compile_s, "load_from_cache_s": cached_s}
 
 
+def _cpu_name() -> str:
+    """The CPU's model name (timings differ between machines), or the architecture."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                return f"{line.split(':', 1)[1].strip()} ({platform.machine()})"
+    return platform.processor() or platform.machine()
+
+
 def _line(goal: str, figure: str, target: str, met: bool | None) -> str:
     verdict = "n/a" if met is None else ("met" if met else "NOT met")
     return f"| {goal} | {figure} | {target} | {verdict} |"
@@ -253,7 +263,7 @@ def main() -> None:
     cfg = sgreward.paper_config()
     units = ",".join(sorted({s.predictor.units for s in cfg.sensors}))
     print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
+        f"machine: {_cpu_name()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, numpy {np.__version__}; default predictor units: {units}"
     )
     results: dict[str, Any] = {"default_units": units}
