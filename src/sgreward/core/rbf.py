@@ -98,9 +98,11 @@ def exp_float32(args: NDArray[np.float64], out: NDArray[np.float32]) -> None:
 
 @jit
 def q_matrix(
-    x: NDArray[np.float64], x_square: NDArray[np.float64], gamma: float
+    x: NDArray[np.float64], x_square: NDArray[np.float64], gamma: float, columns: int = 0
 ) -> NDArray[np.float32]:
-    """The dual's ``Q = [[K, -K], [-K, K]]`` in float32, shape ``(2 n, 2 n)``.
+    """The dual's ``Q = [[K, -K], [-K, K]]`` in float32, shape ``(2 n, max(2 n, columns))``.
+
+    Columns from ``2 n`` on (``columns`` pads the rows for the solver's loops) are 0.
 
     ``K(x_a, x_b) = exp(-gamma (|x_a|^2 + |x_b|^2 - 2 x_a . x_b))`` with libsvm's operations
     in libsvm's order (the dot product summed over features in order, from 0), so each
@@ -110,7 +112,8 @@ def q_matrix(
     """
     n, width = x.shape
     xt = np.ascontiguousarray(x.T)
-    q = np.empty((2 * n, 2 * n), dtype=np.float32)
+    q = np.empty((2 * n, max(2 * n, columns)), dtype=np.float32)
+    q[:, 2 * n :] = 0.0
     size = min(n, _BLOCK) * n  # the upper triangle's rows in batches of this many entries
     args = np.empty(size)
     values = np.empty(size, dtype=np.float32)

@@ -52,6 +52,10 @@ _TAU = 1e-12  # libsvm's TAU
 #: with its current iterate, as libsvm does, so that no configuration can make a fit hang.
 #: Problems of the paper's size need a few hundred to a few thousand iterations.
 MAX_SVR_ITERATIONS = 100_000
+#: The per-variable loops run over the active set rounded up to a multiple of this (the
+#: variables past it are masked out): whole vectors of 4 doubles, two at a time, as LLVM
+#: compiles them for AVX2, so that no loop ends in a scalar remainder.
+_LANES = 8
 _LOWER, _UPPER, _FREE = 0, 1, 2
 
 
@@ -146,6 +150,20 @@ def _masks(y: int, status: int) -> tuple[float, float]:
 
 
 @jit(inline=True)
+def _unmask(
+    y: NDArray[np.int8],
+    status: NDArray[np.int8],
+    upm: NDArray[np.float64],
+    lowm: NDArray[np.float64],
+    first: int,
+    last: int,
+) -> None:
+    """The masks of :func:`_masks` for positions ``[first, last)`` (unshrunk variables)."""
+    for t in range(first, last):
+        upm[t], lowm[t] = _masks(y[t], status[t])
+
+
+@jit(inline=True)
 def _shrink_candidate(status: int, y: int, g: float, gmax1: float, gmax2: float) -> bool:
     """``Solver::be_shrunk`` for one variable."""
     if status == _UPPER:
@@ -166,7 +184,7 @@ def _reconstruct(
     active_size: int,
 ) -> None:
     """``Solver::reconstruct_gradient``: the gradient of the shrunk variables."""
-    l2 = g.shape[0]
+    l2 = p.shape[0]
     if active_size == l2:
         return
     for j in range(active_size, l2):
@@ -233,6 +251,7 @@ def solve_epsilon_svr(
     """
     n = x.shape[0]
     l2 = 2 * n
+    l2p = -(-l2 // _LANES) * _LANES  # the per-variable arrays' length: padded
     x_square = np.empty(n)
     for t in range(n):
         s = 0.0
@@ -241,10 +260,10 @@ def solve_epsilon_svr(
         x_square[t] = s
     # Variable t is alpha_t (y = +1) for t < n and alpha*_{t-n} (y = -1) after; shrinking
     # permutes the variables, and active_set[t] is the variable now at position t.
-    qd = np.empty(l2)
+    qd = np.ones(l2p)
     y = np.empty(l2, dtype=np.int8)
     p = np.empty(l2)
-    g = np.empty(l2)
+    g = np.zeros(l2p)
     g_bar = np.zeros(l2)
     status = np.full(l2, _LOWER, dtype=np.int8)  # alpha = 0 < C: all at the lower bound
     alpha = np.zeros(l2)
@@ -262,15 +281,17 @@ def solve_epsilon_svr(
     start_optimal = _optimal_at_start(y, g, tol)
     q = np.zeros((1, 1), dtype=np.float32)
     if not start_optimal:
-        q = q_matrix(x, x_square, gamma)
-    yf = np.empty(l2)  # y as a float, and the membership of I_up and I_low as 0 / -inf
-    upm = np.empty(l2)
-    lowm = np.empty(l2)
+        q = q_matrix(x, x_square, gamma, l2p)
+    # y as a float, and the membership of I_up and I_low as 0 / -inf (-inf for the shrunk
+    # variables and the padding too: the loops run past the active set to a whole vector)
+    yf = np.ones(l2p)
+    upm = np.full(l2p, -math.inf)
+    lowm = np.full(l2p, -math.inf)
     for t in range(l2):
         yf[t] = y[t]
-        upm[t], lowm[t] = _masks(y[t], status[t])
-    obj = np.empty(l2)
-    up_grad = np.empty(l2)
+    _unmask(y, status, upm, lowm, 0, l2)
+    obj = np.empty(l2p)
+    up_grad = np.empty(l2p)
     swap_first = np.empty(l2, dtype=np.int64)  # one shrinking's swaps
     swap_second = np.empty(l2, dtype=np.int64)
     fresh = False  # whether gmax, gmax2 and up_grad are those of the current gradient
@@ -303,7 +324,9 @@ def solve_epsilon_svr(
             if not unshrink and gmax1 + gmax2 <= tol * 10:
                 unshrink = True
                 _reconstruct(q, status, alpha, g, g_bar, p, active_size)
+                _unmask(y, status, upm, lowm, active_size, l2)
                 active_size = l2
+            before = active_size
             t = 0
             while t < active_size:
                 if _shrink_candidate(status[t], y[t], g[t], gmax1, gmax2):
@@ -332,20 +355,23 @@ def solve_epsilon_svr(
                         active_size -= 1
                 t += 1
             _swap_columns(q, swap_first, swap_second, swaps)
+            for t in range(active_size, before):  # shrunk: out of the loops' maxima
+                upm[t] = lowm[t] = -math.inf
         # Solver::select_working_set (WSS 3), once or, after reconstructing, twice
         i = j = -1
         for attempt in range(2):
             # gmax over I_up of -y g (libsvm keeps the last maximum), gmax2 over I_low of y g;
             # after a step the gradient update has computed them
+            span = min(l2p, -(-active_size // _LANES) * _LANES)
             if not fresh:
-                gmax, gmax2 = _gradient_maxima(yf, g, upm, lowm, up_grad, active_size)
+                gmax, gmax2 = _gradient_maxima(yf, g, upm, lowm, up_grad, span)
             fresh = False
-            i = _last_equal(up_grad, active_size, gmax) if gmax > -math.inf else -1
+            i = _last_equal(up_grad, span, gmax) if gmax > -math.inf else -1
             j = -1
             if gmax + gmax2 >= tol and i != -1:
                 two_yi, qdi, q_i = 2.0 * yf[i], qd[i], q[i]
                 least = _KEY_MAX
-                for t in range(active_size):  # the second index: the largest decrease
+                for t in range(span):  # the second index: the largest decrease
                     grad_diff = gmax + yf[t] * g[t]
                     quad = (qdi + qd[t]) - (two_yi * yf[t]) * np.float64(q_i[t])
                     quad = quad if quad > 0 else _TAU
@@ -355,12 +381,13 @@ def solve_epsilon_svr(
                     obj[t] = value
                     least = min(least, _order_key(value))
                 lowest = _from_key(least)  # libsvm keeps the last minimum
-                j = _last_equal(obj, active_size, lowest) if lowest < math.inf else -1
+                j = _last_equal(obj, span, lowest) if lowest < math.inf else -1
             if j != -1 or attempt == 1:
                 break
             # optimal on the active set: reconstruct the whole gradient and check again
             if active_size < l2:
                 _reconstruct(q, status, alpha, g, g_bar, p, active_size)
+                _unmask(y, status, upm, lowm, active_size, l2)
             active_size = l2
             counter = 1  # shrink at the next iteration
         if j == -1:
@@ -412,7 +439,7 @@ def solve_epsilon_svr(
                     g_bar[t] += step * np.float64(q[v, t])
         # the gradient, and the next selection's maxima with it
         up = low = _KEY_MIN
-        for t in range(active_size):
+        for t in range(span):  # past the active set: masked, and G is rebuilt on unshrinking
             gt = g[t] + (np.float64(q[i, t]) * d_i + np.float64(q[j, t]) * d_j)
             g[t] = gt
             up_grad[t], key_up, key_low = _selection_keys(yf[t], gt, upm[t], lowm[t])
