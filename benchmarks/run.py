@@ -102,10 +102,10 @@ def goal1_svr(n: int = 400) -> dict[str, float]:
     from sgreward.core.svr_fit import scale_gamma
 
     problems = [(x, y, scale_gamma(x), (x * x).sum(1)) for x, y in pairs]
-    q_matrix(problems[0][0], problems[0][3], problems[0][2])
+    q_matrix(problems[0][0], problems[0][3], problems[0][2], 2 * problems[0][0].shape[0])
     start = time.perf_counter()
     for x, _, g, x_square in problems:
-        q_matrix(x, x_square, g)
+        q_matrix(x, x_square, g, 2 * x.shape[0])
     kernel = (time.perf_counter() - start) / n
     iterations = sum(solve_epsilon_svr(x, y, 1.0, 0.1, g)[2] for x, y, g, _ in problems) / n
     worst = 0.0

@@ -93,9 +93,12 @@ def test_q_matrix_is_libsvms_kernel_in_float32(width):
     dot = np.array([[sum(a[c] * b[c] for c in range(width)) for b in x] for a in x])
     gamma = 0.7
     k = np.exp(-gamma * (x_square[:, None] + x_square[None, :] - 2.0 * dot)).astype(np.float32)
-    q = q_matrix(x, x_square, gamma)
+    q = q_matrix(x, x_square, gamma, 2 * x.shape[0])
     np.testing.assert_array_equal(q, np.block([[k, -k], [-k, k]]))
     np.testing.assert_array_equal(q, q.T)
+    padded = q_matrix(x, x_square, gamma, 2 * x.shape[0] + 5)  # the solver's padded rows
+    np.testing.assert_array_equal(padded[:, : 2 * x.shape[0]], q)
+    assert not padded[:, 2 * x.shape[0] :].any()
 
 
 @numba.njit
@@ -142,7 +145,7 @@ def test_raw_streams_of_large_magnitude_give_finite_fits(level):
     coef, rho, _ = solve_epsilon_svr(x, y, 1.0, 0.1, 1.0 / (5 * x.var()))
     assert np.isfinite(coef).all()
     assert np.isfinite(rho)
-    q = q_matrix(x, _libsvm_square(x), 1.0 / (5 * x.var()))
+    q = q_matrix(x, _libsvm_square(x), 1.0 / (5 * x.var()), 2 * x.shape[0])
     assert np.isfinite(q).all()
     assert np.abs(q).max() <= 1.0
 

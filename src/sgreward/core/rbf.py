@@ -98,7 +98,7 @@ def exp_float32(args: NDArray[np.float64], out: NDArray[np.float32]) -> None:
 
 @jit
 def q_matrix(
-    x: NDArray[np.float64], x_square: NDArray[np.float64], gamma: float, columns: int = 0
+    x: NDArray[np.float64], x_square: NDArray[np.float64], gamma: float, columns: int
 ) -> NDArray[np.float32]:
     """The dual's ``Q = [[K, -K], [-K, K]]`` in float32, shape ``(2 n, max(2 n, columns))``.
 
