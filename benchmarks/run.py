@@ -1,8 +1,9 @@
 """``make bench``: the performance goals, each figure beside its target, measured in one run.
 
 1. One epsilon-SVR fit (RBF, L = 5, 95 pairs) on a noisy raw-units stream (most points
-   support vectors): ours against ``sklearn.svm.SVR.fit`` on the same data (target >= 10x),
-   and the largest prediction difference over the problems (target <= 1e-6).
+   support vectors): ours against ``sklearn.svm.SVR.fit`` on the same data (target >= 10x;
+   the median ratio of 7 rounds, each timing both), and the largest prediction difference
+   over the problems (target <= 1e-6).
 2. One seed of the experiment, whole process: ``sgreward reproduce --seeds 1`` after a
    first run (target <= 5 s).
 3. Fast engine against the reference engine per SGR action of the experiment, in both
@@ -77,7 +78,7 @@ def time_generator(gen: Any, blocks: list[Any]) -> float:
     return time.perf_counter() - start
 
 
-def goal1_svr(n: int = 400) -> dict[str, float]:
+def goal1_svr(n: int = 400, rounds: int = 7) -> dict[str, float]:
     from sklearn.svm import SVR
 
     from sgreward.core.predictors import training_pairs
@@ -87,15 +88,22 @@ def goal1_svr(n: int = 400) -> dict[str, float]:
     streams = [2.0 + 0.5 * rng.uniform(-1, 1, 100) for _ in range(n)]  # paved vibration, raw
     coef, index = np.zeros(100), np.zeros(100, dtype=np.int64)
     fit_svr_stream(streams[0], 5, 1.0, 0.1, SCALE, coef, index)  # compile
-    start = time.perf_counter()
-    n_sv = 0
-    for s in streams:
-        n_sv += fit_svr_stream(s, 5, 1.0, 0.1, SCALE, coef, index)[2]
-    ours = (time.perf_counter() - start) / n
+    n_sv = sum(fit_svr_stream(s, 5, 1.0, 0.1, SCALE, coef, index)[2] for s in streams)
     pairs = [training_pairs(s, 5) for s in streams]
-    start = time.perf_counter()
-    models = [SVR(kernel="rbf", C=1.0, epsilon=0.1, gamma="scale").fit(x, y) for x, y in pairs]
-    theirs = (time.perf_counter() - start) / n
+    # rounds of ours then scikit-learn's, each on the n problems: the ratio is the median
+    # of the rounds' ratios (a shared machine's speed drifts; a round's two halves see the
+    # same drift), the times the medians of the rounds'
+    ours_s, theirs_s = [], []
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for s in streams:
+            fit_svr_stream(s, 5, 1.0, 0.1, SCALE, coef, index)
+        ours_s.append((time.perf_counter() - start) / n)
+        start = time.perf_counter()
+        models = [SVR(kernel="rbf", C=1.0, epsilon=0.1, gamma="scale").fit(x, y) for x, y in pairs]
+        theirs_s.append((time.perf_counter() - start) / n)
+    ratios = [t / o for o, t in zip(ours_s, theirs_s, strict=True)]
+    ours, theirs = float(np.median(ours_s)), float(np.median(theirs_s))
     # where our fit's time goes: the kernel matrix, and libsvm's iterations (the same count)
     from sgreward.core.rbf import q_matrix
     from sgreward.core.svr import solve_epsilon_svr
@@ -117,7 +125,10 @@ def goal1_svr(n: int = 400) -> dict[str, float]:
     return {
         "ours_us": ours * 1e6,
         "sklearn_us": theirs * 1e6,
-        "ratio": theirs / ours,
+        "ratio": float(np.median(ratios)),
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+        "rounds": rounds,
         "support_vectors_mean": n_sv / n,
         "kernel_us": kernel * 1e6,
         "iterations_mean": iterations,
@@ -296,7 +307,8 @@ def main() -> None:
     lines = ["| goal | measured | target | |", "|---|---|---|---|"]
     lines.append(_line(
         "1. SVR fit, 95 noisy raw pairs (sklearn.svm.SVR.fit / ours)",
-        f"{g1['ratio']:.1f}x ({g1['sklearn_us']:.0f} us / {g1['ours_us']:.0f} us, "
+        f"{g1['ratio']:.1f}x, median of {g1['rounds']} rounds ({g1['ratio_min']:.1f}-"
+        f"{g1['ratio_max']:.1f}x; {g1['sklearn_us']:.0f} us / {g1['ours_us']:.0f} us, "
         f"{g1['support_vectors_mean']:.0f} support vectors)", ">= 10x", g1["ratio"] >= 10,
     ))  # fmt: skip
     lines.append(_line(
