@@ -198,9 +198,10 @@ def rbf_expansion(
         out: Sums, shape ``(>= m,)``.
     """
     n_terms = svt.shape[1]
-    arg = np.empty(_WINDOWS * n_terms)  # window w's kernel values at arg[w n_sv :]
-    for first in range(0, starts.shape[0], _WINDOWS):
-        size = min(_WINDOWS, starts.shape[0] - first)
+    block = min(_WINDOWS, starts.shape[0])  # one window (the estimators' rows): one row
+    arg = np.empty(block * n_terms)  # window w's kernel values at arg[w n_sv :]
+    for first in range(0, starts.shape[0], block):
+        size = min(block, starts.shape[0] - first)
         for w in range(size):
             row, start = arg[w * n_terms : (w + 1) * n_terms], starts[first + w]
             for q in range(n_terms):

@@ -150,6 +150,12 @@ def _masks(y: int, status: int) -> tuple[float, float]:
 
 
 @jit(inline=True)
+def _padded(size: int) -> int:
+    """``size`` rounded up to a multiple of :data:`_LANES`."""
+    return -(-size // _LANES) * _LANES
+
+
+@jit(inline=True)
 def _unmask(
     y: NDArray[np.int8],
     status: NDArray[np.int8],
@@ -251,7 +257,7 @@ def solve_epsilon_svr(
     """
     n = x.shape[0]
     l2 = 2 * n
-    l2p = -(-l2 // _LANES) * _LANES  # the per-variable arrays' length: padded
+    l2p = _padded(l2)  # the per-variable arrays' length
     x_square = np.empty(n)
     for t in range(n):
         s = 0.0
@@ -362,7 +368,7 @@ def solve_epsilon_svr(
         for attempt in range(2):
             # gmax over I_up of -y g (libsvm keeps the last maximum), gmax2 over I_low of y g;
             # after a step the gradient update has computed them
-            span = min(l2p, -(-active_size // _LANES) * _LANES)
+            span = _padded(active_size)  # <= l2p
             if not fresh:
                 gmax, gmax2 = _gradient_maxima(yf, g, upm, lowm, up_grad, span)
             fresh = False
