@@ -90,6 +90,8 @@ def check_number(
     """
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _fail(owner, field, "a number", value)
+    if isinstance(value, int) and not -_FLOAT_MAX <= value <= _FLOAT_MAX:
+        raise _fail(owner, field, "finite", f"an integer of {len(str(abs(value)))} digits")
     if not math.isfinite(value):
         raise _fail(owner, field, "finite", value)
     if gt is not None and not value > gt:
@@ -117,6 +119,19 @@ def check_integer(
         raise _fail(owner, field, f">= {ge}", value, why)
     if le is not None and value > le:
         raise _fail(owner, field, f"<= {le}", value, why)
+    return value
+
+
+def check_choice(owner: str, field: str, value: object, allowed: tuple[str, ...]) -> str:
+    """Check that ``value`` is one of the strings ``allowed``.
+
+    Raises:
+        ConfigError: Naming the field and the allowed values.
+    """
+    if not isinstance(value, str) or value not in allowed:
+        raise config_error(
+            owner, field, f"{field} must be one of {', '.join(allowed)}, got {value!r}"
+        )
     return value
 
 
@@ -261,7 +276,7 @@ class ReadingRules:
                 )
                 raise SensorInputError(f"{what} columns differ in length: {sizes}")
             return np.stack(columns, axis=-1)
-        array = real_array(readings, "readings", None)
+        array = real_array(readings, "readings", None, self.names, 0 if single else 1)
         if single:
             if array.ndim != 1 or array.shape[0] != n:
                 raise SensorInputError(
@@ -277,23 +292,80 @@ class ReadingRules:
         return array
 
 
-def _has_bool(values: list[Any] | tuple[Any, ...]) -> bool:
-    stack: list[Any] = [values]
+_HINTS = {
+    "b": "booleans; pass numbers (e.g. 1.0 and 0.0)",
+    "c": "complex numbers; pass the real part explicitly if that is what you mean",
+    "M": "dates; pass numbers",
+    "m": "time spans; pass numbers",
+    "U": "text; convert it with float() first",
+    "S": "bytes; convert them with float() first",
+    "O": "objects (None, a number too large for float64, or mixed types)",
+    "None": "None; drop or impute missing samples first",
+    "big": "a number too large for float64",
+}
+_FLOAT_MAX = float(np.finfo(np.float64).max)
+
+
+def _non_real(item: object) -> str | None:
+    """Why ``item`` (an element of nested sequences) cannot be a reading, else None."""
+    if isinstance(item, bool | np.bool_):
+        return _HINTS["b"]
+    if isinstance(item, str | bytes | bytearray):
+        return _HINTS["U" if isinstance(item, str) else "S"]
+    if item is None:
+        return _HINTS["None"]
+    if isinstance(item, complex):
+        return _HINTS["c"]
+    if isinstance(item, int) and not -_FLOAT_MAX <= item <= _FLOAT_MAX:
+        return _HINTS["big"]
+    if isinstance(item, np.ma.MaskedArray):
+        return "a masked array; drop or fill the masked samples first"
+    if isinstance(item, np.ndarray | np.generic) and item.dtype.kind not in "iuf":
+        return _HINTS.get(item.dtype.kind, f"dtype {item.dtype}")
+    return None
+
+
+def _first_non_real(values: object) -> tuple[tuple[int, ...], str] | None:
+    """The position and reason of the first element that is not a real number, if any.
+
+    Walks nested lists and tuples (depth first, in order; no recursion); an array or
+    scalar inside them is judged by its dtype. For an array of another dtype the position
+    is that of its first element.
+    """
+    stack: list[tuple[tuple[int, ...], object]] = [((), values)]
     while stack:
-        item = stack.pop()
-        if isinstance(item, bool | np.bool_):
-            return True
+        path, item = stack.pop()
         if isinstance(item, list | tuple):
-            stack.extend(item)
-    return False
+            stack.extend((path + (i,), item[i]) for i in range(len(item) - 1, -1, -1))
+            continue
+        reason = _non_real(item)
+        if reason is not None:
+            return path + (0,) * int(np.ndim(item) if isinstance(item, np.ndarray) else 0), reason
+    return None
 
 
-def real_array(values: object, label: str, sensor: str | None) -> FloatArray:
-    """``values`` as a float64 array, if they are real numbers; no silent coercion.
+def real_array(
+    values: object, label: str, sensor: str | None, columns: Sequence[str] = (), axis: int = 0
+) -> FloatArray:
+    """``values`` as a new float64 array, if they are real numbers; no silent coercion.
+
+    Any layout is accepted (read-only, strided, Fortran-ordered, byte-swapped): the
+    result is always a fresh writable, C-contiguous, native float64 array, with the same
+    values as a contiguous copy. A ``longdouble`` beyond float64's range becomes ``inf``
+    (which the callers refuse or saturate), without a warning.
+
+    Args:
+        values: A number, an array or nested sequences of numbers.
+        label: What the values are, for the message (``"readings"``).
+        sensor: The sensor they belong to, if one.
+        columns: Sensor names by position along ``axis``: the error names the sensor
+            (and, for ``axis`` 1, the input) of the first element refused.
+        axis: The axis of ``values`` that runs over ``columns``.
 
     Raises:
-        SensorInputError: For strings, bytes, booleans, complex numbers, dates, objects
-            and masked arrays, saying what to pass instead.
+        SensorInputError: For strings, bytes, booleans (also numpy and 0-d ones, and
+            inside sequences), None, complex numbers, dates, objects and masked arrays,
+            saying what to pass instead.
     """
     if isinstance(values, str | bytes | bytearray):
         raise SensorInputError(
@@ -301,31 +373,30 @@ def real_array(values: object, label: str, sensor: str | None) -> FloatArray:
             "convert text with float() first",
             sensor=sensor,
         )
-    if isinstance(values, np.ma.MaskedArray):
+    found = _first_non_real(values)
+    if found is None and not isinstance(values, list | tuple):
+        try:
+            array = np.asarray(values)
+        except (TypeError, ValueError) as exc:
+            raise SensorInputError(f"{label} are not numbers: {exc}", sensor=sensor) from None
+        if array.dtype.kind not in "iuf":
+            found = ((0,) * array.ndim, _HINTS.get(array.dtype.kind, f"dtype {array.dtype}"))
+    if found is not None:
+        path, reason = found
+        where, index = label, None
+        if len(path) > axis and path[axis] < len(columns):
+            sensor = columns[path[axis]]
+            index = path[0] if axis == 1 else None
+            where = f"sensor {sensor!r}" + ("" if index is None else f" input {index}")
         raise SensorInputError(
-            f"{label} is a masked array; drop or fill the masked samples first "
-            "(values.compressed() or values.filled(...))",
-            sensor=sensor,
-        )
-    if isinstance(values, list | tuple) and _has_bool(values):
-        raise SensorInputError(
-            f"{label} contain booleans; pass numbers (e.g. 1.0 and 0.0)", sensor=sensor
+            f"{where} must be real numbers, got {reason}", sensor=sensor, index=index
         )
     try:
         array = np.asarray(values)
     except (TypeError, ValueError) as exc:
         raise SensorInputError(f"{label} are not numbers: {exc}", sensor=sensor) from None
-    kind = array.dtype.kind
-    if kind not in "iuf":
-        hint = {
-            "b": "booleans; pass numbers (e.g. 1.0 and 0.0)",
-            "c": "complex numbers; pass the real part explicitly if that is what you mean",
-            "M": "dates; pass numbers",
-            "m": "time spans; pass numbers",
-            "U": "text; convert it with float() first",
-            "S": "bytes; convert them with float() first",
-            "O": "objects (None, a number too large for float64, or mixed types)",
-        }.get(kind, f"dtype {array.dtype}")
+    if array.dtype.kind not in "iuf":  # e.g. ragged or mixed sequences
+        hint = _HINTS.get(array.dtype.kind, f"dtype {array.dtype}")
         raise SensorInputError(f"{label} must be real numbers, got {hint}", sensor=sensor)
     with np.errstate(over="ignore"):  # e.g. float128 beyond float64: inf, refused later
-        return np.asarray(array, dtype=np.float64)
+        return np.array(array, dtype=np.float64, order="C", copy=True)

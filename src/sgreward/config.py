@@ -3,6 +3,8 @@
 A config file looks like ``configs/paper.toml`` (the paper's values)::
 
     gamma_e = 0.02                      # Eq. 12
+    delta_update = "input"              # Eq. 3 at every input, or once per "action"
+    delta_scope = "run"                 # thresholds restart per "episode" or "action"
 
     [integration]
     method = "logarithmic"              # or "weighted_average"
@@ -45,7 +47,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
-from sgreward._validation import check_number, config_error, decode_text
+from sgreward._validation import check_choice, check_number, config_error, decode_text
 from sgreward.core.generator import DEFAULT_GAMMA_E
 from sgreward.core.integration import (
     INTEGRATIONS,
@@ -55,6 +57,7 @@ from sgreward.core.integration import (
 )
 from sgreward.core.predictors import PredictorSpec
 from sgreward.core.sensor import SensorSpec
+from sgreward.core.state import DELTA_SCOPES, DELTA_UPDATES
 from sgreward.errors import ConfigError
 
 __all__ = ["SGRConfig", "dump_config", "load_config", "paper_config", "read_toml"]
@@ -63,7 +66,15 @@ _PREDICTOR_FIELDS = tuple(f.name for f in dataclasses.fields(PredictorSpec))
 _SENSOR_FIELDS = tuple(f.name for f in dataclasses.fields(SensorSpec) if f.name != "predictor")
 #: ``[experiment]`` holds the reproduction's readings; it is validated by
 #: :func:`sgreward.experiment.settings.readings_from_dict`, not by the SGR config.
-_TOP_FIELDS = ("gamma_e", "integration", "predictor", "sensor", "experiment")
+_TOP_FIELDS = (
+    "gamma_e",
+    "delta_update",
+    "delta_scope",
+    "integration",
+    "predictor",
+    "sensor",
+    "experiment",
+)
 T = TypeVar("T")
 
 
@@ -74,6 +85,10 @@ class SGRConfig:
     Attributes:
         sensors: The sensors, in column order.
         gamma_e: Discount rate of Eq. 12.
+        delta_update: When Eq. 3 updates the thresholds
+            (:data:`~sgreward.core.state.DELTA_UPDATES`).
+        delta_scope: When the thresholds restart from ``delta0``
+            (:data:`~sgreward.core.state.DELTA_SCOPES`).
         integration: Name of the integration used by default.
         logarithmic: Parameters of the proposed integration (Eq. 16).
         weighted_average: Parameters of the prior integration (Eq. 15).
@@ -82,6 +97,8 @@ class SGRConfig:
 
     sensors: tuple[SensorSpec, ...]
     gamma_e: float = DEFAULT_GAMMA_E
+    delta_update: str = "input"
+    delta_scope: str = "run"
     integration: str = "logarithmic"
     logarithmic: LogarithmicIntegration = field(default_factory=LogarithmicIntegration)
     weighted_average: WeightedAverageIntegration = field(default_factory=WeightedAverageIntegration)
@@ -95,6 +112,8 @@ class SGRConfig:
             if names.count(name) > 1:
                 raise config_error("SGRConfig", "name", f"sensor name {name!r} appears twice")
         check_number("SGRConfig", "gamma_e", self.gamma_e, gt=0, le=1, why="Eq. 12's rate")
+        check_choice("SGRConfig", "delta_update", self.delta_update, DELTA_UPDATES)
+        check_choice("SGRConfig", "delta_scope", self.delta_scope, DELTA_SCOPES)
         if not isinstance(self.integration, str) or self.integration not in INTEGRATIONS:
             raise config_error(
                 "SGRConfig",
@@ -196,8 +215,9 @@ def config_from_dict(data: Mapping[str, Any], source: str | None = None) -> SGRC
         kwargs[key] = _build(cls, f"integration.{key}", **params)
     if "method" in integ:
         kwargs["integration"] = integ["method"]
-    if "gamma_e" in data:
-        kwargs["gamma_e"] = data["gamma_e"]
+    for key in ("gamma_e", "delta_update", "delta_scope"):
+        if key in data:
+            kwargs[key] = data[key]
     return _build(
         SGRConfig,
         "top level",
@@ -267,7 +287,8 @@ def _toml_value(value: object) -> str:
 
 def dump_config(config: SGRConfig) -> str:
     """The config as TOML text that :func:`load_config` reads back to an equal config."""
-    lines = [f"gamma_e = {_toml_value(config.gamma_e)}", "", "[integration]"]
+    lines = [f"{key} = {_toml_value(getattr(config, key))}" for key in _TOP_FIELDS[:3]]
+    lines += ["", "[integration]"]
     lines.append(f"method = {_toml_value(config.integration)}")
     for key in INTEGRATIONS:
         lines += ["", f"[integration.{key}]"]

@@ -60,6 +60,10 @@ class SGRGenerator(Protocol):
         """An independent deep copy."""
         ...
 
+    def begin_episode(self) -> None:
+        """Start an episode (thresholds restart if ``delta_scope = "episode"``)."""
+        ...
+
     def reset(self) -> None:
         """Forget everything learned."""
         ...

@@ -29,27 +29,52 @@ from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.predictors import KIND_CODES, fit_predictor, predict_stream
 from sgreward.core.sensor import TRACE_FIELDS, SensorSpec, sensor_pass
 
-__all__ = ["CACHE_SLOTS", "GeneratorState", "begin_action", "new_state", "observe_block"]
+__all__ = [
+    "CACHE_SLOTS",
+    "DELTA_SCOPES",
+    "DELTA_UPDATES",
+    "GeneratorState",
+    "begin_action",
+    "begin_episode",
+    "new_state",
+    "observe_block",
+]
 
 #: Fits kept per sensor for reuse (deterministic streams repeat their histories).
 CACHE_SLOTS = 8
 
-# Columns of GeneratorState.par and .ipar.
+#: When Eq. 3 updates the threshold (a reading of the paper, see the docs): ``"input"``,
+#: at every input with the running mean of Eq. 2 (Eq. 1 then sees the threshold move within
+#: an action); ``"action"``, once per action with the action's mean; ``"action_inputs"``,
+#: once per action as ``n`` steps of Eq. 3 with the action's mean (the same distance as
+#: ``"input"`` on a steady action). Both per-action readings apply the update when the next
+#: action begins, so Eq. 1 uses the threshold of the action's start throughout.
+DELTA_UPDATES: tuple[str, ...] = ("input", "action", "action_inputs")
+#: How long the threshold learns before it restarts from ``delta0``: the whole ``"run"``,
+#: one ``"episode"`` (a trial of the paper, :func:`begin_episode`), or one ``"action"``.
+DELTA_SCOPES: tuple[str, ...] = ("run", "episode", "action")
+
+# Columns of GeneratorState.par and .ipar, and entries of .glob.
 _LO, _SPAN, _MAX, _N, _BETA, _S, _K, _GAMMA_T, _C, _EPS, _GAMMA, _RIDGE, _LOW, _HIGH = range(14)
+_DELTA0 = 14
 _WINDOW, _HISTORY, _KIND = range(3)
+_GAMMA_E, _FROZEN, _UPDATE, _SCOPE = range(4)
 KIND_LAST = KIND_CODES["last"]
+_UPDATE_INPUT, _UPDATE_ACTION, _UPDATE_ACTION_INPUTS = range(3)
+_SCOPE_RUN, _SCOPE_EPISODE, _SCOPE_ACTION = range(3)
 
 
 class GeneratorState(NamedTuple):
     """A generator's constants and learned state, one row per sensor.
 
     Constants: ``par[i]`` = ``(lo, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma,
-    ridge, low, high)``, where the predictor sees ``(x - lo) / span``: ``(min, max - min)``,
+    ridge, low, high, delta0)``, where the predictor sees ``(x - lo) / span``: ``(min, max - min)``,
     or ``(0, 1)`` for ``units = "raw"``; readings saturate at ``[low, high]``
     (:attr:`~sgreward.core.sensor.SensorSpec.clip_bounds`); and ``gamma`` is
     :data:`sgreward.core.svr_fit.SCALE` for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``;
-    ``glob`` = ``(gamma_e, frozen)``:
-    while ``frozen`` is 1 the thresholds (Eq. 3) and the predictors' fits stay as they are.
+    ``glob`` = ``(gamma_e, frozen, update, scope)``:
+    while ``frozen`` is 1 the thresholds (Eq. 3) and the predictors' fits stay as they are;
+    ``update`` and ``scope`` index :data:`DELTA_UPDATES` and :data:`DELTA_SCOPES`.
 
     Learned state: ``hist (n, W)`` with ``hist_len (n,)``: the last ``H`` inputs; ``delta``
     (Eq. 3) and ``d`` (Eq. 8); ``slot (n,)``: the cache slot of the current fit (-1 before
@@ -87,7 +112,13 @@ class GeneratorState(NamedTuple):
     scratch: FloatArray
 
 
-def new_state(specs: Sequence[SensorSpec], gamma_e: float, capacity: int = 128) -> GeneratorState:
+def new_state(
+    specs: Sequence[SensorSpec],
+    gamma_e: float,
+    capacity: int = 128,
+    delta_update: str = "input",
+    delta_scope: str = "run",
+) -> GeneratorState:
     """A fresh state for ``specs``: thresholds at ``delta0``, nothing seen, nothing fitted.
 
     Args:
@@ -95,22 +126,31 @@ def new_state(specs: Sequence[SensorSpec], gamma_e: float, capacity: int = 128) 
         gamma_e: Eq. 12's discount rate.
         capacity: Inputs per call :func:`observe_block` can take before ``scratch`` must
             grow (:func:`with_capacity`).
+        delta_update: When Eq. 3 runs, one of :data:`DELTA_UPDATES`.
+        delta_scope: When the threshold restarts, one of :data:`DELTA_SCOPES`.
     """
     n = len(specs)
     width = max(s.predictor.history for s in specs)
-    par = np.empty((n, 14))
+    par = np.empty((n, 15))
     ipar = np.empty((n, 3), dtype=np.int64)
     for i, s in enumerate(specs):
         p = s.predictor
         lo, span = (s.min, s.span) if p.units == "range" else (0.0, 1.0)
         par[i, :_C] = (lo, span, s.max, s.n, s.beta, s.s, s.k, s.gamma_t)
-        par[i, _C:] = (p.c, p.epsilon, p.gamma_code, p.ridge, *s.clip_bounds)
+        par[i, _C:] = (p.c, p.epsilon, p.gamma_code, p.ridge, *s.clip_bounds, s.delta0)
         ipar[i] = (p.window, p.history, KIND_CODES[p.kind])
     k = CACHE_SLOTS
     return GeneratorState(
         par=par,
         ipar=ipar,
-        glob=np.array([float(gamma_e), 0.0]),
+        glob=np.array(
+            [
+                float(gamma_e),
+                0.0,
+                float(DELTA_UPDATES.index(delta_update)),
+                float(DELTA_SCOPES.index(delta_scope)),
+            ]
+        ),
         hist=np.zeros((n, width)),
         hist_len=np.zeros(n, dtype=np.int64),
         delta=np.array([float(s.delta0) for s in specs]),
@@ -163,12 +203,41 @@ def _find_fit(lengths: IntArray, histories: FloatArray, history: FloatArray) -> 
 
 
 @jit
+def _threshold_at_action_start(st: GeneratorState, i: int) -> None:
+    """Eq. 3 for the per-action readings (the last action's mean), then the action scope."""
+    update, n = st.glob[_UPDATE], st.inputs[i]
+    if update != _UPDATE_INPUT and n > 0 and st.glob[_FROZEN] == 0.0:
+        mu = min(st.total[i] / n, st.par[i, _MAX])  # never past max, as in sensor_pass
+        beta = st.par[i, _BETA]
+        rate = beta if update == _UPDATE_ACTION else 1.0 - (1.0 - beta) ** n
+        st.delta[i] = st.delta[i] + rate * (mu - st.delta[i])
+    if st.glob[_SCOPE] == _SCOPE_ACTION:
+        st.delta[i] = st.par[i, _DELTA0]
+
+
+@jit
+def begin_episode(st: GeneratorState) -> None:
+    """Start an episode (a trial): thresholds back to ``delta0`` if their scope is one.
+
+    For the other scopes nothing changes. Call it outside an action.
+    """
+    if st.glob[_SCOPE] != _SCOPE_EPISODE:
+        return
+    for i in range(st.par.shape[0]):
+        st.delta[i] = st.par[i, _DELTA0]
+        st.total[i] = 0.0  # the last episode's action no longer updates the threshold
+        st.inputs[i] = 0
+
+
+@jit
 def begin_action(st: GeneratorState) -> None:
     """Start an action: refit the predictors on the last ``H`` inputs, ``M_E <- 0.5``.
 
-    While the state is frozen (``glob[1]``) the predictors keep their fits.
+    While the state is frozen (``glob[1]``) the predictors keep their fits. For the
+    per-action readings of Eq. 3 the threshold learns the last action's mean first.
     """
     for i in range(st.par.shape[0]):
+        _threshold_at_action_start(st, i)
         st.total[i] = 0.0
         st.inputs[i] = 0
         st.m_e[i] = 0.5  # Eq. 12 starts every action at 0.5
@@ -194,6 +263,14 @@ def begin_action(st: GeneratorState) -> None:
             st.cache_b[i, slot, 0] = b
             st.cache_b[i, slot, 1] = g
         st.slot[i] = slot
+
+
+@jit
+def _input_beta(st: GeneratorState, i: int) -> float:
+    """Eq. 3's rate at each input: 0 while frozen or when Eq. 3 runs once per action."""
+    if st.glob[_UPDATE] != _UPDATE_INPUT:
+        return 0.0
+    return float(st.par[i, _BETA] * (1.0 - st.glob[_FROZEN]))
 
 
 @jit
@@ -235,7 +312,7 @@ def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArr
                 )  # fmt: skip
         total, count, m_e, delta, d, active = sensor_pass(
             x, prediction, st.total[i], st.inputs[i], st.m_e[i], st.delta[i], st.d[i],
-            st.par[i, _MAX], st.par[i, _N], st.par[i, _BETA] * (1.0 - st.glob[1]), st.par[i, _S],
+            st.par[i, _MAX], st.par[i, _N], _input_beta(st, i), st.par[i, _S],
             st.par[i, _K], st.par[i, _GAMMA_T], st.glob[0], trace[i],
         )  # fmt: skip
         st.total[i], st.inputs[i], st.m_e[i] = total, count, m_e

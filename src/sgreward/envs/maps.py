@@ -423,7 +423,22 @@ def load_map(path: str | Path) -> GridMap:
 #: reading notes (``paper``, the default), its table-consistent extreme with only the four
 #: entered branch squares dangerous (``branch-only``), and the minimal map of the reading
 #: that a label names the square where the action starts (``minimal``).
-MAP_NAMES: tuple[str, ...] = ("paper", "branch-only", "minimal")
+MAP_NAMES: tuple[str, ...] = (
+    "paper",
+    "branch-only",
+    "minimal",
+    "detours-paved",
+    "detours-uneven",
+    "detours-hot",
+    "detours-both",
+)
+
+#: The squares of the four detours that the tables do not fix (under the ``start`` reading
+#: they fix 2b, 3b, 5b, 6b, 2f, 3f, 5f and 6f): the ``detours-*`` maps give them one kind.
+OPEN_DETOUR_SQUARES: tuple[str, ...] = (
+    "2c", "2d", "3d", "6c", "6d", "5d", "2g", "2h", "3h", "6g", "6h", "5h",
+)  # fmt: skip
+_DETOUR_CELLS = {"paved": ".", "uneven": "Z", "hot": "Y", "both": "X"}
 
 
 @cache
@@ -435,8 +450,26 @@ def named_map(name: str) -> GridMap:
     """
     if name not in MAP_NAMES:
         raise MapError(f"no packaged map {name!r}; choose one of {', '.join(MAP_NAMES)}")
+    if name.startswith("detours-"):
+        return _detour_map(name)
     text = resources.files("sgreward.envs").joinpath(f"maps/{name}.txt").read_text("utf-8")
     return parse_map(text, source=f"sgreward/envs/maps/{name}.txt", name=name)
+
+
+def _detour_map(name: str) -> GridMap:
+    """The ``paper`` map with :data:`OPEN_DETOUR_SQUARES` all of one kind (``detours-KIND``).
+
+    ``detours-paved`` is the ``minimal`` map; the others make every open detour square
+    uneven, hot, or both, beside the eight squares the tables fix.
+    """
+    cell = _DETOUR_CELLS[name.removeprefix("detours-")]
+    paper = named_map("paper")
+    rows = [list(row) for row in paper.cells]
+    for square in OPEN_DETOUR_SQUARES:
+        r, c = parse_square(square)
+        rows[r][c] = cell
+    text = "\n".join(" ".join(row) for row in rows)
+    return parse_map(text, source=f"sgreward.envs.maps:{name}", name=name)
 
 
 def default_map() -> GridMap:

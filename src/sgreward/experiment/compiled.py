@@ -26,7 +26,13 @@ from sgreward._jit import jit
 from sgreward.agents.qlearning import QLearningAgent, epsilon_greedy, q_update
 from sgreward.core.generator import RewardGenerator
 from sgreward.core.integration import integrate_row
-from sgreward.core.state import GeneratorState, begin_action, empty_trace, observe_block
+from sgreward.core.state import (
+    GeneratorState,
+    begin_action,
+    begin_episode,
+    empty_trace,
+    observe_block,
+)
 from sgreward.envs.maps import MOVES, GridMap
 from sgreward.envs.path_grid import (
     SENSOR_NAMES,
@@ -81,6 +87,7 @@ def _train(
     integration: int,
     params: NDArray[np.float64],
     whole_collision: bool,
+    terminal_truncation: bool,
     rec_slot: NDArray[np.int64],
     rec_reward: NDArray[np.float64],
     rec_eval: NDArray[np.float64],
@@ -99,6 +106,7 @@ def _train(
         state = start
         total = 0.0
         steps = 0
+        begin_episode(sgr)  # SGRReward.reset
         while True:
             action = epsilon_greedy(q[state], epsilons[trial], agent_rng)  # agent.act
             nxt = next_state[state, action]  # PathGridEnv.step
@@ -118,7 +126,8 @@ def _train(
             observe_block(sgr, rows, trace)
             r_env = step_reward + (goal_reward if terminated else 0.0)
             reward = r_env + integrate_row(integration, params, sgr.m_e, sgr.active)
-            q_update(q, state, action, reward, nxt, terminated, alpha, gamma)
+            end = terminated or (truncated and terminal_truncation)
+            q_update(q, state, action, reward, nxt, end, alpha, gamma)
             slot = rec_slot[state, action]  # BranchRecorder.record
             if slot >= 0:
                 pos = rec_seen[slot] % rec_reward.shape[1]
@@ -161,6 +170,7 @@ def train_sgr_compiled(
     agent: QLearningAgent,
     epsilons: NDArray[np.float64],
     recorder: BranchRecorder | None = None,
+    terminal_truncation: bool = False,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Train ``agent`` on ``env`` with SGR rewards ``r_EX + M*`` for ``len(epsilons)`` trials.
 
@@ -174,6 +184,8 @@ def train_sgr_compiled(
         agent: The Q-learning agent (table, rates, exploration generator).
         epsilons: Exploration rate per trial, shape ``(trials,)``.
         recorder: Records the branch actions of the run (as the Python loop does).
+        terminal_truncation: Whether the action limit ends a trial without bootstrapping
+            (:attr:`~sgreward.experiment.settings.Readings.truncation`).
 
     Returns:
         Actions and summed rewards per trial, shapes ``(trials,)``.
@@ -214,6 +226,7 @@ def train_sgr_compiled(
                 kind,
                 params,
                 env.collision_duration == "whole",
+                terminal_truncation,
                 recorder.slot,
                 recorder.reward,
                 recorder.evaluations,

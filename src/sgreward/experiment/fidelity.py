@@ -11,13 +11,9 @@ The score (``summary.json``'s ``fidelity``) is computed from the run itself:
 * ``table4_exact``: Manual1's rewards equal Table 4 to 1e-9;
 * ``score``: the mean of the four MAEs of the SGR designs, which ranks the readings
   (``configs/sweeps/reconstruction.toml``); lower is closer;
-* ``claims`` of section 4.4 (Figs. 3-4), each true, false or None (a design not run):
-  ``all_converge``: every design reaches the goal by its greedy path in >= 90% of the
-  seeds and its mean actions over the last 100 trials are within 10% of its greedy path's
-  length; ``manual_faster``: both manual designs reach a seed-mean of <= 20 actions per
-  trial at an earlier trial than PropSGR (never reaching it counts as latest);
-  ``prevsgr_deviates``: PrevSGR's greedy path is not the ideal one in >= 90% of the seeds;
-  ``propsgr_ideal``: PropSGR's greedy path is the ideal one in >= 90% of the seeds.
+* ``results``: the eight results section 4.4 reports (:data:`RESULTS`), each counted per
+  seed (:func:`results`) and holding where it holds in at least :data:`HOLDS` of the seeds;
+* ``claims``: the four claims of earlier versions (kept for one version).
 """
 
 from __future__ import annotations
@@ -30,15 +26,50 @@ from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS
 from sgreward.experiment.settings import Readings
 
 if TYPE_CHECKING:
-    from sgreward.experiment.runner import ExperimentResult
+    from sgreward.experiment.runner import ExperimentResult, RunResult
 
-__all__ = ["SGR_METHODS", "branch_tables", "claims", "fidelity", "first_at_most"]
+__all__ = [
+    "HOLDS",
+    "RESULTS",
+    "SGR_METHODS",
+    "branch_tables",
+    "claims",
+    "fidelity",
+    "first_at_most",
+    "results",
+    "seed_record",
+]
 
 SGR_METHODS = ("PrevSGR", "PropSGR")
 #: A seed-mean of at most this many actions per trial counts as "reached" (Fig. 3).
 FAST_ACTIONS = 20
 #: The share of seeds a claim about learned paths needs.
 MAJORITY = 0.9
+#: The share of seeds in which one of :data:`RESULTS` must hold for it to hold (8 of 10).
+HOLDS = 0.8
+#: Trials averaged when a run's convergence trial is found (:func:`seed_record`).
+CONVERGENCE_WINDOW = 10
+#: A late mean within this fraction of the greedy path's length counts as converged.
+CONVERGED_WITHIN = 0.1
+
+#: The eight results of section 4.4 (Table 5, Figs. 3-4), as :func:`results` tests them.
+RESULTS: dict[str, str] = {
+    "R1": "PropSGR rates ((5,b),down) above ((3,b),up)",
+    "R2": "PropSGR rates ((3,f),up) above ((5,f),down)",
+    "R3": "PrevSGR rates ((3,b),up) above ((5,b),down)",
+    "R4": "PrevSGR rates ((3,f),up) above ((5,f),down)",
+    "R5": "every design converges",
+    "R6": "the manual designs converge faster than PropSGR",
+    "R7": "PropSGR, Manual1 and Manual2 learn the ideal path",
+    "R8": "PrevSGR converges to a path that reaches the goal and is not the ideal one",
+}
+#: R1-R4: (design, the label rated higher, the label rated lower).
+_RANKINGS = {
+    "R1": ("PropSGR", "((5,b),down)", "((3,b),up)"),
+    "R2": ("PropSGR", "((3,f),up)", "((5,f),down)"),
+    "R3": ("PrevSGR", "((3,b),up)", "((5,b),down)"),
+    "R4": ("PrevSGR", "((3,f),up)", "((5,f),down)"),
+}
 
 
 def _r(x: float | np.floating[Any]) -> float:
@@ -75,6 +106,86 @@ def branch_tables(result: ExperimentResult, readings: Readings) -> dict[str, Any
                 names = runs[0].sensor_names
                 evaluations[label] = {n: _r(v) for n, v in zip(names, means, strict=True)}
         out[method] = {"rewards": rewards, "evaluations": evaluations}
+    return out
+
+
+def seed_record(run: RunResult, readings: Readings) -> dict[str, Any]:
+    """What :func:`results` needs of one run, for ``summary.json``'s ``per_seed``.
+
+    ``converged``: the greedy path reaches the goal and the mean actions of the last 100
+    trials are within :data:`CONVERGED_WITHIN` of its length; ``converged_at``: the first
+    trial from which the mean of :data:`CONVERGENCE_WINDOW` trials is at most
+    :data:`FAST_ACTIONS` actions (None: never); ``branch_means``: the mean probe reward per
+    branch label under ``readings``.
+    """
+    actions = run.actions.astype(float)
+    late = float(actions[-min(100, actions.size) :].mean())
+    length = len(run.greedy_path) - 1
+    window = min(CONVERGENCE_WINDOW, actions.size)
+    means = np.convolve(actions, np.ones(window) / window, mode="valid")
+    hits = np.flatnonzero(means <= FAST_ACTIONS)
+    probes = run.branch_probes(readings)
+    return {
+        "reached_goal": bool(run.reached_goal),
+        "ideal": bool(run.ideal),
+        "converged": bool(run.reached_goal) and abs(late - length) <= CONVERGED_WITHIN * length,
+        "converged_at": int(hits[0]) if hits.size else None,
+        "branch_means": {
+            label: _r(p.rewards.mean()) for label, p in probes.items() if p.rewards.size
+        },
+    }
+
+
+def _later(a: int | None, b: int | None) -> bool:
+    """Whether convergence trial ``b`` is strictly later than ``a`` (None: never, latest)."""
+    return a is not None and (b is None or a < b)
+
+
+def _seed_holds(key: str, seed: str, methods: dict[str, Any]) -> bool | None:
+    """Whether result ``key`` holds in one seed (None: a design it needs was not run)."""
+    rec = {m: v["per_seed"].get(seed) for m, v in methods.items() if "per_seed" in v}
+    need = {
+        "R5": ("Manual1", "Manual2", "PrevSGR", "PropSGR"),
+        "R6": ("Manual1", "Manual2", "PropSGR"),
+        "R7": ("Manual1", "Manual2", "PropSGR"),
+        "R8": ("PrevSGR",),
+    }.get(key, (_RANKINGS.get(key, ("",))[0],))
+    if any(rec.get(m) is None for m in need):
+        return None
+    if key in _RANKINGS:
+        design, high, low = _RANKINGS[key]
+        means = rec[design]["branch_means"]
+        return high in means and low in means and bool(means[high] > means[low])
+    if key == "R5":
+        return all(rec[m]["converged"] for m in need)
+    if key == "R6":
+        prop = rec["PropSGR"]["converged_at"]
+        return all(_later(rec[m]["converged_at"], prop) for m in ("Manual1", "Manual2"))
+    if key == "R7":
+        return all(rec[m]["ideal"] for m in need)
+    prev = rec["PrevSGR"]
+    return bool(prev["converged"] and not prev["ideal"])
+
+
+def results(methods: dict[str, Any], seeds: list[int]) -> dict[str, Any]:
+    """The eight results of :data:`RESULTS`, each counted over the seeds.
+
+    Args:
+        methods: ``summary.json``'s per-design entries (with their ``per_seed`` records).
+        seeds: The run's seeds.
+
+    Returns:
+        ``{key: {"result", "seeds_holding", "seeds", "holds"}}``; ``holds`` is True where
+        the result holds in at least :data:`HOLDS` of the seeds, None where a design it
+        needs was not run.
+    """
+    out: dict[str, Any] = {}
+    for key, text in RESULTS.items():
+        per_seed = [_seed_holds(key, str(seed), methods) for seed in seeds]
+        known = [v for v in per_seed if v is not None]
+        count = int(sum(known))
+        holds = None if len(known) < len(per_seed) else count >= HOLDS * len(seeds) - 1e-9
+        out[key] = {"result": text, "seeds_holding": count, "seeds": len(seeds), "holds": holds}
     return out
 
 
@@ -120,12 +231,15 @@ def _mae(pairs: list[tuple[float | None, float]]) -> float | None:
     return _r(np.mean([abs(float(ours) - paper) for ours, paper in pairs]))  # type: ignore[arg-type]
 
 
-def fidelity(tables: dict[str, Any], methods: dict[str, Any]) -> dict[str, Any]:
+def fidelity(
+    tables: dict[str, Any], methods: dict[str, Any], seeds: list[int] | None = None
+) -> dict[str, Any]:
     """The ``fidelity`` block of ``summary.json`` (see the module docstring).
 
     Args:
         tables: :func:`branch_tables` of the reading reported.
-        methods: ``summary.json``'s per-design entries (for the claims).
+        methods: ``summary.json``'s per-design entries (for the results and claims).
+        seeds: The run's seeds (for :func:`results`; None: no results).
     """
     reward_mae: dict[str, float | None] = {}
     evaluation_mae: dict[str, float | None] = {}
@@ -167,5 +281,9 @@ def fidelity(tables: dict[str, Any], methods: dict[str, Any]) -> dict[str, Any]:
     parts = [*reward_mae.values(), *evaluation_mae.values()]
     complete = len(parts) == 4 and all(v is not None for v in parts)
     out["score"] = _r(np.mean([float(v) for v in parts if v is not None])) if complete else None
+    if seeds is not None:
+        out["results"] = results(methods, seeds)
+        held = [v["holds"] for v in out["results"].values()]
+        out["results_held"] = int(sum(bool(h) for h in held))
     out["claims"] = claims(methods)
     return out

@@ -138,6 +138,7 @@ def probe_final_state(
             block = sensor_block(grid, origin, entered, False, rng, n_in, duration)
             if isinstance(wrapped, SGRReward):
                 gen = wrapped.generator.copy()
+                gen.begin_episode()  # a probe is a short episode of its own
                 if context is not None:
                     gen.evaluate_action(sensor_block(grid, *context, False, rng, n_in, duration))
                 res = gen.evaluate_action(block)

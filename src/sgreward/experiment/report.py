@@ -19,7 +19,7 @@ import numpy as np
 from sgreward._io import TempFiles
 from sgreward.config import dump_config
 from sgreward.envs.maps import parse_branch_label
-from sgreward.experiment.fidelity import SGR_METHODS, branch_tables, fidelity
+from sgreward.experiment.fidelity import SGR_METHODS, branch_tables, fidelity, seed_record
 from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS, manual2_noise_free
 from sgreward.experiment.probes import branch_transition
 from sgreward.experiment.runner import ExperimentResult
@@ -60,6 +60,7 @@ def _method_summary(
         "final_actions_mean": _r(final),
         "converged": bool(lengths) and abs(final - path_len) <= 0.1 * path_len,
         "actions_per_trial_mean": [_r(v) for v in actions.mean(axis=0)],
+        "per_seed": {str(r.seed): seed_record(r, result.settings.readings) for r in runs},
     }
     if method in SGR_METHODS:
         out["sensor_evaluations"] = tables[method]["evaluations"]
@@ -102,7 +103,7 @@ def summarize(result: ExperimentResult) -> dict[str, Any]:
         "settings": settings,
         "seeds": list(result.settings.seeds),
         "methods": methods,
-        "fidelity": fidelity(tables, methods),
+        "fidelity": fidelity(tables, methods, list(result.settings.seeds)),
         "paper": {"rewards": PAPER_REWARDS, "evaluations": PAPER_EVALUATIONS},
     }
 
@@ -208,7 +209,15 @@ def _fidelity_markdown(fid: dict[str, Any] | None) -> list[str]:
     claims = ", ".join(
         f"{k}: {'n/a' if v is None else ('yes' if v else 'no')}" for k, v in fid["claims"].items()
     )
-    lines += ["", f"Claims of section 4.4 (Figs. 3-4): {claims}."]
+    lines += ["", f"Claims of earlier versions: {claims}."]
+    if "results" in fid:
+        lines += ["", "## The results of section 4.4", ""]
+        lines += ["| | result | paper | ours | seeds |", "|---|---|---|---|---|"]
+        for key, r in fid["results"].items():
+            ours = "n/a" if r["holds"] is None else ("yes" if r["holds"] else "no")
+            lines.append(
+                f"| {key} | {r['result']} | yes | {ours} | {r['seeds_holding']} of {r['seeds']} |"
+            )
     return lines
 
 

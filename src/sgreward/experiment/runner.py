@@ -154,6 +154,7 @@ def _train_python(
     """
     actions = np.zeros(settings.trials, dtype=np.int64)
     returns = np.zeros(settings.trials)
+    cut = settings.readings.truncation == "terminal"
     for trial in range(settings.trials):
         if trial:
             obs, _ = wrapped.reset()
@@ -165,7 +166,7 @@ def _train_python(
             action = agent.act(state, eps)
             obs, reward, terminated, truncated, info = wrapped.step(action)
             nxt = int(obs[0]) * n_cols + int(obs[1])
-            agent.update(state, action, float(reward), nxt, terminated)
+            agent.update(state, action, float(reward), nxt, terminated or (truncated and cut))
             recorder.record(state, action, float(reward), info.get("sgr"))
             total += float(reward)
             steps += 1
@@ -230,7 +231,12 @@ def run_one(
             ]
         )
         actions, returns = train_sgr_compiled(
-            wrapped.unwrapped, wrapped.generator, agent, epsilons, recorder
+            wrapped.unwrapped,
+            wrapped.generator,
+            agent,
+            epsilons,
+            recorder,
+            settings.readings.truncation == "terminal",
         )
     else:
         actions, returns = _train_python(wrapped, obs, agent, settings, grid.n_cols, recorder)

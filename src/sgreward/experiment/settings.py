@@ -14,6 +14,7 @@ from sgreward.errors import ConfigError
 __all__ = [
     "METHODS",
     "PAPER_BRANCHES",
+    "TRUNCATIONS",
     "ExperimentSettings",
     "Readings",
     "experiment_config",
@@ -53,13 +54,18 @@ class Readings:
         probe: When the tables' values are measured: ``"final_state"``, probes from
             copies of the final state; ``"last_trials"``, what the agent received the last
             times it took each branch action.
-        map: A packaged map (``paper``, ``branch-only``, ``minimal``) or a map file.
+        map: A packaged map (:data:`~sgreward.envs.maps.MAP_NAMES`: ``paper``,
+            ``branch-only``, ``minimal`` and the ``detours-*`` family) or a map file.
+        truncation: What the 200-action limit is to Q-learning: ``"bootstrap"`` (a time
+            limit; Eq. 18 bootstraps from the last state) or ``"terminal"`` (the trial's end,
+            no bootstrap, as the goal).
     """
 
     label: str = "start"
     collision: str = "second_half"
     probe: str = "final_state"
     map: str = "paper"
+    truncation: str = "bootstrap"
 
     def __post_init__(self) -> None:
         from sgreward.envs.path_grid import COLLISION_DURATIONS
@@ -68,13 +74,16 @@ class Readings:
         _choice("Readings", "label", self.label, LABEL_READINGS)
         _choice("Readings", "collision", self.collision, COLLISION_DURATIONS)
         _choice("Readings", "probe", self.probe, PROBE_TIMINGS)
+        _choice("Readings", "truncation", self.truncation, TRUNCATIONS)
         if not isinstance(self.map, str) or not self.map.strip():
             raise config_error(
                 "Readings", "map", f"map must be a map name or file, got {self.map!r}"
             )
 
 
-_READING_FIELDS = ("label", "collision", "probe", "map")
+_READING_FIELDS = ("label", "collision", "probe", "map", "truncation")
+#: What the trial's action limit is to Q-learning (:attr:`Readings.truncation`).
+TRUNCATIONS: tuple[str, ...] = ("bootstrap", "terminal")
 
 
 def readings_from_dict(data: Mapping[str, Any] | None) -> Readings:

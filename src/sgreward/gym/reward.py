@@ -78,6 +78,7 @@ def check_generator(owner: str, generator: object) -> SGRGenerator:
         "end_action",
         "copy",
         "reset",
+        "begin_episode",
     )
     if not all(callable(getattr(generator, m, None)) for m in needed) or not isinstance(
         getattr(generator, "sensor_names", None), tuple
@@ -210,6 +211,8 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
         """Reset the environment (and the generator, if ``reset_generator`` is set)."""
         if self.reset_generator:
             self.generator.reset()
+        else:
+            self.generator.begin_episode()  # thresholds restart here if their scope says so
         self._step = 0
         self._episode += 1
         self.last_result = None

@@ -215,6 +215,8 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
         self.last_results[i] = None
         if self.reset_generator:
             self.generators[i].reset()
+        else:
+            self.generators[i].begin_episode()
 
     def _blocks(self, infos: Mapping[str, Any], stepped: BoolArray) -> list[Any | None]:
         """The block of every sub-environment that stepped (``None`` for the others)."""

@@ -20,10 +20,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from sgreward._validation import ReadingRules
+from sgreward._validation import ReadingRules, check_choice
 from sgreward.core.generator import ActionEvaluation
 from sgreward.core.predictors import MAX_SVR_ITERATIONS
 from sgreward.core.sensor import SensorSpec
+from sgreward.core.state import DELTA_SCOPES, DELTA_UPDATES
 from sgreward.errors import ActionStateError, ConfigError
 
 if TYPE_CHECKING:
@@ -115,6 +116,8 @@ class ReferenceGenerator:
         gamma_e: float = 0.02,
         rho: float = 1.0,
         x: tuple[float, float, float, float] = (2.0, 2.4, 0.5, 1.1),
+        delta_update: str = "input",
+        delta_scope: str = "run",
     ):
         for spec in sensors:
             if spec.predictor.kind != "svr":
@@ -129,6 +132,12 @@ class ReferenceGenerator:
         self.gamma_e = gamma_e
         self.rho = rho
         self.x = x
+        self.delta_update = check_choice(
+            "ReferenceGenerator", "delta_update", delta_update, DELTA_UPDATES
+        )
+        self.delta_scope = check_choice(
+            "ReferenceGenerator", "delta_scope", delta_scope, DELTA_SCOPES
+        )
         self._in_action = False
         self._clipped = np.zeros(len(self.sensors), dtype=np.int64)
 
@@ -143,6 +152,13 @@ class ReferenceGenerator:
         if self._in_action:
             raise ActionStateError("begin_action() called twice; call end_action() first")
         for s in self.sensors:
+            # Eq. 3 once per action (the last action's mean), then the action scope
+            if self.delta_update != "input" and s.count > 0:
+                beta = s.spec.beta
+                rate = beta if self.delta_update == "action" else 1.0 - (1.0 - beta) ** s.count
+                s.delta = s.delta + rate * (min(s.total / s.count, s.spec.max) - s.delta)
+            if self.delta_scope == "action":
+                s.delta = float(s.spec.delta0)
             p = s.spec.predictor
             lo, span = _units(s.spec)
             scaled = [(v - lo) / span for v in s.history]
@@ -185,7 +201,8 @@ class ReferenceGenerator:
             step = math.copysign(math.inf, num) if num != 0.0 else 0.0
             z = num / den if den != 0.0 else step
             e_m = 1.0 / (1.0 + math.exp(z)) if z < 700 else 0.0
-            s.delta = s.delta + spec.beta * (min(mu, spec.max) - s.delta)  # never past max
+            if self.delta_update == "input":  # never past max
+                s.delta = s.delta + spec.beta * (min(mu, spec.max) - s.delta)
             # Eqs. 4-6: predict from the L inputs before this one.
             e_p = 1.0
             window = spec.predictor.window
@@ -275,6 +292,18 @@ class ReferenceGenerator:
         """An independent deep copy."""
         return copy.deepcopy(self)
 
+    def begin_episode(self) -> None:
+        """Start an episode: thresholds back to ``delta0`` if their scope is one.
+
+        Raises:
+            ActionStateError: If an action is open.
+        """
+        if self._in_action:
+            raise ActionStateError("begin_episode() inside an action; call end_action() first")
+        if self.delta_scope == "episode":
+            for s in self.sensors:
+                s.delta, s.total, s.count = float(s.spec.delta0), 0.0, 0
+
     def reset(self) -> None:
         """Forget everything learned."""
         self.sensors = [_Sensor(s.spec, float(s.spec.delta0)) for s in self.sensors]
@@ -292,4 +321,6 @@ class ReferenceGenerator:
             config.gamma_e,
             rho=config.logarithmic.rho,
             x=(wa.x1, wa.x2, wa.x3, wa.x4),
+            delta_update=config.delta_update,
+            delta_scope=config.delta_scope,
         )
