@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -168,13 +169,13 @@ def test_killed_sweep_resumes_with_the_missing_tasks_only(tmp_path):
     tasks = out / "tasks"
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
-        if tasks.is_dir() and len(list(tasks.glob("*.pkl"))) >= 2:
+        if tasks.is_dir() and len(list(tasks.glob("*.json"))) >= 2:
             break
         time.sleep(0.05)
     assert proc.poll() is None, "the sweep ended before it could be killed"
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=60)
-    done = {p.name: p.read_bytes() for p in tasks.glob("*.pkl")}
+    done = {p.name: p.read_bytes() for p in tasks.glob("*.json")}
     assert 2 <= len(done) < 8
     assert not (out / "results.csv").exists()
     rerun = subprocess.run(
@@ -198,13 +199,14 @@ def test_killed_sweep_resumes_with_the_missing_tasks_only(tmp_path):
     assert (out / "results.csv").read_bytes() == (clean / "results.csv").read_bytes()
 
 
-def test_a_corrupt_task_file_is_named_with_the_fix(tmp_path):
+def test_a_corrupt_task_file_is_run_again_and_counted(tmp_path):
     spec = load_sweep(_write(tmp_path))
     out = tmp_path / "out"
     run_sweep(spec, out, jobs=1, progress=False)
-    victim = sorted((out / "tasks").glob("*.pkl"))[0]
-    victim.write_bytes(b"not a pickle")
-    with pytest.raises(ConfigError, match=r"unreadable task result.*delete it"):
-        run_sweep(spec, out, jobs=1, progress=False)
-    victim.unlink()
-    assert run_sweep(spec, out, jobs=1, progress=False).ran == 1
+    victim = sorted((out / "tasks").glob("*.json"))[0]
+    good = victim.read_bytes()
+    victim.write_bytes(b"not a task file")
+    again = run_sweep(spec, out, jobs=1, progress=False)
+    assert (again.ran, again.rejected) == (1, 1)
+    assert victim.read_bytes() == good  # the same bytes, run again
+    assert json.loads((out / "sweep.json").read_text())["rejected_task_files"] == 1

@@ -5,31 +5,58 @@ place only when every file is complete, so an error, Ctrl-C or SIGTERM leaves no
 result. A temporary name carries the writing process's id
 (``.NAME.<pid>.<random>.tmp``); a later run removes those whose process is gone (killed
 with SIGKILL, say), and an output folder that a failed run created is removed again if
-it stayed empty. Sensor logs are opened in one way for every reader (:func:`open_log`).
+it stayed empty. A write that fails (a full disk, say) raises :class:`OSError` naming the
+final file, not the temporary one.
+
+An output folder in use by one run is refused to every other run at once
+(:func:`folder_lock`: ``fcntl.flock`` on ``DIR/.sgreward.lock``, which the kernel releases
+even when the holder is killed). Sensor logs are opened in one way for every reader
+(:func:`open_log`): regular files only, or ``-`` for standard input (at most
+:data:`MAX_STDIN_BYTES`), so that a device or a FIFO is refused instead of read forever.
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import errno
+import io
 import os
 import re
+import stat
+import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from sgreward.errors import ConfigError, SensorInputError
 
 __all__ = [
+    "LOCK_NAME",
+    "MAX_LINE_CHARS",
+    "MAX_STDIN_BYTES",
+    "STDIN",
     "TempFiles",
     "check_writable",
+    "folder_lock",
     "log_header",
+    "log_name",
     "open_log",
     "output_folder",
     "remove_stale_temp_files",
     "write_atomic",
 ]
+
+#: The lock file of an output folder in use (removed again when the run ends).
+LOCK_NAME = ".sgreward.lock"
+#: The log name that means standard input.
+STDIN = "-"
+#: Most bytes read from standard input (a regular file has no bound: it ends).
+MAX_STDIN_BYTES = 1 << 30
+#: Longest line of a log, in characters (a longer one is a bad record of its own).
+MAX_LINE_CHARS = 1 << 20
 
 _TEMP = re.compile(r"^\..+\.(\d+)\.[^.]+\.tmp$")
 
@@ -50,6 +77,43 @@ def _alive(pid: int) -> bool:
     except (PermissionError, OSError):
         return True  # exists (another user's), or the platform cannot tell: keep the file
     return True
+
+
+def _named(exc: OSError, path: Path) -> OSError:
+    """``exc`` naming ``path`` (a write error of a temporary file names the final one)."""
+    if exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)):
+        reason = f"{exc.strerror} (the disk or the quota is full)"
+    else:
+        reason = exc.strerror or str(exc)
+    named = OSError(exc.errno, f"cannot write {path}: {reason}")
+    named.filename = None
+    return named
+
+
+class _NamedWriter(io.TextIOWrapper):
+    """A text file whose write errors name the final file it becomes."""
+
+    def __init__(self, fd: int, final: Path):
+        super().__init__(io.BufferedWriter(io.FileIO(fd, "w")), encoding="utf-8", newline="")
+        self._final = final
+
+    def write(self, s: str) -> int:
+        try:
+            return super().write(s)
+        except OSError as exc:
+            raise _named(exc, self._final) from None
+
+    def flush(self) -> None:
+        try:
+            super().flush()
+        except OSError as exc:
+            raise _named(exc, self._final) from None
+
+    def close(self) -> None:
+        try:
+            super().close()
+        except OSError as exc:
+            raise _named(exc, self._final) from None
 
 
 def remove_stale_temp_files(out: Path) -> int:
@@ -84,10 +148,16 @@ class TempFiles:
         remove_stale_temp_files(out)
 
     def new(self, name: str) -> tuple[Path, IO[str]]:
-        fd, tmp = tempfile.mkstemp(dir=self.out, prefix=f".{name}.{os.getpid()}.", suffix=".tmp")
-        self.pending.append((Path(tmp), self.out / name))
+        final = self.out / name
+        try:
+            fd, tmp = tempfile.mkstemp(
+                dir=self.out, prefix=f".{name}.{os.getpid()}.", suffix=".tmp"
+            )
+        except OSError as exc:
+            raise _named(exc, final) from None
+        self.pending.append((Path(tmp), final))
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results are ordinary files
-        return Path(tmp), os.fdopen(fd, "w", newline="", encoding="utf-8")
+        return Path(tmp), _NamedWriter(fd, final)
 
     def commit(self) -> None:
         for tmp, final in self.pending:
@@ -108,15 +178,25 @@ def write_atomic(path: Path, data: bytes) -> None:
     :func:`remove_stale_temp_files`).
     """
     prefix = f".{path.name}.{os.getpid()}."
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
+    except OSError as exc:
+        raise _named(exc, path) from None
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+            _write_all(fh, data)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise _named(exc, path) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _write_all(fh: IO[bytes], data: bytes) -> None:
+    fh.write(data)
 
 
 def check_writable(out: Path) -> None:
@@ -136,16 +216,108 @@ def check_writable(out: Path) -> None:
         ) from None
 
 
+_HELD: dict[tuple[int, int], int] = {}  # (st_dev, st_ino) of a locked folder -> depth
+_HELD_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def folder_lock(out: Path) -> Iterator[None]:
+    """Hold ``out`` (an existing folder) for this process; refuse it if another run holds it.
+
+    ``fcntl.flock`` (non-blocking) on ``out/.sgreward.lock``: the kernel releases it when
+    the holder exits, also when it is killed, so a stale lock file never blocks a run.
+    Re-entrant within a process (the command line holds it, and ``run_sweep`` inside).
+    Where ``fcntl`` does not exist (Windows), nothing is locked.
+
+    Raises:
+        ConfigError: If another run holds the folder (field ``out``).
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        yield
+        return
+    info = os.stat(out)
+    ident = (info.st_dev, info.st_ino)
+    with _HELD_LOCK:
+        if ident in _HELD:
+            _HELD[ident] += 1
+            nested = True
+        else:
+            nested = False
+    if nested:
+        try:
+            yield
+        finally:
+            with _HELD_LOCK:
+                _HELD[ident] -= 1
+        return
+    path = out / LOCK_NAME
+    fd = -1
+    for _ in range(20):  # the holder may remove the file between our open and our flock
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+        except OSError as exc:
+            raise ConfigError(
+                f"--out {out}: cannot create the lock file {path}: {exc.strerror or exc}",
+                field="out",
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            holder = _lock_holder(path)
+            raise ConfigError(
+                f"--out {out}: in use by another run{holder} (lock {path}); wait for it to "
+                "finish or use another --out",
+                field="out",
+            ) from None
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # we locked a file its holder had just removed: try the new one
+        fd = -1
+    if fd < 0:
+        raise ConfigError(f"--out {out}: cannot take the lock {path}", field="out")
+    with contextlib.suppress(OSError):
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+    with _HELD_LOCK:
+        _HELD[ident] = 1
+    try:
+        yield
+    finally:
+        with _HELD_LOCK:
+            del _HELD[ident]
+        with contextlib.suppress(OSError):
+            os.unlink(path)  # while still locked: a waiting opener sees another inode
+        os.close(fd)
+
+
+def _lock_holder(path: Path) -> str:
+    try:
+        pid = int(path.read_text(encoding="ascii").strip() or "0")
+    except (OSError, ValueError):
+        return ""
+    return f" (process {pid})" if pid > 0 else ""
+
+
 @contextlib.contextmanager
 def output_folder(out: Path) -> Iterator[Path]:
-    """``out``, created and checked writable; removed again if the run fails and left it empty.
+    """``out``, created, checked writable and locked; removed if the run fails and left it empty.
 
     Every folder this creates (``out`` and missing parents) that is still empty when the
     ``with`` block raises is removed, so an early error leaves no empty ``--out`` behind.
+    The folder is held for the whole block (:func:`folder_lock`): a second run on it is
+    refused at once.
 
     Raises:
-        ConfigError: If ``out`` cannot be created or written.
+        ConfigError: If ``out`` cannot be created or written, or another run holds it.
     """
+    out = Path(out)
     created: list[Path] = []
     probe = out.absolute()
     while not probe.exists() and probe != probe.parent:
@@ -153,7 +325,8 @@ def output_folder(out: Path) -> Iterator[Path]:
         probe = probe.parent
     try:
         check_writable(out)
-        yield out
+        with folder_lock(out):
+            yield out
     except BaseException:
         for folder in created:  # deepest first
             with contextlib.suppress(OSError):
@@ -161,18 +334,82 @@ def output_folder(out: Path) -> Iterator[Path]:
         raise
 
 
-def open_log(path: str | os.PathLike[str]) -> IO[str]:
+def log_name(path: str | os.PathLike[str]) -> str:
+    """How messages name a log: its path, or ``<stdin>`` for ``-``."""
+    return "<stdin>" if os.fspath(path) == STDIN else os.fspath(path)
+
+
+class _BoundedReader(io.RawIOBase):
+    """A binary stream that refuses to read more than ``limit`` bytes."""
+
+    def __init__(self, raw: IO[bytes], limit: int, name: str):
+        self._raw = raw
+        self._left = limit
+        self._limit = limit
+        self._name = name
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        view = memoryview(buffer).cast("B")
+        data = self._raw.read(min(len(view), self._left + 1))
+        if len(data) > self._left:
+            raise SensorInputError(
+                f"{self._name}: more than {self._limit} bytes on standard input; pass the "
+                "log as a file instead"
+            )
+        self._left -= len(data)
+        view[: len(data)] = data
+        return len(data)
+
+
+def _kind(mode: int) -> str:
+    for test, name in (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def open_log(path: str | os.PathLike[str], stdin_limit: int = MAX_STDIN_BYTES) -> IO[str]:
     """Open a CSV sensor log for reading (UTF-8, a BOM skipped).
 
+    Only a regular file is read, or standard input for ``-`` (at most ``stdin_limit``
+    bytes): a device (``/dev/zero``), a FIFO or a directory is refused at once, so no log
+    is read forever.
+
     Raises:
-        SensorInputError: If the file cannot be opened, naming it.
+        SensorInputError: If the file cannot be opened or is not a regular file, naming it.
     """
     # Bytes that are not UTF-8 decode to surrogate escapes instead of failing a whole
     # decode chunk, so each is reported (or skipped) on its own line (LogReplay._undecodable).
+    if os.fspath(path) == STDIN:
+        raw = io.BufferedReader(_BoundedReader(sys.stdin.buffer, stdin_limit, "<stdin>"))
+        return io.TextIOWrapper(raw, encoding="utf-8-sig", errors="surrogateescape", newline="")
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
     try:
-        return open(path, newline="", encoding="utf-8-sig", errors="surrogateescape")
+        fd = os.open(path, flags)  # non-blocking: opening a FIFO must not wait for a writer
     except OSError as exc:
         raise SensorInputError(f"{path}: cannot read the log: {exc.strerror}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            raise SensorInputError(
+                f"{path}: not a regular file ({_kind(mode)}); give a log file, or '-' to read "
+                "standard input"
+            )
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return open(fd, newline="", encoding="utf-8-sig", errors="surrogateescape")
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def log_header(path: str | os.PathLike[str]) -> list[str]:
@@ -181,5 +418,14 @@ def log_header(path: str | os.PathLike[str]) -> list[str]:
     Raises:
         SensorInputError: If the file cannot be read.
     """
+    name = log_name(path)
     with open_log(path) as fh:
-        return [h.strip() for h in next(csv.reader(fh), [])]
+        line = fh.readline(MAX_LINE_CHARS + 1)
+        if len(line) > MAX_LINE_CHARS:
+            raise SensorInputError(
+                f"{name}:1: the header is longer than {MAX_LINE_CHARS} characters"
+            )
+        try:
+            return [h.strip() for h in next(csv.reader([line], strict=True), [])]
+        except csv.Error as exc:
+            raise SensorInputError(f"{name}:1: cannot parse the header: {exc}") from None

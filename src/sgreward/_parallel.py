@@ -7,6 +7,13 @@ terminates every worker before it propagates. Workers ignore SIGINT (the parent 
 Ctrl-C for the whole process group and then stops them) and die with their parent even if
 it is killed with SIGKILL: on Linux through ``PR_SET_PDEATHSIG``, elsewhere through a
 watchdog thread that polls the parent's process id.
+
+:func:`loky_worker_init` is the initializer of the sweeps' joblib/loky workers: loky starts
+its workers from whichever thread submits (and restarts them from its manager thread),
+and ``PR_SET_PDEATHSIG`` fires when the *thread* that started a process ends, so there a
+watchdog thread compares ``os.getppid()`` with the parent's id and exits the worker once
+the parent is gone (SIGKILL included). loky's resource tracker then exits too: it stops
+when the last holder of its pipe (the parent and the workers) is gone.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import TypeVar
 
-__all__ = ["map_unordered", "worker_init"]
+__all__ = ["loky_worker_init", "map_unordered", "worker_init"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -45,6 +52,25 @@ def _watch_parent(parent: int) -> None:
         if not _alive(parent):
             os._exit(1)
         time.sleep(0.5)
+
+
+def _watch_ppid(parent: int, interval: float) -> None:
+    while os.getppid() == parent:
+        time.sleep(interval)
+    os._exit(1)  # the parent is gone: we were handed to init (or a subreaper)
+
+
+def loky_worker_init(parent: int, interval: float = 0.2) -> None:
+    """Make a loky worker exit when ``parent`` (the process that started it) is gone.
+
+    A daemon thread polls ``os.getppid()`` every ``interval`` seconds; a worker whose
+    parent died before this ran exits at once. Signals are left as loky sets them.
+    """
+    if os.getppid() != parent:
+        os._exit(1)
+    threading.Thread(
+        target=_watch_ppid, args=(parent, interval), name="sgreward-parent-watch", daemon=True
+    ).start()
 
 
 def worker_init(parent: int) -> None:

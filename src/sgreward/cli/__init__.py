@@ -20,19 +20,44 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import FrameType
-from typing import Any
+from typing import Any, NoReturn
 
 from sgreward import __version__
 from sgreward.errors import SGRError, Terminated
 
-__all__ = ["build_parser", "main"]
+__all__ = ["Parser", "bounded_int", "build_parser", "main"]
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are two lines: the error, and where the help is."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``PROG: error: MESSAGE`` and a pointer to ``--help``; exit with status 2."""
+        message = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {message}\n(see '{self.prog} --help')\n")
+
+
+def bounded_int(low: int, high: int, why: str) -> Callable[[str], int]:
+    """An ``argparse`` type: an integer in ``[low, high]``, else a one-line error saying why."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be in [{low}, {high}] ({why}), got {value}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="sgreward",
         description=(
             "Self-Generation of Reward (SGR): rewards an agent generates from its own sensors, "
@@ -40,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument("--version", action="version", version=f"sgreward {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub: Any = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     from sgreward.cli.calibrate import add_calibrate_parser
     from sgreward.cli.compile import add_compile_parser
     from sgreward.cli.evaluate import add_evaluate_parser
@@ -81,7 +106,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except OSError as exc:  # e.g. the disk filled up while results were being written
         where = f": {exc.filename}" if exc.filename else ""
-        print(f"{name}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        text = " ".join(str(exc.strerror or exc).split())
+        print(f"{name}: error: {text}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{name}: interrupted; no partial results were written", file=sys.stderr)

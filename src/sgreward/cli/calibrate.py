@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from sgreward._io import log_header, output_folder
+from sgreward._io import STDIN, log_header, output_folder
 from sgreward.calibration.fit import fit_calibration
 from sgreward.calibration.report import write_calibration
 from sgreward.config import load_config, paper_config
@@ -114,6 +114,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
     log, out = Path(args.log), Path(args.out)
     base = paper_config() if args.config is None else load_config(args.config)
     skip = {c for c in (args.action_column, args.time_column) if c}
+    if args.log == STDIN and not args.sensors:
+        raise ConfigError(
+            "LOG '-' (standard input) needs --sensors: the header cannot be read twice",
+            field="sensors",
+        )
     names = args.sensors or [h for h in log_header(log) if h and h not in skip]
     if not names:
         raise SensorInputError(f"{log}:1: no sensor columns in the header")

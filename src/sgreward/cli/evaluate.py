@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from sgreward._io import output_folder
+from sgreward._io import STDIN, output_folder
 from sgreward.config import load_config
 from sgreward.engines import ENGINES, make_generator
 from sgreward.replay.log import evaluate_log
@@ -32,7 +32,7 @@ def add_evaluate_parser(
             "Writes actions.csv, evaluations.png, config.toml and summary.json into --out."
         ),
     )
-    p.add_argument("log", metavar="LOG.csv", help="the sensor log")
+    p.add_argument("log", metavar="LOG.csv", help="the sensor log (a file, or - for stdin)")
     p.add_argument("--config", required=True, metavar="FILE", help="the SGR config (TOML)")
     group = p.add_mutually_exclusive_group(required=True)
     group.add_argument(
@@ -64,8 +64,9 @@ def add_evaluate_parser(
 
 def run_evaluate(args: argparse.Namespace) -> int:
     """``sgreward evaluate``: returns 0; raises :class:`~sgreward.SGRError` on bad input."""
-    log = Path(args.log)
-    out = Path(args.out) if args.out else Path.cwd() / f"{log.stem}-sgr"
+    log = Path(args.log)  # "-" is standard input (sgreward._io.open_log)
+    stem = "stdin" if args.log == STDIN else log.stem
+    out = Path(args.out) if args.out else Path.cwd() / f"{stem}-sgr"
     config = load_config(args.config)
     generator = make_generator(config, args.integration, args.engine)
     with output_folder(out):  # checked before reading; removed if the run fails and it is empty

@@ -10,13 +10,19 @@ from pathlib import Path
 from typing import Any
 
 from sgreward._io import output_folder
+from sgreward.cli import bounded_int
 from sgreward.engines import ENGINES
 from sgreward.envs.maps import MAP_NAMES, resolve_map
 from sgreward.experiment.report import write_reproduction
 from sgreward.experiment.runner import default_jobs, run_experiment
 from sgreward.experiment.settings import METHODS, ExperimentSettings, experiment_config
 
-__all__ = ["add_reproduce_parser", "reproduce"]
+__all__ = ["MAX_JOBS", "MAX_SEEDS", "add_reproduce_parser", "reproduce"]
+
+#: Most seeds of one reproduction (each trains every design: 1000 are days of work).
+MAX_SEEDS = 1000
+#: Most worker processes.
+MAX_JOBS = 1024
 
 DESCRIPTION = """\
 Reproduce section 4 of the paper: Q-learning on the 7x9 grid (Table 1) with four reward
@@ -36,11 +42,24 @@ def add_reproduce_parser(sub: Any) -> None:
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--trials", type=int, default=1000, help="trials per run (Table 1: 1000)")
-    p.add_argument("--seeds", type=int, default=10, help="number of seeds, 0..K-1 (default 10)")
+    p.add_argument(
+        "--trials",
+        type=bounded_int(1, 10**6, "a run's length"),
+        default=1000,
+        help="trials per run (Table 1: 1000; at most 10^6)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=bounded_int(1, MAX_SEEDS, "each seed trains every design once; use a sweep for more"),
+        default=10,
+        help=f"number of seeds, 0..K-1 (default 10, at most {MAX_SEEDS})",
+    )
     p.add_argument("--seed-start", type=int, default=0, help="first seed (default 0)")
     p.add_argument(
-        "--jobs", type=int, default=None, help="worker processes (default: one per core)"
+        "--jobs",
+        type=bounded_int(1, MAX_JOBS, "worker processes"),
+        default=None,
+        help="worker processes (default: one per core)",
     )
     p.add_argument(
         "--methods",

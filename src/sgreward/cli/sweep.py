@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import shutil
 import time
 from pathlib import Path
 from typing import Any
 
-from sgreward._io import output_folder
+from sgreward._io import output_folder, write_atomic
+from sgreward.cli import bounded_int
+from sgreward.errors import ConfigError
 from sgreward.sweep import BACKENDS, load_sweep, run_sweep, write_sweep
+from sgreward.sweep.run import check_scheduler
 
 __all__ = ["add_sweep_parser", "sweep"]
 
@@ -44,7 +46,12 @@ def add_sweep_parser(sub: Any) -> None:
         "LocalCluster of --jobs workers, or --scheduler); needs sgreward[dask]",
     )
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler")
-    p.add_argument("--jobs", type=int, default=None, help="workers (default: one per core)")
+    p.add_argument(
+        "--jobs",
+        type=bounded_int(1, 1024, "worker processes"),
+        default=None,
+        help="workers (default: one per core)",
+    )
     p.add_argument(
         "--allow-changed",
         action="store_true",
@@ -58,6 +65,12 @@ def add_sweep_parser(sub: Any) -> None:
 def sweep(args: argparse.Namespace) -> int:
     """Run the sweep described by parsed arguments; returns the exit status."""
     spec = load_sweep(args.sweep_file)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)  # before anything is created
+    try:
+        source = Path(args.sweep_file).read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{args.sweep_file}: cannot read: {exc.strerror}") from None
     with output_folder(args.out):
         start = time.perf_counter()
         result = run_sweep(
@@ -69,11 +82,17 @@ def sweep(args: argparse.Namespace) -> int:
             allow_changed=args.allow_changed,
             progress=not args.no_progress and None,
         )
-        shutil.copyfile(args.sweep_file, args.out / "sweep.toml")
+        write_atomic(args.out / "sweep.toml", source)
         write_sweep(result, args.out, plots=not args.no_plots)
     print(
         f"wrote {args.out}/ in {time.perf_counter() - start:.1f} s: {len(spec.cells)} cells x "
         f"{len(spec.seeds)} seeds; ran {result.ran} of {result.total} tasks "
-        f"({result.total - result.ran} were done); see {args.out / 'sweep.md'}"
+        f"({result.total - result.ran} were done)"
+        + (
+            f"; {result.rejected} task files failed their check and were run again"
+            if result.rejected
+            else ""
+        )
+        + f"; see {args.out / 'sweep.md'}"
     )
     return 0

@@ -28,6 +28,7 @@ The command line ``sgreward evaluate`` is :mod:`sgreward.replay.report`.
 
 from __future__ import annotations
 
+import collections
 import csv
 import math
 import os
@@ -39,7 +40,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from sgreward._io import open_log
+from sgreward._io import MAX_LINE_CHARS, log_name, open_log
 from sgreward._types import FloatArray
 from sgreward.core.generator import ActionEvaluation
 from sgreward.engines import SGRGenerator
@@ -112,6 +113,74 @@ class _BadRow(Exception):
     def __init__(self, message: str, column: str | None):
         super().__init__(message)
         self.column = column
+
+
+class _LongLine(Exception):
+    """A physical line longer than :data:`~sgreward._io.MAX_LINE_CHARS` (it is skipped)."""
+
+    def __init__(self, line: int):
+        super().__init__(f"line {line} is longer than {MAX_LINE_CHARS} characters")
+        self.line = line
+
+
+def _reason(exc: Exception, path: Path) -> str:
+    text = str(exc)
+    prefix = f"{path}:"
+    if text.startswith(prefix):  # "LOG:LINE: detail" -> "detail"
+        text = text[len(prefix) :].partition(": ")[2] or text
+    return text
+
+
+class _Lines(Iterator[str]):
+    """The physical lines of a log, numbered, for :mod:`csv`; lines can be given back.
+
+    Lines are read with a bounded ``readline`` (a longer line raises :class:`_LongLine`
+    once its rest has been read past), and the lines of the record being parsed are kept
+    so that, when the record is bad, all but its first can be read again.
+    """
+
+    def __init__(self, fh: IO[str]):
+        self._fh = fh
+        self._read = 0  # physical lines read from the file
+        self._pending: collections.deque[tuple[int, str | None]] = collections.deque()
+        self._taken: list[tuple[int, str | None]] = []
+
+    @property
+    def next_number(self) -> int:
+        """The number of the next line handed out (1-based)."""
+        return self._pending[0][0] if self._pending else self._read + 1
+
+    def start_record(self) -> None:
+        self._taken = []
+
+    def give_back_all_but_first(self) -> int | None:
+        """Return the current record's lines after its first; the last line's number."""
+        if len(self._taken) <= 1:
+            return None
+        last = self._taken[-1][0]
+        self._pending.extendleft(reversed(self._taken[1:]))
+        self._taken = self._taken[:1]
+        return last
+
+    def __next__(self) -> str:
+        if self._pending:
+            number, text = self._pending.popleft()
+        else:
+            text = self._fh.readline(MAX_LINE_CHARS + 1)
+            if not text:
+                raise StopIteration
+            self._read += 1
+            number = self._read
+            if len(text) > MAX_LINE_CHARS and not text.endswith(("\n", "\r")):
+                while True:  # skip the rest of the line in bounded pieces
+                    rest = self._fh.readline(MAX_LINE_CHARS)
+                    if not rest or rest.endswith(("\n", "\r")):
+                        break
+                text = None
+        self._taken.append((number, text))
+        if text is None:
+            raise _LongLine(number)
+        return text
 
 
 class _Action:
@@ -198,7 +267,8 @@ class LogReplay(Iterator[ActionRecord]):
             )
         if not isinstance(chunk_rows, int) or chunk_rows < 1:
             raise ConfigError(f"evaluate_log: chunk_rows must be >= 1, got {chunk_rows!r}")
-        self.path = Path(path)
+        self.path = Path(log_name(path))
+        self._source: str | os.PathLike[str] = path
         self.generator = generator
         self.sensor_names: tuple[str, ...] = tuple(generator.sensor_names)
         self.inputs_per_action = inputs_per_action
@@ -288,7 +358,7 @@ class LogReplay(Iterator[ActionRecord]):
         return record
 
     def _open(self) -> IO[str]:
-        return open_log(self.path)
+        return open_log(self._source)
 
     def _undecodable(self, row: list[str], line: int) -> _BadRow | None:
         for j, cell in enumerate(row):
@@ -305,10 +375,17 @@ class LogReplay(Iterator[ActionRecord]):
         return None
 
     def _rows(self) -> Generator[_Row, None, None]:
-        """Parse the file: ``(values, line, time, label)`` per good row, bad rows handled."""
+        """Parse the file: ``(values, line, time, label)`` per good row, bad rows handled.
+
+        A row's line is the first physical line of its record (a quoted field may hold
+        newlines). A record spanning several lines is taken only if it is a good row;
+        otherwise its first line alone is the bad record and the lines after it are read
+        again, so an unterminated quote costs one line, never the rest of the file.
+        """
         names = self.sensor_names
         with self._open() as f:
-            reader = csv.reader(f)
+            lines = _Lines(f)
+            reader = csv.reader(lines, strict=True)
             try:
                 header = [h.strip() for h in next(reader)]
             except StopIteration:
@@ -316,9 +393,9 @@ class LogReplay(Iterator[ActionRecord]):
                     f"{self.path}:1: the file is empty; expected a header row naming the "
                     f"sensor columns {list(names)}"
                 ) from None
-            except csv.Error as exc:
+            except (csv.Error, _LongLine) as exc:
                 raise SensorInputError(f"{self.path}:1: cannot parse the header: {exc}") from None
-            bad_header = self._undecodable(header, reader.line_num)
+            bad_header = self._undecodable(header, 1)
             if bad_header is not None:
                 raise SensorInputError(f"{bad_header} in the header") from None
             self.header = tuple(header)
@@ -336,19 +413,20 @@ class LogReplay(Iterator[ActionRecord]):
             width = len(header)
             columns = list(zip(sensor_idx, names, strict=True))
             while True:
+                lines.start_record()
+                line = lines.next_number
                 try:
                     row = next(reader)
                 except StopIteration:
                     break
-                except csv.Error as exc:
-                    line = reader.line_num
+                except (csv.Error, _LongLine) as exc:
+                    bad = _BadRow(f"{self.path}:{line}: cannot parse the row: {exc}", None)
                     self.rows += 1
-                    self._bad(_BadRow(f"{self.path}:{line}: cannot parse the row: {exc}", None))
+                    self._bad(self._first_line_only(lines, line, bad))
                     continue
                 if not row:
                     continue  # a blank line
                 self.rows += 1
-                line = reader.line_num
                 try:
                     undecodable = self._undecodable(row, line)
                     if undecodable is not None:
@@ -382,9 +460,21 @@ class LogReplay(Iterator[ActionRecord]):
                                 header[act_idx],
                             )
                 except _BadRow as exc:
-                    self._bad(exc)
+                    self._bad(self._first_line_only(lines, line, exc))
                     continue
                 yield values, line, t, label
+
+    def _first_line_only(self, lines: _Lines, line: int, exc: _BadRow) -> _BadRow:
+        """A bad record: if it spans several lines, only its first is bad; reread the rest."""
+        last = lines.give_back_all_but_first()
+        if last is None:
+            return exc
+        return _BadRow(
+            f"{self.path}:{line}: a quoted field opens on this line and the record it starts "
+            f"(lines {line}-{last}) is not a valid row ({_reason(exc, self.path)}); only line "
+            f"{line} is taken as bad",
+            exc.column,
+        )
 
     def _actions(self) -> Generator[tuple[str, Any], None, None]:
         """Group the rows into actions: ``("row", row)`` per row, ``("end", None)`` per action."""

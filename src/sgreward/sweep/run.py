@@ -7,12 +7,20 @@ share their tasks: every run measures both readings.
 
 Tasks are keyed by a hash of what they run (config, settings, map, seed, sgreward's
 version and the compiled kernels' sources; not the rest of the Python code: after editing
-the experiment itself, use a new folder), and each result is written under ``DIR/tasks/<key>.pkl``
-atomically as soon as it arrives, so a sweep that was killed resumes with the missing
-tasks only, and results never depend on the backend, the number of workers or the order
-in which tasks finished. ``DIR/sweep.json`` ties the folder to the sweep file's digest: a
-changed sweep file is refused unless ``allow_changed`` is set (then tasks whose key is
-unchanged are reused). Task files are Python pickles: read only results folders you trust.
+the experiment itself, use a new folder), and each result is written under
+``DIR/tasks/<key>.json`` atomically as soon as it arrives, so a sweep that was killed
+resumes with the missing tasks only, and results never depend on the backend, the number
+of workers or the order in which tasks finished. ``DIR/sweep.json`` ties the folder to the
+sweep file's digest: a changed sweep file is refused unless ``allow_changed`` is set (then
+tasks whose key is unchanged are reused).
+
+Task files are plain JSON data, never code (:mod:`sgreward.sweep.taskfile`): every array
+with its dtype and shape, and a SHA-256 digest of the canonical payload and the task key.
+A file that fails any check (digest, key, schema, the task's methods, seed and trials, a
+size bound, a regular file) is not trusted: its task runs again, and the count is printed
+and kept in ``sweep.json``. The digest detects corruption and files not written for this
+task; it is not a signature (whoever can write the folder can write its results).
+Old pickle task files (``tasks/*.pkl``) are never opened.
 
 Backends: ``"loky"`` (joblib's process pool on this machine, ``jobs`` workers) and
 ``"dask"`` (joblib on ``dask.distributed``, optional extra ``sgreward[dask]``: a
@@ -22,9 +30,11 @@ Backends: ``"loky"`` (joblib's process pool on this machine, ``jobs`` workers) a
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
-import pickle
+import os
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,17 +43,22 @@ from typing import Any
 from tqdm import tqdm
 
 from sgreward import __version__
-from sgreward._io import remove_stale_temp_files, write_atomic
+from sgreward._io import folder_lock, remove_stale_temp_files, write_atomic
 from sgreward._jit import SOURCES_HASH
+from sgreward._parallel import loky_worker_init
 from sgreward.config import dump_config
 from sgreward.errors import ConfigError
 from sgreward.experiment.runner import ExperimentResult, RunResult, default_jobs, run_one
 from sgreward.experiment.settings import ExperimentSettings
 from sgreward.sweep.spec import Cell, SweepSpec
+from sgreward.sweep.taskfile import TaskFileError, decode_task, encode_task, read_task_file
 
 __all__ = ["BACKENDS", "SweepResult", "Task", "run_sweep", "run_task"]
 
 BACKENDS = ("loky", "dask")
+#: Seconds to wait for a Dask scheduler before giving up.
+SCHEDULER_TIMEOUT = 10.0
+_ADDRESS = re.compile(r"^(tcp|tls|ucx|ws|wss|inproc)://[^\s/]+$")
 #: Readings that only change how runs are read, not what is trained.
 _ANALYSIS_READINGS = ("label", "probe")
 
@@ -53,7 +68,7 @@ class Task:
     """One (cell, seed): every design of the cell trained at one seed.
 
     Attributes:
-        key: Hash of what the task runs (its result file is ``tasks/<key>.pkl``).
+        key: Hash of what the task runs (its result file is ``tasks/<key>.json``).
         seed: The seed.
         settings: The cell's settings, restricted to this seed.
         config: The SGR config.
@@ -78,17 +93,17 @@ class SweepResult:
         runs: ``runs[cell.index][seed]``: the cell's runs at that seed, in method order.
         ran: Tasks run by this call (the others were found in the results folder).
         total: Distinct tasks of the sweep.
+        rejected: Task files found but not trusted (failed a check), whose tasks ran again.
     """
 
     spec: SweepSpec
     runs: dict[int, dict[int, tuple[RunResult, ...]]]
     ran: int
     total: int
+    rejected: int = 0
 
     def experiment(self, cell: Cell, seeds: tuple[int, ...] | None = None) -> ExperimentResult:
         """The cell's runs as an :class:`ExperimentResult` (all seeds, or ``seeds``)."""
-        import dataclasses
-
         chosen = cell.settings.seeds if seeds is None else seeds
         settings = dataclasses.replace(cell.settings, seeds=tuple(chosen))
         by_seed = self.runs[cell.index]
@@ -98,23 +113,31 @@ class SweepResult:
 
 
 def _task_for(cell: Cell, seed: int) -> Task:
-    import dataclasses
+    return _cell_tasks(cell, (seed,))[0]
 
+
+def _cell_tasks(cell: Cell, seeds: tuple[int, ...]) -> list[Task]:
+    """The cell's task at every seed (what is seed-independent is computed once)."""
     readings = dataclasses.replace(cell.settings.readings, label="entered", probe="final_state")
-    settings = dataclasses.replace(cell.settings, seeds=(seed,), readings=readings)
+    base = dataclasses.replace(cell.settings, seeds=(seeds[0],), readings=readings)
     identity = {
         "config": dump_config(cell.config),
-        "settings": {k: v for k, v in settings.as_dict().items() if k != "seeds"},
+        "settings": {k: v for k, v in base.as_dict().items() if k != "seeds"},
         "map": cell.grid.render(),
-        "seed": seed,
+        "seed": 0,
         "version": __version__,
         "kernels": SOURCES_HASH,
     }
-    key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
-    sgr = sum(m.endswith("SGR") for m in settings.methods)
+    sgr = sum(m.endswith("SGR") for m in base.methods)
     raw = any(s.predictor.units == "raw" and s.predictor.kind == "svr" for s in cell.config.sensors)
-    cost = settings.trials * (len(settings.methods) + sgr * (20 if raw else 3))
-    return Task(key, seed, settings, cell.config, cell.grid, float(cost))
+    cost = float(base.trials * (len(base.methods) + sgr * (20 if raw else 3)))
+    tasks = []
+    for seed in seeds:
+        identity["seed"] = seed
+        key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
+        settings = dataclasses.replace(base, seeds=(seed,))
+        tasks.append(Task(key, seed, settings, cell.config, cell.grid, cost))
+    return tasks
 
 
 def run_task(task: Task) -> tuple[str, tuple[RunResult, ...]]:
@@ -124,6 +147,20 @@ def run_task(task: Task) -> tuple[str, tuple[RunResult, ...]]:
         for method in task.settings.methods
     )
     return task.key, runs
+
+
+def check_scheduler(scheduler: str) -> None:
+    """Refuse a scheduler address that is not ``PROTOCOL://HOST[:PORT]`` (one line).
+
+    Raises:
+        ConfigError: Naming ``--scheduler`` and the address.
+    """
+    if not isinstance(scheduler, str) or not _ADDRESS.match(scheduler.strip()):
+        raise ConfigError(
+            f"--scheduler {scheduler!r}: not a scheduler address; expected "
+            "tcp://HOST:PORT (or tls://, ucx://, ws://, inproc://)",
+            field="scheduler",
+        )
 
 
 @contextlib.contextmanager
@@ -138,18 +175,27 @@ def _dask(scheduler: str | None, jobs: int) -> Iterator[None]:
         ) from None
     import joblib
 
+    if scheduler is not None:
+        check_scheduler(scheduler)
     cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
-        )
     try:
-        client = Client(cluster if cluster is not None else scheduler, timeout="30s")
-    except OSError as exc:
+        if scheduler is None:
+            cluster = LocalCluster(
+                n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+        client = Client(
+            cluster if cluster is not None else scheduler.strip(),  # type: ignore[union-attr]
+            timeout=f"{SCHEDULER_TIMEOUT}s",
+        )
+    except Exception as exc:  # distributed raises many kinds: each in one line
         if cluster is not None:
-            cluster.close()
+            with contextlib.suppress(Exception):
+                cluster.close()
+        what = f"--scheduler {scheduler}" if scheduler is not None else "--backend dask"
+        detail = " ".join(str(exc).split()) or type(exc).__name__
         raise ConfigError(
-            f"--scheduler {scheduler}: cannot connect: {exc}", field="scheduler"
+            f"{what}: cannot connect within {SCHEDULER_TIMEOUT:g} s: {detail:.300}",
+            field="scheduler",
         ) from None
     try:
         with joblib.parallel_config(backend="dask"):
@@ -169,7 +215,14 @@ def _execute(
         if jobs <= 1:
             yield from (run_task(t) for t in todo)
             return
-        parallel = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
+        # Each worker watches this process and exits when it is gone (SIGKILL included).
+        parallel = Parallel(
+            n_jobs=jobs,
+            backend="loky",
+            return_as="generator_unordered",
+            initializer=loky_worker_init,
+            initargs=(os.getpid(),),
+        )
         yield from parallel(delayed(run_task)(t) for t in todo)
         return
     with _dask(scheduler, jobs):
@@ -177,11 +230,16 @@ def _execute(
         yield from parallel(delayed(run_task)(t) for t in todo)
 
 
-def _manifest(spec: SweepSpec, tasks: dict[tuple[int, int], Task]) -> dict[str, Any]:
+def _manifest(
+    spec: SweepSpec, tasks: dict[tuple[int, int], Task], rejected: list[str]
+) -> dict[str, Any]:
     return {
         "digest": spec.digest,
         "source": spec.source,
         "sgreward": __version__,
+        "task_format": "json+sha256",
+        "rejected_task_files": len(rejected),
+        "rejected_examples": rejected[:20],
         "cells": [
             {
                 "index": c.index,
@@ -235,54 +293,104 @@ def run_sweep(
         The runs of every cell and seed.
 
     Raises:
-        ConfigError: On an unknown backend, a folder of another sweep, or a Dask
-            backend without ``dask.distributed``.
+        ConfigError: On an unknown backend, a bad or unreachable scheduler (before
+            anything is written), a folder of another sweep or in use by another run, or
+            a Dask backend without ``dask.distributed``.
     """
     if scheduler is not None:
         backend = "dask"
+        check_scheduler(scheduler)
     if backend not in BACKENDS:
         raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}", field="backend")
     workers = default_jobs() if jobs is None else max(1, int(jobs))
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out):
+        return _run_locked(spec, out, backend, workers, scheduler, allow_changed, progress)
+
+
+def _run_locked(
+    spec: SweepSpec,
+    out: Path,
+    backend: str,
+    workers: int,
+    scheduler: str | None,
+    allow_changed: bool,
+    progress: bool | None,
+) -> SweepResult:
     _check_folder(out, spec, allow_changed)
     folder = out / "tasks"
-    folder.mkdir(parents=True, exist_ok=True)
-    remove_stale_temp_files(folder)
-    tasks = {(c.index, s): _task_for(c, s) for c in spec.cells for s in spec.seeds}
-    write_atomic(out / "sweep.json", json.dumps(_manifest(spec, tasks), indent=1).encode())
+    tasks: dict[tuple[int, int], Task] = {}
+    for c in spec.cells:
+        for task in _cell_tasks(c, spec.seeds):
+            tasks[(c.index, task.seed)] = task
     unique = {t.key: t for t in tasks.values()}
-    todo = [t for k, t in unique.items() if not (folder / f"{k}.pkl").exists()]
+    loaded: dict[str, tuple[RunResult, ...]] = {}
+    rejected: list[str] = []
+    for key, task in unique.items():
+        path = folder / f"{key}.json"
+        try:
+            runs = read_task_file(path, task)
+        except FileNotFoundError:
+            continue
+        except TaskFileError as exc:
+            rejected.append(str(exc))
+            continue
+        loaded[key] = runs
+    todo = [t for k, t in unique.items() if k not in loaded]
     todo.sort(key=lambda t: -t.cost)  # slow first: the pool does not end on a long tail
-    bar = tqdm(
-        total=len(unique),
-        initial=len(unique) - len(todo),
-        desc="tasks (cell x seed)",
-        unit="task",
-        disable=None if progress is None else not progress,
-    )
+    made_folder = not folder.exists()
+    manifest_path = out / "sweep.json"
+    made_manifest = not manifest_path.exists()
+    saved = 0
     try:
-        for key, runs in _execute(todo, backend, workers, scheduler):
-            write_atomic(folder / f"{key}.pkl", pickle.dumps(runs, protocol=5))
-            bar.update(1)
-    finally:
-        bar.close()
-    loaded = {key: _load_task(folder / f"{key}.pkl") for key in unique}
+        with contextlib.ExitStack() as stack:
+            if todo and backend == "dask":
+                stack.enter_context(_dask(scheduler, workers))  # connect before any write
+                backend = "dask-connected"
+            folder.mkdir(parents=True, exist_ok=True)
+            remove_stale_temp_files(folder)
+            manifest = _manifest(spec, tasks, rejected)
+            write_atomic(manifest_path, json.dumps(manifest, indent=1).encode())
+            bar = tqdm(
+                total=len(unique),
+                initial=len(unique) - len(todo),
+                desc="tasks (cell x seed)",
+                unit="task",
+                disable=None if progress is None else not progress,
+            )
+            try:
+                for key, runs in _execute_connected(todo, backend, workers, scheduler):
+                    data = encode_task(key, runs)
+                    write_atomic(folder / f"{key}.json", data)
+                    saved += 1
+                    loaded[key] = decode_task(data, unique[key], str(folder / f"{key}.json"))
+                    bar.update(1)
+            finally:
+                bar.close()
+    except BaseException:
+        if saved == 0:  # a failed start leaves nothing behind (a started run is resumable)
+            if made_manifest:
+                manifest_path.unlink(missing_ok=True)
+            if made_folder:
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
+        raise
     by_cell = {
         c.index: {s: loaded[tasks[(c.index, s)].key] for s in spec.seeds} for c in spec.cells
     }
-    return SweepResult(spec, by_cell, len(todo), len(unique))
+    return SweepResult(spec, by_cell, len(todo), len(unique), len(rejected))
 
 
-def _load_task(path: Path) -> tuple[RunResult, ...]:
-    try:
-        with open(path, "rb") as fh:
-            runs = pickle.load(fh)
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError) as exc:
-        raise ConfigError(
-            f"{path}: unreadable task result ({type(exc).__name__}: {exc}); delete it and "
-            "rerun to run that task again",
-            file=str(path),
-        ) from None
-    if not isinstance(runs, tuple) or not all(isinstance(r, RunResult) for r in runs):
-        raise ConfigError(f"{path}: not a task result; delete it and rerun", file=str(path))
-    return runs
+def _execute_connected(
+    todo: list[Task], backend: str, jobs: int, scheduler: str | None
+) -> Iterator[tuple[str, tuple[RunResult, ...]]]:
+    if not todo:
+        return
+    if backend == "dask-connected":  # the client is already connected (_run_locked)
+        from joblib import Parallel, delayed
+
+        parallel = Parallel(n_jobs=-1, return_as="generator_unordered")
+        yield from parallel(delayed(run_task)(t) for t in todo)
+        return
+    yield from _execute(todo, backend, jobs, scheduler)

@@ -58,6 +58,9 @@ MODES = ("grid", "one-at-a-time")
 _SWEEP_KEYS = ("config", "seeds", "mode", "methods", "name")
 _MAX_CELLS = 100_000
 _MAX_RANGE = 10_000
+_MAX_SEEDS = 10_000
+#: Most tasks (cells x seeds) of a sweep: a task takes 10 ms at the very least.
+_MAX_TASKS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -127,6 +130,8 @@ def _values(where: str, name: str, raw: object) -> tuple[Any, ...]:
     if isinstance(raw, list):
         if not raw:
             raise _error(where, f"[vary] {name!r}: give at least one value", name)
+        if len(raw) > _MAX_CELLS:
+            raise _error(where, f"[vary] {name!r}: {len(raw)} values, at most {_MAX_CELLS}", name)
         return tuple(raw)
     if isinstance(raw, Mapping):
         unknown = sorted(set(raw) - {"start", "stop", "num", "log"})
@@ -145,7 +150,9 @@ def _values(where: str, name: str, raw: object) -> tuple[Any, ...]:
         if not (math.isfinite(start) and math.isfinite(stop)):
             raise _error(where, f"[vary] {name!r}: start and stop must be finite", name)
         if not isinstance(num, int) or isinstance(num, bool) or not 1 <= num <= _MAX_RANGE:
-            raise _error(where, f"[vary] {name!r}: num must be an integer in [1, {_MAX_RANGE}]")
+            raise _error(
+                where, f"[vary] {name!r}: num must be an integer in [1, {_MAX_RANGE}]", name
+            )
         if not isinstance(log, bool):
             raise _error(where, f"[vary] {name!r}: log must be true or false", name)
         if log and (start <= 0 or stop <= 0):
@@ -277,6 +284,12 @@ def sweep_from_dict(data: Mapping[str, Any], source: str | None = None) -> Sweep
             raise _error(where, f"[sweep] seeds must be in [1, 10000], got {raw_seeds}", "seeds")
         seeds = tuple(range(raw_seeds))
     elif isinstance(raw_seeds, list) and raw_seeds:
+        if len(raw_seeds) > _MAX_SEEDS:
+            raise _error(
+                where, f"[sweep] seeds: {len(raw_seeds)} seeds, at most {_MAX_SEEDS}", "seeds"
+            )
+        if not all(type(x) is int for x in raw_seeds):
+            raise _error(where, "[sweep] seeds: a list of seeds holds integers only", "seeds")
         seeds = tuple(raw_seeds)
     else:
         raise _error(where, "[sweep] seeds must be a count or a non-empty list", "seeds")
@@ -287,11 +300,10 @@ def sweep_from_dict(data: Mapping[str, Any], source: str | None = None) -> Sweep
     if "methods" in head:
         settings["methods"] = head["methods"]
     fields = {str(k): _values(where, str(k), v) for k, v in vary.items()}
+    _check_size(where, mode, fields, len(seeds))  # from the counts, before any enumeration
     base, base_name = _base_document(where, head.get("config"), folder)
     if mode == "grid":
         combos = list(itertools.product(*fields.values())) if fields else [()]
-        if len(combos) > _MAX_CELLS:
-            raise _error(where, f"{len(combos)} cells (at most {_MAX_CELLS}): vary fewer fields")
         value_sets = [dict(zip(fields, c, strict=True)) for c in combos]
     else:
         value_sets = [{}] + [{f: v} for f, vs in fields.items() for v in vs]
@@ -307,6 +319,35 @@ def sweep_from_dict(data: Mapping[str, Any], source: str | None = None) -> Sweep
     }
     digest = hashlib.sha256(json.dumps(resolved, sort_keys=True, default=str).encode()).hexdigest()
     return SweepSpec(source, mode, fields, cells, seeds, digest)
+
+
+def sweep_size(mode: str, counts: Mapping[str, int]) -> int:
+    """Cells of a sweep from its fields' value counts: their product (grid) or 1 + sum."""
+    if mode == "grid":
+        return math.prod(counts.values())
+    return 1 + sum(counts.values())
+
+
+def _check_size(where: str, mode: str, fields: Mapping[str, tuple[Any, ...]], n_seeds: int) -> None:
+    counts = {k: len(v) for k, v in fields.items()}
+    cells = sweep_size(mode, counts)
+    if cells > _MAX_CELLS:
+        how = " x ".join(f"{n} ({k})" for k, n in counts.items())
+        if mode != "grid":
+            how = "1 + " + " + ".join(f"{n} ({k})" for k, n in counts.items())
+        raise _error(
+            where,
+            f"[vary]: {cells} cells in {mode} mode = {how}, at most {_MAX_CELLS}: vary fewer "
+            "fields or fewer values",
+            "vary",
+        )
+    if cells * n_seeds > _MAX_TASKS:
+        raise _error(
+            where,
+            f"[sweep] seeds: {cells} cells x {n_seeds} seeds = {cells * n_seeds} tasks, at most "
+            f"{_MAX_TASKS}: fewer seeds or cells",
+            "seeds",
+        )
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
