@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip --disable-pip-version-check -q
 OUT    ?= results
 
-.PHONY: help install test lint typecheck pytest reproduce bench sweeps paper-calibrated ant-config demo-ant clean
+.PHONY: help install test lint typecheck pytest reproduce search bench sweeps paper-calibrated ant-config demo-ant clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -20,7 +20,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e '.[test,sb3,mujoco,dask]'
+	$(PIP) install -e '.[test,sb3,mujoco,dask,optuna]'
 	touch $@
 
 install: $(VENV)/.installed  ## create .venv and install sgreward
@@ -37,9 +37,11 @@ pytest: $(VENV)/.installed-test  ## the test suite alone
 
 test: lint typecheck pytest  ## everything CI runs: ruff, mypy, pytest
 
-reproduce: $(VENV)/.installed  ## the paper's experiment, 10 seeds: default readings, and those giving every claim
+reproduce: $(VENV)/.installed  ## the paper's experiment, 10 seeds, at the default readings
 	$(BIN)/sgreward reproduce --out $(OUT)
-	$(BIN)/sgreward reproduce --config configs/readings/all-claims.toml --out $(OUT)/all-claims
+
+search: $(VENV)/.installed-test  ## the search of the readings on Optuna (about an hour)
+	$(BIN)/sgreward search configs/searches/readings.toml --out $(OUT)/search
 
 bench: $(VENV)/.installed-test  ## benchmarks against the reference implementation
 	$(BIN)/python benchmarks/run.py

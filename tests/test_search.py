@@ -1,0 +1,134 @@
+"""The Optuna search over the readings (sgreward.sweep.search) on a toy space: 2 x 2 cells,
+2 seeds, a few trials; validation of search files; a search stopped by SIGKILL resumes to
+the same trials and the same chosen candidate as one that ran through."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sgreward import ConfigError
+from sgreward.sweep.search import load_search, run_search, search_from_dict
+
+pytest.importorskip("optuna")
+
+TOY = """
+[search]
+trials = 3
+seeds = 2
+confirm_seeds = 2
+confirm_top = 1
+sampler_seed = 5
+
+[settings]
+trials = 6
+max_steps = 20
+probes = 2
+
+[space]
+delta_scope = ["run", "episode"]
+"experiment.truncation" = ["bootstrap", "terminal"]
+"""
+
+
+def _toy(tmp_path: Path) -> Path:
+    path = tmp_path / "toy.toml"
+    path.write_text(TOY)
+    return path
+
+
+def test_toy_search_scores_every_trial_and_chooses_the_best(tmp_path):
+    spec = load_search(_toy(tmp_path))
+    lines: list[str] = []
+    report = run_search(spec, tmp_path / "out", on_trial=lines.append, jobs=1, progress=False)
+    assert len(report["screened"]) == 3
+    assert len(lines) == 4  # three trials, one confirmation
+    for entry in report["screened"]:
+        assert set(entry["values"]) == {"delta_scope", "experiment.truncation"}
+        assert 0 <= entry["held"] <= 8
+        assert set(entry["results"]) == {f"R{k}" for k in range(1, 9)}
+    ranked = [(-e["held"], e["score"]) for e in report["screened"]]
+    assert ranked == sorted(ranked)
+    chosen = report["chosen"]
+    assert chosen["values"] == report["screened"][0]["values"]
+    assert (tmp_path / "out" / "study.sqlite3").is_file()
+    assert "| delta_scope |" in (tmp_path / "out" / "search.md").read_text()
+    saved = json.loads((tmp_path / "out" / "search.json").read_text())
+    assert saved["chosen"]["values"] == chosen["values"]
+    # a second call reruns nothing: every task is cached, the study already complete
+    tasks = sorted((tmp_path / "out" / "runs" / "tasks").iterdir())
+    mtimes = [p.stat().st_mtime_ns for p in tasks]
+    again = run_search(spec, tmp_path / "out", jobs=1, progress=False)
+    assert again["screened"] == report["screened"]
+    assert [p.stat().st_mtime_ns for p in tasks] == mtimes
+
+
+def _complete_trials(db: Path) -> int:
+    if not db.exists():
+        return 0
+    try:
+        with sqlite3.connect(db) as con:
+            return int(
+                con.execute("select count(*) from trials where state = 'COMPLETE'").fetchone()[0]
+            )
+    except sqlite3.Error:
+        return 0
+
+
+def _search_cli(toy: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "sgreward", "search", str(toy), "--out", str(out), "--jobs", "1"]
+
+
+@pytest.mark.slow
+def test_search_killed_after_a_trial_resumes_to_the_same_result(tmp_path):
+    toy = _toy(tmp_path)
+    through = tmp_path / "through"
+    subprocess.run(_search_cli(toy, through), check=True, capture_output=True, timeout=600)
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(
+        _search_cli(toy, killed),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 600
+    while _complete_trials(killed / "study.sqlite3") < 1 and time.monotonic() < deadline:
+        if proc.poll() is not None:
+            break
+        time.sleep(0.2)
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    subprocess.run(_search_cli(toy, killed), check=True, capture_output=True, timeout=600)
+    a = json.loads((through / "search.json").read_text())
+    b = json.loads((killed / "search.json").read_text())
+    assert [t["values"] for t in a["screened"]] == [t["values"] for t in b["screened"]]
+    assert [t["score"] for t in a["screened"]] == [t["score"] for t in b["screened"]]
+    assert a["chosen"]["values"] == b["chosen"]["values"]
+
+
+@pytest.mark.parametrize(
+    ("doc", "message"),
+    [
+        ({"space": {}}, r"\[space\] is empty"),
+        ({"space": {"gamma_e": {"low": 0.1, "high": 0.01}}}, "low < high"),
+        ({"space": {"gamma_e": {"low": 0.0, "high": 0.1, "log": True}}}, "log = true"),
+        ({"space": {"gamma_e": "x"}}, "give"),
+        ({"search": {"trials": 0}, "space": {"gamma_e": [0.02]}}, "trials"),
+        ({"search": {"bogus": 1}, "space": {"gamma_e": [0.02]}}, "unknown field"),
+        ({"space": {"delta_scope": ["trial"]}}, "delta_scope"),
+        ({"space": {"experiment.map": ["nowhere"]}}, "nowhere"),
+        ({"extra": {}}, "unknown table"),
+    ],
+)
+def test_bad_search_files_are_refused_before_any_work(doc, message):
+    with pytest.raises(ConfigError, match=message):
+        search_from_dict(doc, source="s.toml")
