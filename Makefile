@@ -20,7 +20,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e '.[test,sb3,mujoco,dask,optuna]'
+	$(PIP) install -e '.[test,sb3,mujoco,dask,optuna,docs]'
 	touch $@
 
 install: $(VENV)/.installed  ## create .venv and install sgreward
@@ -35,7 +35,11 @@ typecheck: $(VENV)/.installed-test  ## mypy --strict on the package
 pytest: $(VENV)/.installed-test  ## the test suite alone
 	$(BIN)/python -m pytest -q
 
-test: lint typecheck pytest  ## everything CI runs: ruff, mypy, pytest
+test: lint typecheck docs pytest  ## everything CI runs: ruff, mypy, the docs, pytest
+
+.PHONY: docs
+docs: $(VENV)/.installed-test  ## the documentation site into site/ (mkdocs --strict: a broken link fails)
+	$(BIN)/mkdocs build --strict --site-dir site
 
 reproduce: $(VENV)/.installed  ## the paper's experiment, 10 seeds, at the default readings
 	$(BIN)/sgreward reproduce --out $(OUT)

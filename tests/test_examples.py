@@ -1,7 +1,15 @@
-"""The examples (tiny budgets) and every snippet of the README's "Using SGR" section."""
+"""The examples (tiny budgets), and every code block of the docs and the README.
+
+Each page's ```python blocks run in order in one namespace, in an empty folder (a block
+marked with a ``<!-- no-test -->`` line just before it is skipped; a ```sh block marked
+``<!-- run -->`` runs its ``sgreward`` lines in the same folder), and every block pastes
+into an interactive Python: a compound statement ends at the first blank line there, so
+code that follows an indented block must come after a blank line.
+"""
 
 from __future__ import annotations
 
+import codeop
 import importlib.util
 import re
 import shlex
@@ -14,14 +22,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from conftest import random_blocks
-from sgreward import dump_config, paper_config
 from sgreward.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
-SNIPPETS = ROOT / "README.md"
-SECTION = "## Using SGR in your own work"
+PAGES = [*sorted((ROOT / "docs").glob("*.md")), ROOT / "README.md"]
+FENCE = re.compile(r"^```(\w*)[^\n]*\n(.*?)^```[ \t]*$", re.S | re.M)
+NO_TEST = "<!-- no-test -->"
+RUN = "<!-- run -->"
+#: Optional dependencies: a page whose blocks import one is skipped where it is missing.
+OPTIONAL = ("stable_baselines3", "mujoco", "optuna", "dask")
 
 
 def load_example(name: str) -> ModuleType:
@@ -108,40 +118,93 @@ def test_sb3_trains_on_sgr_reward(algo: str, steps: int) -> None:
     assert path[0] == "4a"
 
 
-def snippet_blocks() -> list[tuple[str, str]]:
-    text = SNIPPETS.read_text(encoding="utf-8")
-    start = text.index(SECTION)
-    end = text.find("\n## ", start + len(SECTION))
-    return re.findall(r"```(\w+)\n(.*?)```", text[start : end if end > 0 else None], re.S)
+class Block:
+    """A fenced code block of a page."""
+
+    def __init__(self, page: Path, lang: str, code: str, line: int, marker: str) -> None:
+        self.page, self.lang, self.code, self.line, self.marker = page, lang, code, line, marker
+
+    def __repr__(self) -> str:
+        return f"{self.page.relative_to(ROOT)}:{self.line}"
 
 
-def test_usage_snippets_run(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    blocks = snippet_blocks()
-    langs = [lang for lang, _ in blocks]
-    assert langs.count("python") >= 5
-    assert langs.count("sh") == 1
-    if not importlib.util.find_spec("stable_baselines3"):
-        pytest.skip("the SB3 snippet needs the sb3 extra")
+def page_blocks(page: Path) -> list[Block]:
+    text = page.read_text(encoding="utf-8")
+    out = []
+    for m in FENCE.finditer(text):
+        before = text[: m.start()].rstrip("\n").rsplit("\n", 1)[-1].strip()
+        line = text.count("\n", 0, m.start()) + 2
+        out.append(Block(page, m.group(1), m.group(2), line, before))
+    return out
+
+
+def python_blocks() -> list[Block]:
+    return [b for page in PAGES for b in page_blocks(page) if b.lang == "python"]
+
+
+def pastes_into_repl(code: str) -> str | None:
+    """Feed ``code`` line by line as ``code.InteractiveConsole`` does; the first error, or None.
+
+    Nothing runs: each statement the console would run is only compiled, so this checks
+    what pasting does (a compound statement ends at the first blank line).
+    """
+    buffer: list[str] = []
+    for number, line in enumerate([*code.splitlines(), ""], 1):
+        buffer.append(line)
+        try:
+            compiled = codeop.compile_command("\n".join(buffer), "<paste>", "single")
+        except (SyntaxError, ValueError, OverflowError) as exc:
+            return f"line {number}: {type(exc).__name__}: {exc}"
+        if compiled is not None:
+            buffer = []
+    return None if not buffer else f"incomplete at the end: {buffer!r}"
+
+
+def test_the_repl_check_catches_a_dedent_without_a_blank_line() -> None:
+    assert pastes_into_repl("for i in range(2):\n    x = i\nprint(x)\n") is not None
+    assert pastes_into_repl("def f():\n    a = 1\n\n    return a\n") is not None
+    assert pastes_into_repl("for i in range(2):\n    x = i\n\nprint(x)\n") is None
+    assert pastes_into_repl('s = """a\n\nb"""\nprint(s)\n') is None
+
+
+@pytest.mark.parametrize("block", python_blocks(), ids=repr)
+def test_block_pastes_into_a_repl(block: Block) -> None:
+    error = pastes_into_repl(block.code)
+    assert error is None, f"{block}: {error}"
+
+
+def test_the_docs_have_code() -> None:
+    blocks = python_blocks()
+    assert len(blocks) >= 15
+    skipped = [b for b in blocks if b.marker == NO_TEST]
+    assert len(skipped) <= 5, f"keep the untested blocks few: {skipped}"
+
+
+def _missing_optional(blocks: list[Block]) -> str | None:
+    for name in OPTIONAL:
+        needed = any(re.search(rf"\b(import|from) {name}\b", b.code) for b in blocks)
+        if needed and importlib.util.find_spec(name) is None:
+            return name
+    return None
+
+
+PAGES_WITH_CODE = [p for p in PAGES if any(b.lang == "python" for b in page_blocks(p))]
+
+
+@pytest.mark.parametrize("page", PAGES_WITH_CODE, ids=lambda p: str(p.relative_to(ROOT)))
+def test_page_runs(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    blocks = [b for b in page_blocks(page) if b.marker != NO_TEST]
+    missing = _missing_optional([b for b in blocks if b.lang == "python"])
+    if missing:
+        pytest.skip(f"{page.name} needs the optional {missing}")
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "robot.toml").write_text(dump_config(paper_config()), encoding="utf-8")
-    rows = np.concatenate(random_blocks(np.random.default_rng(0), 3))
-    with (tmp_path / "robot_log.csv").open("w") as f:
-        f.write("time,vibration,temperature,collision\n")
-        for t, row in enumerate(rows):
-            f.write(f"{0.02 * t:.2f},{float(row[0])!r},{float(row[1])!r},{float(row[2])!r}\n")
-    namespace: dict[str, Any] = {"__name__": "__snippets__"}
-    for lang, code in blocks:
-        if lang == "python":
-            exec(compile(code, str(SNIPPETS), "exec"), namespace)
-        else:
-            for line in code.strip().splitlines():
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    namespace: dict[str, Any] = {"__name__": "__main__"}
+    for block in blocks:
+        if block.lang == "python":
+            exec(compile(block.code, f"{block}", "exec"), namespace)
+        elif block.lang == "sh" and block.marker == RUN:
+            for line in block.code.strip().splitlines():
                 argv = shlex.split(line)
-                assert argv[0] == "sgreward"
-                assert main(argv[1:]) == 0
-    out = capsys.readouterr().out
-    assert "evaluated 3 actions from 300 rows" in out
-    assert (tmp_path / "results" / "actions.csv").exists()
-    assert (tmp_path / "results" / "evaluations.png").exists()
-    assert namespace["model"].num_timesteps >= 300
+                assert argv[0] == "sgreward", f"{block}: only sgreward commands run"
+                assert main(argv[1:]) == 0, f"{block}: {line}"

@@ -1,0 +1,62 @@
+"""The docs site: the README's length, the API reference's coverage, the results markers.
+
+`make docs` builds the site with ``mkdocs build --strict`` (a broken link or an API name
+mkdocstrings cannot find fails it); these tests hold what a build cannot see.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import sgreward
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+README = ROOT / "README.md"
+BEGIN = "<!-- BEGIN results (filled from a measured run by the lead) -->"
+END = "<!-- END results -->"
+
+
+def test_readme_fits_on_a_few_screens() -> None:
+    assert len(README.read_text(encoding="utf-8").splitlines()) <= 200
+
+
+def test_every_public_name_is_in_the_api_reference() -> None:
+    api = (DOCS / "api.md").read_text(encoding="utf-8")
+    documented = set(re.findall(r"^::: ([\w.]+)$", api, re.M))
+    exports: dict[str, str] = sgreward._EXPORTS  # type: ignore[attr-defined]
+    missing = []
+    for name in sgreward.__all__:
+        if name == "__version__":
+            continue
+        module = exports.get(name, f"sgreward.{name}")
+        if module not in documented and f"{module}.{name}" not in documented:
+            missing.append(f"{name} ({module})")
+        if module in documented and name in exports:
+            defined = __import__(module, fromlist=["__all__"])
+            assert name in getattr(defined, "__all__", ()), f"{module}.__all__ lacks {name}"
+    assert not missing, f"add to docs/api.md: {missing}"
+
+
+def test_every_page_is_in_the_nav() -> None:
+    nav = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    pages = {p.name for p in DOCS.glob("*.md")}
+    assert pages == set(re.findall(r":\s*(\w+\.md)\s*$", nav, re.M))
+
+
+def test_results_markers_are_paired() -> None:
+    for page in (README, DOCS / "reproducing.md"):
+        text = page.read_text(encoding="utf-8")
+        assert text.count(BEGIN) >= 1, page
+        assert text.count(BEGIN) == text.count(END), page
+        for block in re.findall(re.escape(BEGIN) + "(.*?)" + re.escape(END), text, re.S):
+            assert BEGIN not in block, page
+
+
+def test_readme_links_into_the_docs_resolve() -> None:
+    text = README.read_text(encoding="utf-8")
+    links = re.findall(r"\]\((docs/[^)#]+)", text)
+    assert len(links) >= 8
+    for link in links:
+        assert (ROOT / link).exists(), link
