@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -325,20 +325,35 @@ def _non_real(item: object) -> str | None:
     return None
 
 
+def _array_like(item: object) -> bool:
+    """Whether numpy reads ``item`` as numbers rather than as one object."""
+    if isinstance(item, int | float | np.generic | np.ndarray) or hasattr(item, "__array__"):
+        return True
+    try:
+        memoryview(item)  # type: ignore[arg-type]
+    except TypeError:
+        return hasattr(item, "__array_interface__")
+    return True
+
+
 def _first_non_real(values: object) -> tuple[tuple[int, ...], str] | None:
     """The position and reason of the first element that is not a real number, if any.
 
-    Walks nested lists and tuples (depth first, in order; no recursion); an array or
-    scalar inside them is judged by its dtype. For an array of another dtype the position
-    is that of its first element.
+    Walks nested lists, tuples and object arrays (depth first, in order; no recursion);
+    another array or scalar inside them is judged by its dtype, and for an array of
+    another dtype the position is that of its first element.
     """
     stack: list[tuple[tuple[int, ...], object]] = [((), values)]
     while stack:
         path, item = stack.pop()
-        if isinstance(item, list | tuple):
-            stack.extend((path + (i,), item[i]) for i in range(len(item) - 1, -1, -1))
+        if isinstance(item, list | tuple) or (
+            isinstance(item, np.ndarray) and item.dtype.kind == "O" and item.ndim
+        ):
+            stack.extend(((*path, i), item[i]) for i in range(len(item) - 1, -1, -1))
             continue
         reason = _non_real(item)
+        if reason is None and path and not _array_like(item):
+            reason = _HINTS["O"]
         if reason is not None:
             return path + (0,) * int(np.ndim(item) if isinstance(item, np.ndarray) else 0), reason
     return None
@@ -374,15 +389,17 @@ def real_array(
             sensor=sensor,
         )
     found = _first_non_real(values)
-    if found is None and not isinstance(values, list | tuple):
+    array: np.ndarray | None = None
+    if found is None:
         try:
             array = np.asarray(values)
         except (TypeError, ValueError) as exc:
             raise SensorInputError(f"{label} are not numbers: {exc}", sensor=sensor) from None
-        if array.dtype.kind not in "iuf":
-            found = ((0,) * array.ndim, _HINTS.get(array.dtype.kind, f"dtype {array.dtype}"))
-    if found is not None:
-        path, reason = found
+        if array.dtype.kind not in "iuf":  # the first element, or none for a sequence
+            start = () if isinstance(values, list | tuple) else (0,) * array.ndim
+            found = start, _HINTS.get(array.dtype.kind, f"dtype {array.dtype}")
+    if found is not None or array is None:
+        path, reason = found or ((), "")
         where, index = label, None
         if len(path) > axis and path[axis] < len(columns):
             sensor = columns[path[axis]]
@@ -391,12 +408,5 @@ def real_array(
         raise SensorInputError(
             f"{where} must be real numbers, got {reason}", sensor=sensor, index=index
         )
-    try:
-        array = np.asarray(values)
-    except (TypeError, ValueError) as exc:
-        raise SensorInputError(f"{label} are not numbers: {exc}", sensor=sensor) from None
-    if array.dtype.kind not in "iuf":  # e.g. ragged or mixed sequences
-        hint = _HINTS.get(array.dtype.kind, f"dtype {array.dtype}")
-        raise SensorInputError(f"{label} must be real numbers, got {hint}", sensor=sensor)
     with np.errstate(over="ignore"):  # e.g. float128 beyond float64: inf, refused later
         return np.array(array, dtype=np.float64, order="C", copy=True)

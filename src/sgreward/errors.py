@@ -13,6 +13,7 @@ __all__ = [
     "InvalidActionError",
     "MapError",
     "SGRError",
+    "SavedStateError",
     "SensorInputError",
     "Terminated",
 ]
@@ -63,6 +64,25 @@ class ConfigError(SGRError, ValueError):
         self.table = table
         self.field = field
         self.detail = message if detail is None else detail
+
+
+class SavedStateError(ConfigError):
+    """A saved generator file (:meth:`~sgreward.RewardGenerator.save`) cannot be loaded.
+
+    Raised by :meth:`~sgreward.RewardGenerator.load` for every way a file can be wrong:
+    not a regular file, not a zip archive, truncated or corrupted, a member missing,
+    unexpected or larger than the config's shapes need, an array of another dtype or
+    shape, a value out of its range, or constants that disagree with the config. A
+    :class:`ConfigError`, so existing handlers keep working.
+
+    Attributes:
+        file: The file, as given.
+        member: The offending member of the archive (``"state_hist_len.npy"``), if one.
+    """
+
+    def __init__(self, message: str, *, file: str, member: str | None = None, detail: str):
+        super().__init__(message, file=file, field=member, detail=detail)
+        self.member = member
 
 
 class MapError(SGRError, ValueError):

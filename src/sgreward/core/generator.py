@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import io
-import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,18 +36,20 @@ from numpy.typing import ArrayLike, NDArray
 
 from sgreward._io import write_atomic
 from sgreward._types import FloatArray, IntArray
-from sgreward._validation import ReadingRules, check_number, config_error
+from sgreward._validation import ReadingRules, check_choice, check_number, config_error
+from sgreward.core import savefile
 from sgreward.core.integration import (
-    INTEGRATIONS,
     Integration,
     LogarithmicIntegration,
     WeightedAverageIntegration,
 )
-from sgreward.core.predictors import PredictorSpec
 from sgreward.core.sensor import TRACE_FIELDS, SensorSpec
 from sgreward.core.state import (
+    DELTA_SCOPES,
+    DELTA_UPDATES,
     GeneratorState,
     begin_action,
+    begin_episode,
     empty_trace,
     new_state,
     observe_block,
@@ -186,9 +186,15 @@ class RewardGenerator:
             :class:`~sgreward.core.integration.LogarithmicIntegration` (default) or the
             prior :class:`~sgreward.core.integration.WeightedAverageIntegration`.
         gamma_e: Discount rate of Eq. 12, in (0, 1].
+        delta_update: When Eq. 3 updates the thresholds, one of
+            :data:`~sgreward.core.state.DELTA_UPDATES` (default ``"input"``: at every input).
+        delta_scope: When the thresholds restart from ``delta0``, one of
+            :data:`~sgreward.core.state.DELTA_SCOPES` (default ``"run"``: never;
+            ``"episode"``: at :meth:`begin_episode`; ``"action"``: at every action).
 
     Raises:
-        ConfigError: If the sensors are empty or their names repeat, or gamma_e is invalid.
+        ConfigError: If the sensors are empty or their names repeat, or gamma_e, delta_update
+            or delta_scope is invalid.
     """
 
     def __init__(
@@ -196,6 +202,8 @@ class RewardGenerator:
         sensors: Sequence[SensorSpec],
         integration: Integration | None = None,
         gamma_e: float = DEFAULT_GAMMA_E,
+        delta_update: str = "input",
+        delta_scope: str = "run",
     ):
         specs = tuple(sensors)
         if not specs:
@@ -207,11 +215,15 @@ class RewardGenerator:
                 "RewardGenerator", "sensors", f"sensor names must be unique, repeated: {duplicated}"
             )
         self.gamma_e = check_number("RewardGenerator", "gamma_e", gamma_e, gt=0, le=1)
+        self.delta_update = check_choice(
+            "RewardGenerator", "delta_update", delta_update, DELTA_UPDATES
+        )
+        self.delta_scope = check_choice("RewardGenerator", "delta_scope", delta_scope, DELTA_SCOPES)
         self.integration: Integration = integration or LogarithmicIntegration()
         self.specs = specs
         self.sensor_names = tuple(names)
         self._rules = ReadingRules.from_specs(specs)
-        self._state = new_state(specs, self.gamma_e)
+        self._state = self._new_state()
         self._in_action = False
         self._clipped: IntArray = np.zeros(len(specs), dtype=np.int64)
         self._traces: list[FloatArray] | None = None
@@ -225,7 +237,18 @@ class RewardGenerator:
             integration: ``"logarithmic"`` or ``"weighted_average"`` to override the
                 config's choice (the paper compares both on the same sensors).
         """
-        return cls(config.sensors, config.integration_method(integration), config.gamma_e)
+        return cls(
+            config.sensors,
+            config.integration_method(integration),
+            config.gamma_e,
+            config.delta_update,
+            config.delta_scope,
+        )
+
+    def _new_state(self) -> GeneratorState:
+        return new_state(
+            self.specs, self.gamma_e, delta_update=self.delta_update, delta_scope=self.delta_scope
+        )
 
     @property
     def n_sensors(self) -> int:
@@ -379,9 +402,22 @@ class RewardGenerator:
         return result
 
     # ------------------------------------------------------------------ state
+    def begin_episode(self) -> None:
+        """Start an episode (a trial of the paper): thresholds restart if their scope is one.
+
+        Only ``delta_scope = "episode"`` changes anything; :class:`sgreward.gym.SGRReward`
+        calls this at every ``reset``.
+
+        Raises:
+            ActionStateError: If a streaming action is open.
+        """
+        if self._in_action:
+            raise ActionStateError("begin_episode() inside an action; call end_action() first")
+        begin_episode(self._state)
+
     def reset(self) -> None:
         """Forget everything learned: thresholds, counters, histories, predictors."""
-        self._state = new_state(self.specs, self.gamma_e)
+        self._state = self._new_state()
         self._in_action = False
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces = None
@@ -412,8 +448,10 @@ class RewardGenerator:
     def save(self, path: str | Path) -> None:
         """Save the whole learned state and the sensors to ``path`` (a NumPy ``.npz``).
 
-        :meth:`load` restores it bit for bit. No pickle is involved: the sensors, the
-        integration and ``gamma_e`` are stored as JSON, the state as arrays.
+        :meth:`load` restores it bit for bit. No pickle is involved: the config (sensors,
+        integration, ``gamma_e`` and options) is stored as JSON, the learned state as
+        arrays, not the constants derived from the config nor the work space
+        (:mod:`sgreward.core.savefile`).
 
         Raises:
             ActionStateError: If a streaming action is open.
@@ -428,43 +466,36 @@ class RewardGenerator:
                 "RewardGenerator.save", "integration", f"cannot save integration {name!r}"
             )
         meta = {
-            "format": 1,
+            "format": savefile.FORMAT,
             "gamma_e": self.gamma_e,
             "integration": {"name": integration.name, **dataclasses.asdict(integration)},
             "sensors": [dataclasses.asdict(spec) for spec in self.specs],
+            "options": {"delta_update": self.delta_update, "delta_scope": self.delta_scope},
         }
-        arrays = {f"state_{k}": v for k, v in self._state._asdict().items()}
-        buffer = io.BytesIO()
-        np.savez(buffer, meta=np.array(json.dumps(meta)), **arrays)
-        write_atomic(Path(path), buffer.getvalue())  # never a half-written file
+        data = savefile.encode(meta, self._state)
+        write_atomic(Path(path), data)  # never a half-written file
 
     @classmethod
     def load(cls, path: str | Path) -> RewardGenerator:
         """A generator as :meth:`save` wrote it, learned state included.
 
+        Nothing in the file is trusted (:class:`sgreward.core.savefile.SavedFile`): the
+        constants are derived from its config, and every array's dtype, shape and values
+        are checked before the generator can run on them.
+
         Raises:
-            ConfigError: If the file is not such a file.
+            SavedStateError: (a :class:`ConfigError`) If the file is not such a file, or
+                is damaged; the message names the file and the member.
         """
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                meta = json.loads(str(data["meta"]))
-                arrays = {k[len("state_") :]: data[k] for k in data.files if k.startswith("state_")}
-            integ = dict(meta["integration"])
-            integration = INTEGRATIONS[integ.pop("name")](**integ)
-            specs = [
-                SensorSpec(**{**s, "predictor": PredictorSpec(**s["predictor"])})
-                for s in meta["sensors"]
-            ]
-            gen = cls(specs, integration, float(meta["gamma_e"]))
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise ConfigError(f"{path}: not a saved generator: {exc}", field="path") from None
-        fields = GeneratorState._fields
-        if set(arrays) != set(fields):
-            raise ConfigError(f"{path}: the saved state has other fields than {fields}")
-        for key in fields:
-            if arrays[key].shape != getattr(gen._state, key).shape and key != "scratch":
-                raise ConfigError(f"{path}: saved {key} has shape {arrays[key].shape}")
-        gen._state = GeneratorState(**{k: arrays[k].copy() for k in fields})
+        with savefile.SavedFile(path) as saved:
+            settings = saved.settings()
+            try:
+                gen = cls(
+                    settings.specs, settings.integration, settings.gamma_e, **settings.options
+                )
+            except ConfigError as exc:
+                raise saved.error(savefile.META, str(exc)) from None
+            gen._state = saved.state(gen._state, gen.specs)
         return gen
 
     def state_dict(self) -> dict[str, dict[str, object]]:
@@ -495,5 +526,6 @@ class RewardGenerator:
     def __repr__(self) -> str:
         return (
             f"RewardGenerator(sensors={list(self.sensor_names)}, "
-            f"integration={self.integration!r}, gamma_e={self.gamma_e})"
+            f"integration={self.integration!r}, gamma_e={self.gamma_e}, "
+            f"delta_update={self.delta_update!r}, delta_scope={self.delta_scope!r})"
         )

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sgreward._jit import jit
 from sgreward._types import FloatArray
-from sgreward._validation import config_error
+from sgreward._validation import config_error, real_array
 from sgreward.errors import SensorInputError
 
 __all__ = [
@@ -172,13 +172,28 @@ def combine_many(
 
 
 def _real(name: str, value: ArrayLike, owner: str) -> FloatArray:
-    """``value`` as float64, refusing non-real dtypes (complex, bool, strings, dates)."""
-    array = np.asarray(value)
-    if array.dtype.kind not in "iuf":
-        raise SensorInputError(
-            f"{owner}: {name} must be real numbers, got dtype {array.dtype}", sensor=None
-        )
-    return np.asarray(array, dtype=np.float64)
+    """``value`` as float64, refusing non-real values (complex, bool, strings, dates, None).
+
+    A ``longdouble`` beyond float64's range becomes ``inf`` without a warning: the limit
+    where infinities are accepted, refused as not finite elsewhere.
+    """
+    return real_array(value, f"{owner}: {name}", None)
+
+
+def _shaped(owner: str, named: dict[str, FloatArray]) -> list[FloatArray]:
+    """The arguments broadcast to one shape; naming the first that does not broadcast."""
+    shape: tuple[int, ...] = ()
+    seen: list[str] = []
+    for name, array in named.items():
+        try:
+            shape = np.broadcast_shapes(shape, array.shape)
+        except ValueError:
+            raise SensorInputError(
+                f"{owner}: {name} has shape {array.shape}, which does not broadcast with the "
+                f"shape {shape} of {', '.join(seen)}"
+            ) from None
+        seen.append(name)
+    return [np.broadcast_to(a, shape) for a in named.values()]
 
 
 def _no_nan(name: str, array: FloatArray, owner: str) -> None:
@@ -197,8 +212,8 @@ def _constant(name: str, array: FloatArray, owner: str) -> None:
         raise config_error(owner, name, f"{name} must be finite and > 0, got {bad!r}")
 
 
-def _apply(kind: int, *arrays: FloatArray) -> FloatArray:
-    shaped = np.broadcast_arrays(*arrays)
+def _apply(kind: int, owner: str, named: dict[str, FloatArray]) -> FloatArray:
+    shaped = _shaped(owner, named)
     shape = shaped[0].shape
     flat = [np.ascontiguousarray(a, dtype=np.float64).reshape(-1) for a in shaped]
     while len(flat) < 4:
@@ -234,7 +249,7 @@ def magnitude(mu: ArrayLike, delta: ArrayLike, max_value: ArrayLike, n: ArrayLik
     _finite("delta", delta_a, owner)
     _finite("max_value", max_a, owner)
     _constant("n", n_a, owner)
-    return _apply(_MAGNITUDE, mu_a, delta_a, max_a, n_a)
+    return _apply(_MAGNITUDE, owner, {"mu": mu_a, "delta": delta_a, "max_value": max_a, "n": n_a})
 
 
 def predictability(error: ArrayLike, s: ArrayLike) -> FloatArray:
@@ -257,7 +272,7 @@ def predictability(error: ArrayLike, s: ArrayLike) -> FloatArray:
     d, s_a = _real("error", error, owner), _real("s", s, owner)
     _no_nan("error", d, owner)
     _constant("s", s_a, owner)
-    return _apply(_PREDICTABILITY, d, s_a)
+    return _apply(_PREDICTABILITY, owner, {"error": d, "s": s_a})
 
 
 def no_input(d: ArrayLike, k: ArrayLike) -> FloatArray:
@@ -282,7 +297,7 @@ def no_input(d: ArrayLike, k: ArrayLike) -> FloatArray:
     if (d_a < 0).any():
         raise SensorInputError(f"{owner}: d counts zero inputs and must be >= 0, got {d_a.min()}")
     _constant("k", k_a, owner)
-    return _apply(_NO_INPUT, d_a, k_a)
+    return _apply(_NO_INPUT, owner, {"d": d_a, "k": k_a})
 
 
 def combine(e_m: ArrayLike, e_p: ArrayLike, e_t: ArrayLike) -> FloatArray:
@@ -314,13 +329,13 @@ def combine_with_count(
         ``(E, m)``: the sensor evaluation and the number of indicators below 0.5; a sensor
         whose ``m`` is 0 at every input of an action is left out of the integration.
     """
-    arrays = []
+    arrays = {}
     for name, value in (("e_m", e_m), ("e_p", e_p), ("e_t", e_t)):
         array = _real(name, value, "combine")
         if not ((array >= 0.0) & (array <= 1.0)).all():
             raise SensorInputError(f"combine: {name} must lie in [0, 1] (NaN is not allowed)")
-        arrays.append(array)
-    shaped = np.broadcast_arrays(*arrays)
+        arrays[name] = array
+    shaped = _shaped("combine", arrays)
     flat = [np.ascontiguousarray(a).reshape(-1) for a in shaped]
     e = np.empty(flat[0].shape[0])
     m = np.empty(flat[0].shape[0], dtype=np.int64)

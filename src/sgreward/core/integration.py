@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sgreward._jit import jit
 from sgreward._types import FloatArray
-from sgreward._validation import check_number, config_error
+from sgreward._validation import check_number, config_error, real_array
 from sgreward.core.indicators import NEUTRAL_EVALUATION
 from sgreward.errors import SensorInputError
 
@@ -177,7 +177,7 @@ def active_mask(evaluations: ArrayLike, active: ArrayLike | None = None) -> NDAr
 
 
 def _check_evaluations(evaluations: ArrayLike) -> FloatArray:
-    ev = np.asarray(evaluations, dtype=np.float64)
+    ev = real_array(evaluations, "evaluations", None)  # no text, booleans, None, objects
     if ev.ndim == 0:
         raise SensorInputError(
             "evaluations must have a sensor axis: pass shape (n_sensors,) or (..., n_sensors)"
