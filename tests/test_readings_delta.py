@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -13,7 +14,8 @@ import pytest
 import sgreward
 from sgreward import ConfigError, PredictorSpec, RewardGenerator, SensorSpec
 from sgreward.config import config_from_dict, dump_config
-from sgreward.envs import named_map
+from sgreward.core.indicators import magnitude
+from sgreward.envs import named_map, sensor_block
 from sgreward.envs.maps import OPEN_DETOUR_SQUARES, parse_square
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.experiment.fidelity import RESULTS, results
@@ -254,3 +256,35 @@ def test_never_converging_counts_as_latest():
     for rec in methods["Manual1"]["per_seed"].values():
         rec["converged_at"] = None
     assert results(methods, list(range(10)))["R6"]["seeds_holding"] == 0
+
+
+# ------------------------------------------------------------- a gap the readings cannot close
+def test_known_gap_a_converged_agents_temperature_threshold_flips_prevsgr():
+    """Where Eq. 3's threshold learns over the run, an agent that walks the ideal path
+    teaches its temperature threshold the mean of its actions' temperatures: 26.25 degrees
+    on every map of the family (13 normal actions, 4f->3f and 2f->2g half hot, 3f->2f hot).
+    Eq. 1 then rates 70 degrees E_M = 0.238, and Eq. 12 gives M_E = 0.273 at gamma_e = 0.02,
+    above Eq. 15's sign change at 0.223: the temperature's weight turns negative and the
+    weighted average rates the two-danger ((3,b),up) below the one-danger ((5,b),down),
+    against Table 5 (R3). The paper's own temperature evaluations (0.197-0.219) need a
+    threshold of about 20, the normal temperature."""
+    grid = named_map("detours-paved")
+    path = grid.ideal_path()
+    rng = np.random.default_rng(0)
+    means = [sensor_block(grid, a, b, False, rng)[:, 1].mean() for a, b in itertools.pairwise(path)]
+    fixed_point = float(np.mean(means))  # delta_update = "action": delta -> the mean of means
+    assert fixed_point == pytest.approx(26.25)
+    e_m = float(magnitude(70.0, fixed_point, 100.0, 0.08))
+    m_e = 0.5 * 0.98**100 + e_m * (1 - 0.98**100)  # Eq. 12 from 0.5 over 100 inputs
+    x = sgreward.WeightedAverageIntegration()
+    sign_change = (math.pi / 2 - x.x3) / x.x2 / 2  # cos(x2 (M'+1) + x3) = 0, M_E = (M'+1)/2
+    assert e_m == pytest.approx(0.2377, abs=1e-4)
+    assert m_e > sign_change == pytest.approx(0.2231, abs=1e-4)
+    two = x(np.array([0.118, m_e]), np.array([True, True]))  # ((3,b),up): vibration, heat
+    one = x(np.array([0.116, 0.5]), np.array([True, False]))  # ((5,b),down): vibration
+    assert two < one  # R3 fails
+    # At the normal temperature's threshold the paper's ranking comes back.
+    e_20 = float(magnitude(70.0, 20.0, 100.0, 0.08))
+    m_20 = 0.5 * 0.98**100 + e_20 * (1 - 0.98**100)
+    assert m_20 == pytest.approx(0.2166, abs=1e-4)
+    assert x(np.array([0.118, m_20]), np.array([True, True])) > one

@@ -67,7 +67,31 @@ def _kernel_cache_class() -> type | None:
             base: tuple[Any, ...] = super()._index_key(sig, codegen)  # type: ignore[no-untyped-call]
             return (*base, SOURCES_HASH)
 
+        def load_overload(self, sig: Any, target_context: Any) -> Any:
+            found = super().load_overload(sig, target_context)  # type: ignore[no-untyped-call]
+            if found is None:
+                _announce_compiling()
+            return found
+
     return KernelCache
+
+
+_ANNOUNCED: list[bool] = []
+
+
+def _announce_compiling() -> None:
+    """Say once per process, before numba compiles the first kernel, what is happening."""
+    if _ANNOUNCED:
+        return
+    _ANNOUNCED.append(True)
+    import sys
+
+    print(
+        "sgreward: compiling the numba kernels for first use (once per install and "
+        "machine: about 30-70 s on 2 cores; later runs load them from numba's cache)",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 _KERNEL_CACHE = _kernel_cache_class()

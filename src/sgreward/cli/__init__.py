@@ -7,6 +7,7 @@ Sub-commands register themselves from their own modules:
 * ``sgreward calibrate``: SGR constants from a log of normal operation
   (:mod:`sgreward.cli.calibrate`);
 * ``sgreward sweep``: parameter sweeps, locally or on Dask (:mod:`sgreward.cli.sweep`);
+* ``sgreward search``: the paper's readings searched on Optuna (:mod:`sgreward.cli.search`);
 * ``sgreward compile``: compile the numba kernels into the cache ahead of use
   (:mod:`sgreward.cli.compile`).
 
@@ -70,12 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
     from sgreward.cli.compile import add_compile_parser
     from sgreward.cli.evaluate import add_evaluate_parser
     from sgreward.cli.reproduce import add_reproduce_parser
+    from sgreward.cli.search import add_search_parser
     from sgreward.cli.sweep import add_sweep_parser
 
     add_reproduce_parser(sub)
     add_evaluate_parser(sub)
     add_calibrate_parser(sub)
     add_sweep_parser(sub)
+    add_search_parser(sub)
     add_compile_parser(sub)
     return parser
 

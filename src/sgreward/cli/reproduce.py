@@ -156,6 +156,19 @@ def _print_overview(summary: dict[str, Any], out: Path, wall: float) -> None:
             f"{s['reached_goal_fraction']:.0%}, last-100 mean "
             f"{s['final_actions_mean']:.1f} actions; {ranks}"
         )
+    fid = summary["fidelity"]
+    if fid.get("score") is not None:
+        lines.append(
+            f"  fidelity to Tables 5-7: score {fid['score']:.4f} (lower is closer; PropSGR "
+            f"reward MAE {fid['reward_mae']['PropSGR']:.4f}, PrevSGR "
+            f"{fid['reward_mae']['PrevSGR']:.4f})"
+        )
+    for key, r in fid.get("results", {}).items():
+        ours = "n/a" if r["holds"] is None else ("yes" if r["holds"] else "no")
+        lines.append(
+            f"  {key} {r['result']}: paper: yes, ours: {ours} "
+            f"({r['seeds_holding']} of {r['seeds']} seeds)"
+        )
     lines.append(f"  see {out / 'tables.md'} and the figures beside it")
     print("\n".join(lines))
     sys.stdout.flush()

@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from tqdm.auto import tqdm
 
 from sgreward._parallel import map_unordered
+from sgreward._progress import Progress
 from sgreward.agents.qlearning import QLearningAgent, epsilon_schedule
 from sgreward.config import SGRConfig
 from sgreward.engines import make_generator
@@ -300,7 +300,7 @@ def run_experiment(
         grid: The map.
         jobs: Worker processes (1 runs in this process). Results do not depend on it;
             an exception or a signal stops every worker.
-        progress: Show a progress bar (None: only on a terminal).
+        progress: Show progress (None: a bar on a terminal, one line per run elsewhere).
         on_result: Called with each run as it finishes.
 
     Returns:
@@ -308,9 +308,7 @@ def run_experiment(
     """
     tasks = [(m, s, settings, config, grid) for m in settings.methods for s in settings.seeds]
     results: dict[tuple[str, int], RunResult] = {}
-    bar = tqdm(
-        total=len(tasks), desc="runs (method x seed)", unit="run", disable=_disable(progress)
-    )
+    bar = Progress(len(tasks), "run", "runs (method x seed)", progress)
     try:
         if jobs <= 1:
             for task in tasks:
@@ -324,19 +322,14 @@ def run_experiment(
     return ExperimentResult(settings, config, grid, ordered)
 
 
-def _disable(progress: bool | None) -> bool | None:
-    return None if progress is None else not progress
-
-
 def _collect(
     run: RunResult,
     results: dict[tuple[str, int], RunResult],
-    bar: tqdm,
+    bar: Progress,
     on_result: Callable[[RunResult], None] | None,
 ) -> None:
     results[(run.method, run.seed)] = run
-    bar.set_postfix_str(f"{run.method} seed {run.seed}: {'ideal' if run.ideal else 'not ideal'}")
-    bar.update(1)
+    bar.update(f"{run.method} seed {run.seed}, {'ideal path' if run.ideal else 'not ideal'}")
     if on_result is not None:
         on_result(run)
 

@@ -26,8 +26,9 @@ seeds, reruns nothing it already ran. The objective is the fidelity score
 (:data:`~sgreward.experiment.fidelity.RESULTS`) is a constraint ``needed - seeds holding <=
 0`` (Optuna's ``Trial.set_constraint``). The study lives in ``DIR/study.sqlite3`` (inspect it with
 ``optuna-dashboard sqlite:///DIR/study.sqlite3``); a search that was stopped resumes where it
-was, and trial ``k`` is sampled from a sampler seeded with ``sampler_seed + k``, so a resumed
-search proposes what an uninterrupted one would have.
+was: a trial cut short is run again with its values, and the ``k``-th completed trial is drawn
+by a sampler seeded with ``sampler_seed + k`` from the ``k`` before it, so a resumed search
+proposes what an uninterrupted one would have.
 """
 
 from __future__ import annotations
@@ -262,10 +263,11 @@ def run_search(
         return float(scored["score"])
 
     done = optuna.trial.TrialState.COMPLETE
-    while len(study.get_trials(deepcopy=False, states=(done,))) < spec.trials:
-        number = len(study.get_trials(deepcopy=False))
+    while (count := len(study.get_trials(deepcopy=False, states=(done,)))) < spec.trials:
+        # seeded by the trials completed so far: a trial cut short by a stop is rerun with its
+        # own values (enqueued above), and the next one is drawn as without the stop
         study.sampler = optuna.samplers.TPESampler(
-            seed=spec.sampler_seed + number, n_startup_trials=10
+            seed=spec.sampler_seed + count, n_startup_trials=10
         )
         study.optimize(objective, n_trials=1)
         last = study.get_trials(deepcopy=False)[-1]
