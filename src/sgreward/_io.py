@@ -306,13 +306,14 @@ def _lock_holder(path: Path) -> str:
 
 
 @contextlib.contextmanager
-def output_folder(out: Path) -> Iterator[Path]:
+def output_folder(out: Path, replaces: bool = True) -> Iterator[Path]:
     """``out``, created, checked writable and locked; removed if the run fails and left it empty.
 
     Every folder this creates (``out`` and missing parents) that is still empty when the
     ``with`` block raises is removed, so an early error leaves no empty ``--out`` behind.
     The folder is held for the whole block (:func:`folder_lock`): a second run on it is
-    refused at once.
+    refused at once. With ``replaces``, a folder holding an earlier run's files gets a
+    note on stderr that this run replaces them (a sweep resumes instead: False).
 
     Raises:
         ConfigError: If ``out`` cannot be created or written, or another run holds it.
@@ -326,6 +327,14 @@ def output_folder(out: Path) -> Iterator[Path]:
     try:
         check_writable(out)
         with folder_lock(out):
+            old = [p.name for p in out.iterdir() if not p.name.startswith(".")]
+            if old and replaces:  # an earlier run's results: say this one replaces them
+                print(
+                    f"note: {out} already holds {len(old)} files of an earlier run; "
+                    "this run replaces those it writes",
+                    file=sys.stderr,
+                    flush=True,
+                )
             yield out
     except BaseException:
         for folder in created:  # deepest first

@@ -136,7 +136,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         log, tuple(names), args.inputs_per_action, args.action_column, args.skip_bad
     )
     blocks = [block for block, _, _ in reader.blocks()]
-    with output_folder(out.parent if str(out.parent) else Path(".")):
+    with output_folder(out.parent if str(out.parent) else Path("."), replaces=False):
         cal = fit_calibration(
             blocks, sensors, args.false_alarm, base=base, choose_predictor=not args.keep_svr
         )

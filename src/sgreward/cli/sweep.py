@@ -57,6 +57,17 @@ def add_sweep_parser(sub: Any) -> None:
         action="store_true",
         help="DIR was made by a different sweep file: reuse its unchanged tasks",
     )
+    for name, what in (
+        ("seeds", "seeds 0..N-1"),
+        ("trials", "trials per run"),
+        ("probes", "probes per branch action"),
+    ):
+        p.add_argument(
+            f"--{name}",
+            type=bounded_int(1, 1000 if name != "trials" else 10**6, what),
+            default=None,
+            help=f"override the file's {what} (a quick try; said in sweep.md)",
+        )
     p.add_argument("--no-plots", action="store_true", help="do not draw the per-field plots")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=sweep)
@@ -64,14 +75,16 @@ def add_sweep_parser(sub: Any) -> None:
 
 def sweep(args: argparse.Namespace) -> int:
     """Run the sweep described by parsed arguments; returns the exit status."""
-    spec = load_sweep(args.sweep_file)
+    overrides = {k: getattr(args, k) for k in ("seeds", "trials", "probes")}
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    spec = load_sweep(args.sweep_file, overrides)
     if args.scheduler is not None:
         check_scheduler(args.scheduler)  # before anything is created
     try:
         source = Path(args.sweep_file).read_bytes()
     except OSError as exc:
         raise ConfigError(f"{args.sweep_file}: cannot read: {exc.strerror}") from None
-    with output_folder(args.out):
+    with output_folder(args.out, replaces=False):  # a sweep resumes in its folder
         start = time.perf_counter()
         result = run_sweep(
             spec,
@@ -84,6 +97,11 @@ def sweep(args: argparse.Namespace) -> int:
         )
         write_atomic(args.out / "sweep.toml", source)
         write_sweep(result, args.out, plots=not args.no_plots)
+        if overrides:
+            note = ", ".join(f"--{k} {v}" for k, v in overrides.items())
+            md = args.out / "sweep.md"
+            text = md.read_text(encoding="utf-8")
+            write_atomic(md, f"{text}\nRun with {note}, overriding the sweep file.\n".encode())
     print(
         f"wrote {args.out}/ in {time.perf_counter() - start:.1f} s: {len(spec.cells)} cells x "
         f"{len(spec.seeds)} seeds; ran {result.ran} of {result.total} tasks "

@@ -28,7 +28,7 @@ def plot_actions(summary: dict[str, Any], result: ExperimentResult, path: Path) 
 
     The band is the t-interval of the mean, clipped to the range of the seeds' values.
     """
-    fig = Figure(figsize=(9, 5), dpi=120)
+    fig = Figure(figsize=(11, 5), dpi=120)
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     for method in result.settings.methods:
@@ -55,9 +55,9 @@ def plot_actions(summary: dict[str, Any], result: ExperimentResult, path: Path) 
         "Actions per trial (paper Fig. 3): mean over seeds, "
         "95% t-interval (within the seeds' range)"
     )
-    ax.legend(loc="upper right", fontsize=9)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, borderaxespad=0)
     ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
+    fig.tight_layout()  # the legend stands right of the axes, off the data
     fig.savefig(path, format="png")
 
 
@@ -77,8 +77,17 @@ def _draw_map(ax: Any, result: ExperimentResult) -> None:
                     (False, False): "#f7f7f7",
                 }[(bool(t["uneven"]), bool(t["hot"]))]
             ax.add_patch(Rectangle((c, r), 1, 1, facecolor=color, edgecolor="#bbbbbb", lw=0.5))
-    for label, pos in (("S", grid.start), ("G", grid.goal)):
-        ax.text(pos[1] + 0.5, pos[0] + 0.5, label, ha="center", va="center", weight="bold")
+    for label, pos in (("S", grid.start), ("G", grid.goal)):  # above the paths, always legible
+        ax.text(
+            pos[1] + 0.5,
+            pos[0] + 0.5,
+            label,
+            ha="center",
+            va="center",
+            weight="bold",
+            zorder=10,
+            bbox={"boxstyle": "circle,pad=0.2", "facecolor": "white", "edgecolor": "black"},
+        )
     ax.set_xlim(0, grid.n_cols)
     ax.set_ylim(grid.n_rows, 0)
     ax.set_xticks(np.arange(grid.n_cols) + 0.5, [column_letters(c) for c in range(grid.n_cols)])

@@ -40,12 +40,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
-
 from sgreward import __version__
 from sgreward._io import folder_lock, remove_stale_temp_files, write_atomic
 from sgreward._jit import SOURCES_HASH
 from sgreward._parallel import loky_worker_init
+from sgreward._progress import Progress
 from sgreward.config import dump_config
 from sgreward.errors import ConfigError
 from sgreward.experiment.runner import ExperimentResult, RunResult, default_jobs, run_one
@@ -287,7 +286,7 @@ def run_sweep(
         jobs: Workers (default: one per core); with ``scheduler``, ignored.
         scheduler: A Dask scheduler address (``tcp://HOST:PORT``); implies ``"dask"``.
         allow_changed: Reuse the unchanged tasks of a folder made by another sweep file.
-        progress: Show a progress bar (None: only on a terminal).
+        progress: Show progress (None: a bar on a terminal, one line per task elsewhere).
 
     Returns:
         The runs of every cell and seed.
@@ -352,20 +351,14 @@ def _run_locked(
             remove_stale_temp_files(folder)
             manifest = _manifest(spec, tasks, rejected)
             write_atomic(manifest_path, json.dumps(manifest, indent=1).encode())
-            bar = tqdm(
-                total=len(unique),
-                initial=len(unique) - len(todo),
-                desc="tasks (cell x seed)",
-                unit="task",
-                disable=None if progress is None else not progress,
-            )
+            bar = Progress(len(todo), "task", "tasks (cell x seed)", progress)
             try:
                 for key, runs in _execute_connected(todo, backend, workers, scheduler):
                     data = encode_task(key, runs)
                     write_atomic(folder / f"{key}.json", data)
                     saved += 1
                     loaded[key] = decode_task(data, unique[key], str(folder / f"{key}.json"))
-                    bar.update(1)
+                    bar.update(f"seed {unique[key].seed}, {len(runs)} designs")
             finally:
                 bar.close()
     except BaseException:

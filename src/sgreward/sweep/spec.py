@@ -350,11 +350,23 @@ def _check_size(where: str, mode: str, fields: Mapping[str, tuple[Any, ...]], n_
         )
 
 
-def load_sweep(path: str | Path) -> SweepSpec:
+def load_sweep(path: str | Path, overrides: Mapping[str, int] | None = None) -> SweepSpec:
     """Read and validate a sweep file.
+
+    Args:
+        path: The sweep file.
+        overrides: ``seeds``, ``trials`` and ``probes`` to use instead of the file's (a
+            quick try of a long sweep: ``sgreward sweep FILE --seeds 1 --trials 20``).
 
     Raises:
         ConfigError: If the file cannot be read, is not TOML, or anything in it is invalid;
             the message starts with the file's path.
     """
-    return sweep_from_dict(read_toml(path), source=str(path))
+    data = read_toml(path)
+    for key, value in (overrides or {}).items():
+        table = "sweep" if key == "seeds" else "settings"
+        section = data.setdefault(table, {})
+        if not isinstance(section, dict):
+            raise _error(str(path), f"[{table}] must be a table", table)
+        section[key] = value
+    return sweep_from_dict(data, source=str(path))

@@ -1,0 +1,77 @@
+"""What a user sees during long runs: one line per finished unit when stderr is a file, a
+notice before numba compiles, a note when --out already holds results, and small sweeps."""
+
+from __future__ import annotations
+
+import io
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sgreward._progress import Progress
+from sgreward.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_progress_writes_one_line_per_unit_with_an_estimate_when_not_a_terminal():
+    stream = io.StringIO()
+    bar = Progress(3, "run", "runs", None, stream=stream)
+    for k in range(3):
+        bar.update(f"PropSGR seed {k}")
+    bar.close()
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 3
+    assert "run 1 of 3: PropSGR seed 0; about" in lines[0]
+    assert lines[0].endswith("left")
+    assert lines[2].endswith("; done")
+
+
+def test_progress_can_be_silenced():
+    stream = io.StringIO()
+    bar = Progress(2, "task", "tasks", False, stream=stream)
+    bar.update("x")
+    assert stream.getvalue() == ""
+
+
+def test_reproduce_with_stderr_to_a_file_logs_every_run_and_the_papers_results(tmp_path, capsys):
+    out = tmp_path / "r"
+    args = ["reproduce", "--seeds", "2", "--trials", "3", "--probes", "1", "--jobs", "1"]
+    assert main([*args, "--methods", "Manual1", "PropSGR", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    runs = [line for line in captured.err.splitlines() if " run " in line and " of 4" in line]
+    assert len(runs) == 4
+    assert "R1 PropSGR rates ((5,b),down) above ((3,b),up): paper: yes, ours:" in captured.out
+    assert main([*args, "--methods", "Manual1", "--out", str(out)]) == 0
+    assert "already holds" in capsys.readouterr().err  # a rerun says it replaces old results
+
+
+def test_sweep_overrides_shrink_a_shipped_sweep_and_say_so(tmp_path):
+    out = tmp_path / "s"
+    sweep = str(ROOT / "configs" / "sweeps" / "sensitivity.toml")
+    small = ["--seeds", "1", "--trials", "2", "--probes", "1", "--jobs", "1", "--no-plots"]
+    status = main(["sweep", sweep, *small, "--out", str(out)])
+    assert status == 0
+    md = (out / "sweep.md").read_text()
+    assert "Run with --seeds 1, --trials 2, --probes 1, overriding the sweep file." in md
+    assert len(list((out / "tasks").glob("*.json"))) == 11  # 11 cells x 1 seed
+
+
+@pytest.mark.slow
+def test_a_cold_numba_cache_announces_the_compile_first(tmp_path):
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    code = (
+        "import numpy as np, sgreward\n"
+        "g = sgreward.RewardGenerator.from_config(sgreward.paper_config())\n"
+        "g.evaluate_action(np.ones((3, 3)))\n"
+        "print('evaluated', flush=True)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.startswith("sgreward: compiling the numba kernels")
+    assert done.stderr.count("compiling the numba kernels") == 1
