@@ -276,6 +276,8 @@ def test_save_and_load_round_trip_bit_for_bit(paper_config, tmp_path):
     gen.save(path)
     twin = RewardGenerator.load(path)
     for key, value in gen.state._asdict().items():
+        if key == "scratch":  # work space, not learned state: never saved (issue 24)
+            continue
         np.testing.assert_array_equal(value, getattr(twin.state, key), err_msg=key)
     assert twin.specs == gen.specs
     assert twin.integration == gen.integration
