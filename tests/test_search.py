@@ -37,6 +37,22 @@ probes = 2
 delta_scope = ["run", "episode"]
 "experiment.truncation" = ["bootstrap", "terminal"]
 """
+START = 'start = [{ delta_scope = "episode", "experiment.truncation" = "terminal" }]\n'
+
+
+def test_start_candidates_are_tried_first(tmp_path):
+    path = tmp_path / "toy.toml"
+    path.write_text(TOY.replace("sampler_seed = 5\n", "sampler_seed = 5\n" + START))
+    spec = load_search(path)
+    report = run_search(spec, tmp_path / "out", jobs=1, progress=False)
+    import optuna
+
+    study = optuna.load_study(
+        study_name="sgreward-search", storage=f"sqlite:///{tmp_path / 'out' / 'study.sqlite3'}"
+    )
+    first = min(study.trials, key=lambda t: t.number)
+    assert first.params == {"delta_scope": "episode", "experiment.truncation": "terminal"}
+    assert len(report["screened"]) == 3
 
 
 def _toy(tmp_path: Path) -> Path:
@@ -127,6 +143,8 @@ def test_search_killed_after_a_trial_resumes_to_the_same_result(tmp_path):
         ({"space": {"delta_scope": ["trial"]}}, "delta_scope"),
         ({"space": {"experiment.map": ["nowhere"]}}, "nowhere"),
         ({"extra": {}}, "unknown table"),
+        ({"search": {"start": [{"rho": 1}]}, "space": {"gamma_e": [0.02]}}, "not fields"),
+        ({"search": {"start": [{"gamma_e": -1}]}, "space": {"gamma_e": [0.02]}}, "gamma_e"),
     ],
 )
 def test_bad_search_files_are_refused_before_any_work(doc, message):

@@ -50,7 +50,16 @@ from sgreward.sweep.spec import sweep_from_dict
 
 __all__ = ["SearchSpec", "load_search", "run_search", "search_from_dict"]
 
-_HEAD = ("config", "trials", "seeds", "confirm_seeds", "confirm_top", "sampler_seed", "methods")
+_HEAD = (
+    "config",
+    "trials",
+    "seeds",
+    "confirm_seeds",
+    "confirm_top",
+    "sampler_seed",
+    "methods",
+    "start",
+)
 _MAX_TRIALS = 10_000
 #: The objective of a candidate whose tables could not be measured (a branch never probed).
 _NO_SCORE = 1e6
@@ -71,6 +80,8 @@ class SearchSpec:
         confirm_top: How many candidates are confirmed.
         sampler_seed: Seed of the sampler.
         methods: The designs (default: all four, which the eight results need).
+        start: Candidates to try first (Optuna's ``enqueue_trial``), each ``{field: value}``
+            over some of the space's fields (the sampler draws the others).
     """
 
     source: str | None
@@ -83,6 +94,7 @@ class SearchSpec:
     confirm_top: int
     sampler_seed: int
     methods: tuple[str, ...] | None
+    start: tuple[dict[str, Any], ...] = ()
 
 
 def _int(where: str, name: str, value: object, low: int, high: int) -> int:
@@ -103,6 +115,16 @@ def _dimension(where: str, name: str, raw: object) -> Any:
             raise ConfigError(f"{where}: [space] {name!r}: log = true needs low > 0")
         return {"low": float(low), "high": float(high), "log": log}
     raise ConfigError(f"{where}: [space] {name!r}: give [choices] or {{low, high[, log]}}")
+
+
+def _start(where: str, raw: object, space: Mapping[str, Any]) -> tuple[dict[str, Any], ...]:
+    if not isinstance(raw, list) or not all(isinstance(c, Mapping) for c in raw):
+        raise ConfigError(f"{where}: [search] start must be a list of {{field = value}} tables")
+    for candidate in raw:
+        unknown = sorted(set(candidate) - set(space))
+        if unknown:
+            raise ConfigError(f"{where}: [search] start: {unknown} are not fields of [space]")
+    return tuple(dict(c) for c in raw)
 
 
 def search_from_dict(data: Mapping[str, Any], source: str | None = None) -> SearchSpec:
@@ -138,7 +160,10 @@ def search_from_dict(data: Mapping[str, Any], source: str | None = None) -> Sear
         confirm_top=_int(where, "confirm_top", head.get("confirm_top", 3), 0, 100),
         sampler_seed=_int(where, "sampler_seed", head.get("sampler_seed", 0), 0, 2**31 - 1),
         methods=None if methods is None else tuple(methods),
+        start=_start(where, head.get("start", []), space),
     )
+    for candidate in spec.start:
+        _cell_spec(spec, candidate, 1)
     # Every choice must make a valid cell: build the corners once, before any work.
     for field, dim in spec.space.items():
         values = dim if isinstance(dim, tuple) else (dim["low"], dim["high"])
@@ -249,6 +274,8 @@ def run_search(
     study = optuna.create_study(
         study_name="sgreward-search", storage=storage, load_if_exists=True, direction="minimize"
     )
+    for candidate in spec.start:  # tried first, once (kept in the study on a resume)
+        study.enqueue_trial(candidate, skip_if_exists=True)
     for stale in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
         study.tell(stale.number, state=optuna.trial.TrialState.FAIL)
         study.enqueue_trial(stale.params, skip_if_exists=False)  # rerun what a stop cut short
