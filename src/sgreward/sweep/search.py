@@ -296,14 +296,24 @@ def run_search(
         study.sampler = optuna.samplers.TPESampler(
             seed=spec.sampler_seed + count, n_startup_trials=10
         )
-        study.optimize(objective, n_trials=1)
-        last = study.get_trials(deepcopy=False)[-1]
-        if on_trial is not None:
+        finished: list[Any] = []  # the trial this call ran (enqueued ones have later numbers)
+        study.optimize(objective, n_trials=1, callbacks=[_collect_into(finished)])
+        if on_trial is not None and finished and finished[0].value is not None:
+            last = finished[0]
             on_trial(
                 f"trial {last.number}: score {last.value:.4f}, "
                 f"{last.user_attrs.get('held', 0)} of 8 results held, {last.params}"
             )
     return _report(spec, study, out, backend, on_trial)
+
+
+def _collect_into(finished: list[Any]) -> Callable[[Any, Any], None]:
+    """An Optuna callback that appends each finished trial to ``finished``."""
+
+    def collect(_study: Any, trial: Any) -> None:
+        finished.append(trial)
+
+    return collect
 
 
 def _report(
