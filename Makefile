@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip --disable-pip-version-check -q
 OUT    ?= results
 
-.PHONY: help install test lint typecheck pytest reproduce search bench sweeps paper-calibrated ant-config demo-ant clean
+.PHONY: help install test test-fast lint typecheck pytest reproduce search bench sweeps paper-calibrated ant-config demo-ant clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -34,6 +34,9 @@ typecheck: $(VENV)/.installed-test  ## mypy --strict on the package
 
 pytest: $(VENV)/.installed-test  ## the test suite alone
 	$(BIN)/python -m pytest -q
+
+test-fast: $(VENV)/.installed-test  ## the inner loop: pytest without the slow (subprocess, cold-compile) tests
+	$(BIN)/python -m pytest -q -m "not slow"
 
 test: lint typecheck docs pytest  ## everything CI runs: ruff, mypy, the docs, pytest
 

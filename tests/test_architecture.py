@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -33,12 +34,19 @@ def _runtime_imports(path: Path, modules: dict[str, Path]) -> set[str]:
     """Modules of the package imported at module level (``TYPE_CHECKING`` blocks excluded)."""
     tree = ast.parse(path.read_text())
     found: set[str] = set()
+
+    def walk(node: ast.AST) -> Iterator[ast.AST]:
+        yield node
+        for child in ast.iter_child_nodes(node):
+            if not isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
+                yield from walk(child)  # imports inside functions run late, by design
+
     for node in tree.body:
         if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
             continue
-        for sub in ast.walk(node):
-            if isinstance(sub, ast.FunctionDef | ast.AsyncFunctionDef):
-                continue  # imports inside functions run late, by design
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        for sub in walk(node):
             names: list[str] = []
             if isinstance(sub, ast.Import):
                 names = [alias.name for alias in sub.names]
@@ -132,6 +140,7 @@ print(repr(float(returns.sum())))
 """
 
 
+@pytest.mark.slow
 def test_an_edited_kernel_reaches_the_compiled_loop(tmp_path):
     """Change Eq. 12 in a copy of the package: the compiled loop must run the new equation.
 
@@ -157,3 +166,108 @@ def test_an_edited_kernel_reaches_the_compiled_loop(tmp_path):
     assert eq12 in text
     sensor.write_text(text.replace(eq12, "m_e = m_e + 0.5 * gamma_e * (e - m_e)  # Eq. 12"))
     assert run() != before
+
+
+def test_no_module_of_testing_is_imported_by_the_package():
+    modules = _modules()
+    offenders = []
+    for name, path in modules.items():
+        if name.startswith("sgreward.testing") or name == "sgreward.reference":
+            continue  # the package's testing aids themselves, and the deprecated shim
+        text = path.read_text()
+        if re.search(r"^\s*(from|import) sgreward\.testing\b", text, re.M):
+            offenders.append(name)
+    assert offenders == []
+
+
+_TABLE_HEADER = re.compile(r"^\[\[?[A-Za-z_][\w.]*\]\]?$")
+
+
+def test_one_toml_writer():
+    """Only sgreward._toml writes TOML: no other TOML library, no hand-written table."""
+    writers = []
+    for name, path in _modules().items():
+        if name == "sgreward._toml":
+            continue
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                mods = (
+                    [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module]
+                )
+                if any(m and m.split(".")[0] in ("tomli_w", "tomlkit") for m in mods):
+                    writers.append(f"{name} imports a TOML writer")
+            text = node.value if isinstance(node, ast.Constant) else None
+            if isinstance(text, str) and any(map(_TABLE_HEADER.match, text.splitlines()[:1])):
+                writers.append(f"{name}: {text!r}")  # a table header, by hand
+            if (
+                isinstance(node, ast.FunctionDef)
+                and node.name != "read_toml"
+                and re.search(r"toml|dump_config", node.name)
+                and "_toml.dumps" not in ast.unparse(node)
+            ):
+                writers.append(f"{name}.{node.name} does not use sgreward._toml")
+    assert writers == []
+
+
+#: Functions allowed over 120 lines: libsvm's solver (kept whole: a split must stay
+#: bit-identical and within 3% of its speed, and its module is a kernel module), and the
+#: calibration's fit, which another change owns (docs/architecture.md).
+LONG_FUNCTION_EXEMPTIONS = {
+    "sgreward.core.svr.solve_epsilon_svr",
+    "sgreward.calibration.fit.fit_calibration",
+}
+
+
+def test_no_function_over_120_lines():
+    long = []
+    for name, path in _modules().items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                size = (node.end_lineno or node.lineno) - node.lineno + 1
+                if size > 120 and f"{name}.{node.name}" not in LONG_FUNCTION_EXEMPTIONS:
+                    long.append(f"{name}.{node.name} ({size})")
+    assert long == []
+
+
+def test_public_api_is_generated_from_one_table_and_small():
+    api = sgreward._API  # type: ignore[attr-defined]
+    assert sgreward.__all__ == sorted(["__version__", *api])
+    assert len(sgreward.__all__) <= 25
+    for name in sgreward.__all__:
+        assert getattr(sgreward, name) is not None
+    # the names mypy sees are the table's
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    typed = {
+        alias.asname or alias.name
+        for node in tree.body
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+        for sub in ast.walk(node)
+        if isinstance(sub, ast.ImportFrom)
+        for alias in sub.names
+    }
+    assert typed == set(api)
+
+
+def test_deprecated_top_level_names_still_work():
+    with pytest.warns(DeprecationWarning, match="sgreward.combine"):
+        combine = sgreward.combine  # type: ignore[attr-defined]
+    from sgreward.core.indicators import combine as home
+
+    assert combine is home
+
+
+@pytest.mark.slow
+def test_import_sgreward_registers_the_envs_without_mujoco_or_torch():
+    code = (
+        "import sys, sgreward, gymnasium\n"
+        "print(sorted(m for m in ('mujoco', 'torch', 'sgreward.envs.mujoco', "
+        "'sgreward.envs.path_grid') if m in sys.modules))\n"
+        "print('sgreward/PathGrid-v0' in gymnasium.registry, "
+        "'sgreward/SensorAnt-v0' in gymnasium.registry)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split("\n")
+    assert out[0] == "[]"
+    assert out[1] == "True True"

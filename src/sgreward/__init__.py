@@ -8,97 +8,81 @@ The package follows the paper's system diagram: indicators (:mod:`sgreward.core.
 Eqs. 1-11) -> sensor evaluation (:mod:`sgreward.core.sensor`, Eqs. 2-12) -> integration
 (:mod:`sgreward.core.integration`, Eqs. 13-17) -> reward (:mod:`sgreward.core.generator`).
 
-Public names are imported on first use (PEP 562), so ``import sgreward`` and the command
-line start in milliseconds; ``import sgreward.envs`` registers the Gymnasium environments.
+The public names (``__all__``) are generated from one table, :data:`_API`, and imported on
+first use (PEP 562). ``import sgreward`` registers the Gymnasium environments
+``"sgreward/PathGrid-v0"`` and ``"sgreward/SensorAnt-v0"`` by entry-point string (neither
+environment's module, nor MuJoCo, is imported until one is made).
 """
 
+# ruff: noqa: F401  (the TYPE_CHECKING imports re-export the generated __all__)
 from __future__ import annotations
 
 import importlib
+import warnings
 from typing import TYPE_CHECKING, Any
+
+from sgreward import _envs_registration  # registers the Gymnasium ids
 
 __version__ = "0.3.0"
 
-#: Where each public name lives.
-_EXPORTS: dict[str, str] = {
-    "DEFAULT_GAMMA_E": "sgreward.core.generator",
-    "ENGINES": "sgreward.engines",
-    "ActionEvaluation": "sgreward.core.generator",
-    "ActionStateError": "sgreward.errors",
-    "ActionTrace": "sgreward.core.generator",
-    "ConfigError": "sgreward.errors",
-    "Integration": "sgreward.core.integration",
-    "LastValuePredictor": "sgreward.core.predictors",
-    "LinearARPredictor": "sgreward.core.predictors",
-    "LogarithmicIntegration": "sgreward.core.integration",
-    "MapError": "sgreward.errors",
-    "Predictor": "sgreward.core.predictors",
-    "PredictorSpec": "sgreward.core.predictors",
+#: The public API: name -> the module that defines it (``None``: a subpackage).
+_API: dict[str, str | None] = {
     "RewardGenerator": "sgreward.core.generator",
-    "SGRConfig": "sgreward.config",
-    "SGRError": "sgreward.errors",
+    "ActionEvaluation": "sgreward.core.generator",
+    "ActionTrace": "sgreward.core.generator",
     "SGRGenerator": "sgreward.engines",
-    "SVRPredictor": "sgreward.core.predictors",
-    "SensorInputError": "sgreward.errors",
+    "make_generator": "sgreward.engines",
+    "SGRConfig": "sgreward.config",
+    "load_config": "sgreward.config",
+    "dump_config": "sgreward.config",
+    "paper_config": "sgreward.config",
     "SensorSpec": "sgreward.core.sensor",
-    "SensorState": "sgreward.core.generator",
+    "PredictorSpec": "sgreward.core.predictors",
+    "SVRPredictor": "sgreward.core.predictors",
+    "LinearARPredictor": "sgreward.core.predictors",
+    "LastValuePredictor": "sgreward.core.predictors",
+    "LogarithmicIntegration": "sgreward.core.integration",
     "WeightedAverageIntegration": "sgreward.core.integration",
     "calibrate": "sgreward.calibration.fit",
     "fit_calibration": "sgreward.calibration.fit",
+    "SGRError": "sgreward.errors",
+    "ConfigError": "sgreward.errors",
+    "SensorInputError": "sgreward.errors",
+    "ActionStateError": "sgreward.errors",
+    "MapError": "sgreward.errors",
+    "envs": None,
+}
+
+#: Names that were public before 0.4, still reachable here with a DeprecationWarning.
+_DEPRECATED: dict[str, str] = {
+    "DEFAULT_GAMMA_E": "sgreward.core.generator",
+    "ENGINES": "sgreward.engines",
+    "Integration": "sgreward.core.integration",
+    "Predictor": "sgreward.core.predictors",
+    "SensorState": "sgreward.core.generator",
     "combine": "sgreward.core.indicators",
-    "dump_config": "sgreward.config",
-    "load_config": "sgreward.config",
     "magnitude": "sgreward.core.indicators",
-    "make_generator": "sgreward.engines",
     "no_input": "sgreward.core.indicators",
-    "paper_config": "sgreward.config",
     "predictability": "sgreward.core.indicators",
 }
-_SUBMODULES = ("envs",)
 
-__all__ = [
-    "DEFAULT_GAMMA_E",
-    "ENGINES",
-    "ActionEvaluation",
-    "ActionStateError",
-    "ActionTrace",
-    "ConfigError",
-    "Integration",
-    "LastValuePredictor",
-    "LinearARPredictor",
-    "LogarithmicIntegration",
-    "MapError",
-    "Predictor",
-    "PredictorSpec",
-    "RewardGenerator",
-    "SGRConfig",
-    "SGRError",
-    "SGRGenerator",
-    "SVRPredictor",
-    "SensorInputError",
-    "SensorSpec",
-    "SensorState",
-    "WeightedAverageIntegration",
-    "__version__",
-    "calibrate",
-    "combine",
-    "dump_config",
-    "envs",
-    "fit_calibration",
-    "load_config",
-    "magnitude",
-    "make_generator",
-    "no_input",
-    "paper_config",
-    "predictability",
-]
+#: Where each public name lives (generated from :data:`_API`).
+_EXPORTS: dict[str, str] = {name: mod for name, mod in _API.items() if mod is not None}
+__all__ = sorted(["__version__", *_API])
 
 
 def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    elif name in _SUBMODULES:
+    elif name in _API:
         value = importlib.import_module(f"sgreward.{name}")
+    elif name in _DEPRECATED:
+        warnings.warn(
+            f"sgreward.{name} is deprecated; import it from {_DEPRECATED[name]}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(importlib.import_module(_DEPRECATED[name]), name)
     else:
         raise AttributeError(f"module 'sgreward' has no attribute {name!r}")
     globals()[name] = value
@@ -109,31 +93,20 @@ def __dir__() -> list[str]:
     return sorted({*globals(), *__all__})
 
 
-if TYPE_CHECKING:  # the names as mypy and IDEs see them
+if TYPE_CHECKING:  # the names as mypy and IDEs see them (a test checks them against _API)
     from sgreward import envs
     from sgreward.calibration.fit import calibrate, fit_calibration
     from sgreward.config import SGRConfig, dump_config, load_config, paper_config
-    from sgreward.core.generator import (
-        DEFAULT_GAMMA_E,
-        ActionEvaluation,
-        ActionTrace,
-        RewardGenerator,
-    )
-    from sgreward.core.indicators import combine, magnitude, no_input, predictability
-    from sgreward.core.integration import (
-        Integration,
-        LogarithmicIntegration,
-        WeightedAverageIntegration,
-    )
+    from sgreward.core.generator import ActionEvaluation, ActionTrace, RewardGenerator
+    from sgreward.core.integration import LogarithmicIntegration, WeightedAverageIntegration
     from sgreward.core.predictors import (
         LastValuePredictor,
         LinearARPredictor,
-        Predictor,
         PredictorSpec,
         SVRPredictor,
     )
     from sgreward.core.sensor import SensorSpec
-    from sgreward.engines import ENGINES, SGRGenerator, make_generator
+    from sgreward.engines import SGRGenerator, make_generator
     from sgreward.errors import (
         ActionStateError,
         ConfigError,

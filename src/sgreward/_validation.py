@@ -20,6 +20,7 @@ from sgreward.errors import ConfigError, SensorInputError
 __all__ = [
     "ReadingRules",
     "check_integer",
+    "check_name",
     "check_number",
     "config_error",
     "decode_text",
@@ -136,6 +137,26 @@ def check_choice(owner: str, field: str, value: object, allowed: tuple[str, ...]
 
 
 # ---------------------------------------------------------------------- sensor readings
+def check_name(owner: str, field: str, name: object) -> str:
+    """A name that can be written anywhere (TOML, CSV headers, messages): printable text.
+
+    Raises:
+        ConfigError: If ``name`` is not a non-empty string of printable characters (no
+            newline, tab or other control character), naming it and the first bad one.
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise config_error(owner, field, f"{field} must be a non-empty string, got {name!r}")
+    for at, char in enumerate(name):
+        if not char.isprintable():
+            raise config_error(
+                owner,
+                field,
+                f"{field} {name!r} must be printable text without control characters "
+                f"(found {char!r} at position {at})",
+            )
+    return name
+
+
 class _RangedSensor(Protocol):
     @property
     def name(self) -> str: ...

@@ -47,10 +47,16 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
-from sgreward._validation import check_choice, check_number, config_error, decode_text
+from sgreward import _toml
+from sgreward._validation import (
+    check_choice,
+    check_name,
+    check_number,
+    config_error,
+    decode_text,
+)
 from sgreward.core.generator import DEFAULT_GAMMA_E
 from sgreward.core.integration import (
-    INTEGRATIONS,
     Integration,
     LogarithmicIntegration,
     WeightedAverageIntegration,
@@ -59,22 +65,32 @@ from sgreward.core.predictors import PredictorSpec
 from sgreward.core.sensor import SensorSpec
 from sgreward.core.state import DELTA_SCOPES, DELTA_UPDATES
 from sgreward.errors import ConfigError
+from sgreward.registry import (
+    BUILTIN_INTEGRATIONS,
+    CONFIG_TABLES,
+    EXPERIMENT_TABLE,
+    INTEGRATIONS,
+    integration_class,
+)
 
-__all__ = ["SGRConfig", "dump_config", "load_config", "paper_config", "read_toml"]
+__all__ = [
+    "SGRConfig",
+    "config_from_dict",
+    "config_in_file",
+    "config_to_dict",
+    "dump_config",
+    "load_config",
+    "paper_config",
+    "read_toml",
+]
 
 _PREDICTOR_FIELDS = tuple(f.name for f in dataclasses.fields(PredictorSpec))
 _SENSOR_FIELDS = tuple(f.name for f in dataclasses.fields(SensorSpec) if f.name != "predictor")
-#: ``[experiment]`` holds the reproduction's readings; it is validated by
+#: The top-level keys of a config file (:data:`sgreward.registry.CONFIG_TABLES`); the
+#: ``[experiment]`` table is the experiment's, validated by
 #: :func:`sgreward.experiment.settings.readings_from_dict`, not by the SGR config.
-_TOP_FIELDS = (
-    "gamma_e",
-    "delta_update",
-    "delta_scope",
-    "integration",
-    "predictor",
-    "sensor",
-    "experiment",
-)
+_TOP_FIELDS = CONFIG_TABLES
+_SCALARS = ("gamma_e", "delta_update", "delta_scope")
 T = TypeVar("T")
 
 
@@ -92,6 +108,8 @@ class SGRConfig:
         integration: Name of the integration used by default.
         logarithmic: Parameters of the proposed integration (Eq. 16).
         weighted_average: Parameters of the prior integration (Eq. 15).
+        extra_integrations: Parameters of other registered integrations
+            (:func:`sgreward.registry.register_integration`), one instance each.
         source: The file the config was read from, if any.
     """
 
@@ -102,6 +120,7 @@ class SGRConfig:
     integration: str = "logarithmic"
     logarithmic: LogarithmicIntegration = field(default_factory=LogarithmicIntegration)
     weighted_average: WeightedAverageIntegration = field(default_factory=WeightedAverageIntegration)
+    extra_integrations: tuple[Any, ...] = ()
     source: str | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -109,17 +128,28 @@ class SGRConfig:
             raise config_error("SGRConfig", "sensor", "at least one [[sensor]] is needed")
         names = [s.name for s in self.sensors]
         for name in names:
+            check_name("SGRConfig", "name", name)
+        for name in names:
             if names.count(name) > 1:
                 raise config_error("SGRConfig", "name", f"sensor name {name!r} appears twice")
         check_number("SGRConfig", "gamma_e", self.gamma_e, gt=0, le=1, why="Eq. 12's rate")
         check_choice("SGRConfig", "delta_update", self.delta_update, DELTA_UPDATES)
         check_choice("SGRConfig", "delta_scope", self.delta_scope, DELTA_SCOPES)
-        if not isinstance(self.integration, str) or self.integration not in INTEGRATIONS:
+        if integration_class(self.integration) is None:
             raise config_error(
                 "SGRConfig",
                 "method",
                 f"method must be one of {', '.join(INTEGRATIONS)}, got {self.integration!r}",
             )
+        extra = [getattr(m, "name", None) for m in self.extra_integrations]
+        for method, key in zip(self.extra_integrations, extra, strict=True):
+            cls = integration_class(key)
+            if cls is None or key in BUILTIN_INTEGRATIONS or type(method) is not cls:
+                raise config_error(
+                    "SGRConfig", "method", f"extra_integrations: {method!r} is not registered"
+                )
+            if extra.count(key) > 1:
+                raise config_error("SGRConfig", "method", f"integration {key!r} appears twice")
 
     @property
     def sensor_names(self) -> tuple[str, ...]:
@@ -133,6 +163,12 @@ class SGRConfig:
             return self.logarithmic
         if chosen == "weighted_average":
             return self.weighted_average
+        for method in self.extra_integrations:
+            if method.name == chosen:
+                return method  # type: ignore[no-any-return]
+        cls = integration_class(chosen)
+        if cls is not None:
+            return cls()  # type: ignore[no-any-return]  # a registered method's defaults
         raise ConfigError(
             f"unknown integration {chosen!r}; choose one of {', '.join(INTEGRATIONS)}",
             field="method",
@@ -194,6 +230,8 @@ def config_from_dict(data: Mapping[str, Any], source: str | None = None) -> SGRC
         table = f"sensor {name!r}" if isinstance(name, str) else f"sensor #{number}"
         if "name" not in entry:
             raise ConfigError(f"{table}: name is missing", table=table, field="name")
+        if isinstance(name, str):  # printable: it is written into TOML, CSV and messages
+            _build(check_name, table, owner="sensor", field="name", name=name)
         predictor = dict(default_predictor)
         override = dict(_table(entry.pop("predictor", {}), f"{table}.predictor"))
         _check_keys(override, _PREDICTOR_FIELDS, f"{table}.predictor")
@@ -208,14 +246,23 @@ def config_from_dict(data: Mapping[str, Any], source: str | None = None) -> SGRC
     integ = dict(_table(data.get("integration", {}), "integration"))
     _check_keys(integ, ("method", *INTEGRATIONS), "integration")
     kwargs: dict[str, Any] = {}
+    extra = []
     for key, cls in INTEGRATIONS.items():
+        if key not in BUILTIN_INTEGRATIONS and key not in integ:
+            continue  # another registered method: kept only where its table is given
         params = dict(_table(integ.get(key, {}), f"integration.{key}"))
         allowed = tuple(f.name for f in dataclasses.fields(cls))
         _check_keys(params, allowed, f"integration.{key}")
-        kwargs[key] = _build(cls, f"integration.{key}", **params)
+        method = _build(cls, f"integration.{key}", **params)
+        if key in BUILTIN_INTEGRATIONS:
+            kwargs[key] = method
+        else:
+            extra.append(method)
+    if extra:
+        kwargs["extra_integrations"] = tuple(extra)
     if "method" in integ:
         kwargs["integration"] = integ["method"]
-    for key in ("gamma_e", "delta_update", "delta_scope"):
+    for key in _SCALARS:
         if key in data:
             kwargs[key] = data[key]
     return _build(
@@ -248,6 +295,21 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: {exc}", file=str(p)) from None
 
 
+def config_in_file(data: Mapping[str, Any], path: str | Path) -> SGRConfig:
+    """Validate the parsed document of the file ``path``; errors start with the path.
+
+    Raises:
+        ConfigError: As :func:`config_from_dict`, the message prefixed with ``path``.
+    """
+    p = Path(path)
+    try:
+        return config_from_dict(data, source=str(p))
+    except ConfigError as exc:
+        raise ConfigError(
+            f"{p}: {exc}", file=str(p), table=exc.table, field=exc.field, detail=exc.detail
+        ) from None
+
+
 def load_config(path: str | Path) -> SGRConfig:
     """Read and validate an SGR config file.
 
@@ -259,13 +321,7 @@ def load_config(path: str | Path) -> SGRConfig:
             not TOML, or any field is invalid; the message starts with the file's path.
     """
     p = Path(path)
-    data = read_toml(p)
-    try:
-        return config_from_dict(data, source=str(p))
-    except ConfigError as exc:
-        raise ConfigError(
-            f"{p}: {exc}", file=str(p), table=exc.table, field=exc.field, detail=exc.detail
-        ) from None
+    return config_in_file(read_toml(p), p)
 
 
 def paper_config() -> SGRConfig:
@@ -275,31 +331,29 @@ def paper_config() -> SGRConfig:
         return load_config(path)
 
 
-def _toml_value(value: object) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
+def config_to_dict(config: SGRConfig) -> dict[str, Any]:
+    """The config as the TOML document :func:`config_from_dict` reads back to an equal one."""
+    doc: dict[str, Any] = {key: getattr(config, key) for key in _SCALARS}
+    integration: dict[str, Any] = {"method": config.integration}
+    for method in (config.logarithmic, config.weighted_average, *config.extra_integrations):
+        integration[method.name] = dataclasses.asdict(method)
+    doc["integration"] = integration
+    doc["sensor"] = [
+        {
+            **{name: getattr(spec, name) for name in _SENSOR_FIELDS},
+            "predictor": {name: getattr(spec.predictor, name) for name in _PREDICTOR_FIELDS},
+        }
+        for spec in config.sensors
+    ]
+    return doc
 
 
 def dump_config(config: SGRConfig) -> str:
     """The config as TOML text that :func:`load_config` reads back to an equal config."""
-    lines = [f"{key} = {_toml_value(getattr(config, key))}" for key in _TOP_FIELDS[:3]]
-    lines += ["", "[integration]"]
-    lines.append(f"method = {_toml_value(config.integration)}")
-    for key in INTEGRATIONS:
-        lines += ["", f"[integration.{key}]"]
-        method = getattr(config, key)
-        for f in dataclasses.fields(method):
-            lines.append(f"{f.name} = {_toml_value(getattr(method, f.name))}")
-    for spec in config.sensors:
-        lines += ["", "[[sensor]]"]
-        for name in _SENSOR_FIELDS:
-            lines.append(f"{name} = {_toml_value(getattr(spec, name))}")
-        lines += ["", "[sensor.predictor]"]
-        for name in _PREDICTOR_FIELDS:
-            lines.append(f"{name} = {_toml_value(getattr(spec.predictor, name))}")
-    return "\n".join(lines) + "\n"
+    return _toml.dumps(config_to_dict(config))
+
+
+def split_document(data: Mapping[str, Any]) -> tuple[dict[str, Any], object]:
+    """A parsed config file as ``(the SGR config's tables, the [experiment] table or None)``."""
+    sgr = {k: v for k, v in data.items() if k != EXPERIMENT_TABLE}
+    return sgr, data.get(EXPERIMENT_TABLE)

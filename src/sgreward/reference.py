@@ -1,12 +1,12 @@
-"""Deprecated: moved to :mod:`sgreward.testing.reference` (this alias will be removed)."""
+"""Deprecated: moved to :mod:`sgreward.engines.reference` (this alias will be removed)."""
 
 import warnings
 
-from sgreward.testing.reference import *  # noqa: F403
-from sgreward.testing.reference import __all__  # noqa: F401
+from sgreward.engines.reference import *  # noqa: F403
+from sgreward.engines.reference import __all__  # noqa: F401
 
 warnings.warn(
-    "sgreward.reference is deprecated; import from sgreward.testing.reference instead",
+    "sgreward.reference is deprecated; import from sgreward.engines.reference instead",
     DeprecationWarning,
     stacklevel=2,
 )

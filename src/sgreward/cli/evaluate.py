@@ -13,6 +13,7 @@ from pathlib import Path
 from sgreward._io import STDIN, output_folder
 from sgreward.config import load_config
 from sgreward.engines import ENGINES, make_generator
+from sgreward.registry import integration_names
 from sgreward.replay.log import evaluate_log
 from sgreward.replay.report import write_replay
 
@@ -46,8 +47,9 @@ def add_evaluate_parser(
     p.add_argument("--time-column", metavar="NAME", help="a column of times, reported per action")
     p.add_argument(
         "--integration",
-        choices=("logarithmic", "weighted_average"),
-        help="override the config's integration method (Eq. 16 or Eq. 15)",
+        choices=integration_names(),  # sgreward.registry.INTEGRATIONS
+        help="override the config's integration method (the paper's: logarithmic, Eq. 16, "
+        "or weighted_average, Eq. 15)",
     )
     p.add_argument(
         "--engine",

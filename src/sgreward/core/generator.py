@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,12 +37,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from sgreward._io import write_atomic
 from sgreward._types import FloatArray, IntArray
-from sgreward._validation import ReadingRules, check_choice, check_number, config_error
+from sgreward._validation import (
+    ReadingRules,
+    check_choice,
+    check_name,
+    check_number,
+    config_error,
+)
 from sgreward.core import savefile
 from sgreward.core.integration import (
     Integration,
     LogarithmicIntegration,
-    WeightedAverageIntegration,
 )
 from sgreward.core.sensor import TRACE_FIELDS, SensorSpec
 from sgreward.core.state import (
@@ -56,6 +62,7 @@ from sgreward.core.state import (
     with_capacity,
 )
 from sgreward.errors import ActionStateError, ConfigError
+from sgreward.registry import integration_class
 
 if TYPE_CHECKING:
     from sgreward.config import SGRConfig
@@ -209,6 +216,8 @@ class RewardGenerator:
         if not specs:
             raise config_error("RewardGenerator", "sensors", "at least one sensor is needed")
         names = [s.name for s in specs]
+        for name in names:  # printable: names are written into TOML, CSV and messages
+            check_name("RewardGenerator", "sensors", name)
         duplicated = sorted({n for n in names if names.count(n) > 1})
         if duplicated:
             raise config_error(
@@ -455,12 +464,12 @@ class RewardGenerator:
 
         Raises:
             ActionStateError: If a streaming action is open.
-            ConfigError: If the integration is not one of the package's two.
+            ConfigError: If the integration is not registered (:mod:`sgreward.registry`).
         """
         if self._in_action:
             raise ActionStateError("save() inside a streaming action; call end_action() first")
         integration = self.integration
-        if not isinstance(integration, LogarithmicIntegration | WeightedAverageIntegration):
+        if type(integration) is not integration_class(getattr(integration, "name", None)):
             name = getattr(integration, "name", type(integration).__name__)
             raise config_error(
                 "RewardGenerator.save", "integration", f"cannot save integration {name!r}"
@@ -468,7 +477,7 @@ class RewardGenerator:
         meta = {
             "format": savefile.FORMAT,
             "gamma_e": self.gamma_e,
-            "integration": {"name": integration.name, **dataclasses.asdict(integration)},
+            "integration": {"name": integration.name, **dataclasses.asdict(integration)},  # type: ignore[call-overload]
             "sensors": [dataclasses.asdict(spec) for spec in self.specs],
             "options": {"delta_update": self.delta_update, "delta_scope": self.delta_scope},
         }
@@ -499,7 +508,20 @@ class RewardGenerator:
         return gen
 
     def state_dict(self) -> dict[str, dict[str, object]]:
-        """A copy of every sensor's learned state, keyed by sensor name."""
+        """Deprecated name of :meth:`learned_state` (a snapshot: there is no loader)."""
+        warnings.warn(
+            "RewardGenerator.state_dict() is deprecated: use learned_state() (a read-only "
+            "snapshot; save() and load() restore a generator)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.learned_state()
+
+    def learned_state(self) -> dict[str, dict[str, object]]:
+        """A read-only snapshot of every sensor's learned state, keyed by sensor name.
+
+        For inspection and tests; :meth:`save` and :meth:`load` restore a generator.
+        """
         st = self._state
         out: dict[str, dict[str, object]] = {}
         for i, spec in enumerate(self.specs):

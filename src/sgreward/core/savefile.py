@@ -38,11 +38,12 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sgreward.core.integration import INTEGRATIONS, Integration
+from sgreward.core.integration import Integration
 from sgreward.core.predictors import PredictorSpec
 from sgreward.core.sensor import SensorSpec
 from sgreward.core.state import GeneratorState
 from sgreward.errors import ConfigError, SavedStateError
+from sgreward.registry import INTEGRATIONS
 
 __all__ = ["DERIVED", "FORMAT", "META", "OPTIONS", "SavedFile", "Settings", "encode"]
 

@@ -1,7 +1,8 @@
 """Runs of the path-learning experiment: one reward design and seed, or all of them.
 
 :func:`run_one` is one run (a design, a seed, 1000 trials); :func:`run_experiment` runs every
-(design, seed) of the settings, in worker processes, with a progress bar.
+(design, seed) of the settings, in worker processes (the package's one pool,
+:mod:`sgreward._pool`: joblib's loky, as the sweeps), with a progress bar.
 
 The four designs all wrap :class:`~sgreward.envs.PathGridEnv`: Manual1 and Manual2 with
 :class:`~sgreward.manual.ManualReward`, PrevSGR and PropSGR with
@@ -26,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sgreward._parallel import map_unordered
+from sgreward._pool import map_unordered
 from sgreward._progress import Progress
 from sgreward.agents.qlearning import QLearningAgent, epsilon_schedule
 from sgreward.config import SGRConfig
@@ -47,7 +48,7 @@ from sgreward.experiment.probes import (
     probe_final_state,
     probe_key,
 )
-from sgreward.experiment.settings import ExperimentSettings, Readings
+from sgreward.experiment.settings import ExperimentSettings, Interpretation
 from sgreward.gym.reward import SGRReward
 from sgreward.manual import ManualReward
 
@@ -89,7 +90,7 @@ class RunResult:
     probes: dict[str, dict[str, BranchProbe]]
     sensor_names: tuple[str, ...]
 
-    def branch_probes(self, readings: Readings) -> dict[str, BranchProbe]:
+    def branch_probes(self, readings: Interpretation) -> dict[str, BranchProbe]:
         """The measurements under the settings' label reading and timing."""
         return self.probes[probe_key(readings.label, readings.probe)]
 
@@ -309,13 +310,9 @@ def run_experiment(
     tasks = [(m, s, settings, config, grid) for m in settings.methods for s in settings.seeds]
     results: dict[tuple[str, int], RunResult] = {}
     bar = Progress(len(tasks), "run", "runs (method x seed)", progress)
-    try:
-        if jobs <= 1:
-            for task in tasks:
-                _collect(_task(task), results, bar, on_result)
-        else:  # workers are stopped whatever ends the loop (sgreward._parallel)
-            for run in map_unordered(_task, _interleave(tasks), jobs):
-                _collect(run, results, bar, on_result)
+    try:  # workers are stopped whatever ends the loop (sgreward._pool)
+        for run in map_unordered(_task, tasks if jobs <= 1 else _interleave(tasks), jobs):
+            _collect(run, results, bar, on_result)
     finally:
         bar.close()
     ordered = tuple(results[(m, s)] for m, s, *_ in tasks)

@@ -1,25 +1,38 @@
-"""Settings of the path-learning experiment (section 4, Tables 1-2)."""
+"""Settings of the path-learning experiment (section 4, Tables 1-2).
+
+A config file holds both the SGR config and, in its ``[experiment]`` table, the
+:class:`Interpretation` of what the paper leaves open; :func:`experiment_config` reads the
+file once and returns both. The table's fields are declared in
+:data:`sgreward.registry.READINGS` and validated here only.
+"""
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from sgreward import _toml
 from sgreward._validation import check_integer, check_number, config_error
 from sgreward.engines import ENGINES
 from sgreward.errors import ConfigError
+from sgreward.registry import EXPERIMENT_TABLE, READINGS, reading_choices
+
+if TYPE_CHECKING:
+    from sgreward.config import SGRConfig
 
 __all__ = [
     "METHODS",
     "PAPER_BRANCHES",
     "TRUNCATIONS",
     "ExperimentSettings",
-    "Readings",
+    "Interpretation",
     "experiment_config",
     "load_readings",
     "readings_from_dict",
+    "readings_to_dict",
     "readings_toml",
 ]
 
@@ -38,8 +51,11 @@ def _choice(owner: str, field: str, value: object, allowed: tuple[str, ...]) -> 
 
 
 @dataclass(frozen=True)
-class Readings:
+class Interpretation:
     """How the experiment reads what the paper leaves open (the ``[experiment]`` table).
+
+    (Formerly ``Readings``, a name kept as a deprecated alias; not to be confused with the
+    sensor readings a generator takes.)
 
     The SGR-side readings live in the SGR config: ``gamma_e`` (Eq. 12) and the
     predictor's ``units``. The README ("How we read the paper") scores each combination
@@ -68,32 +84,41 @@ class Readings:
     truncation: str = "bootstrap"
 
     def __post_init__(self) -> None:
-        from sgreward.envs.path_grid import COLLISION_DURATIONS
-        from sgreward.experiment.probes import LABEL_READINGS, PROBE_TIMINGS
-
-        _choice("Readings", "label", self.label, LABEL_READINGS)
-        _choice("Readings", "collision", self.collision, COLLISION_DURATIONS)
-        _choice("Readings", "probe", self.probe, PROBE_TIMINGS)
-        _choice("Readings", "truncation", self.truncation, TRUNCATIONS)
+        for name in _READING_FIELDS:
+            choices = reading_choices(name)
+            if choices is not None:
+                _choice("Readings", name, getattr(self, name), choices)
         if not isinstance(self.map, str) or not self.map.strip():
             raise config_error(
                 "Readings", "map", f"map must be a map name or file, got {self.map!r}"
             )
 
 
-_READING_FIELDS = ("label", "collision", "probe", "map", "truncation")
-#: What the trial's action limit is to Q-learning (:attr:`Readings.truncation`).
+_READING_FIELDS = tuple(READINGS)
+assert tuple(f.name for f in fields(Interpretation)) == _READING_FIELDS, "registry.READINGS"
+#: What the trial's action limit is to Q-learning (:attr:`Interpretation.truncation`).
 TRUNCATIONS: tuple[str, ...] = ("bootstrap", "terminal")
 
 
-def readings_from_dict(data: Mapping[str, Any] | None) -> Readings:
+def __getattr__(name: str) -> Any:
+    if name == "Readings":  # deprecated alias (a name that collided with sensor readings)
+        warnings.warn(
+            "sgreward.experiment.settings.Readings is deprecated; use Interpretation",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return Interpretation
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def readings_from_dict(data: object) -> Interpretation:
     """Validate an ``[experiment]`` table (absent fields take the defaults).
 
     Raises:
         ConfigError: On an unknown field or value, naming it.
     """
     if data is None:
-        return Readings()
+        return Interpretation()
     if not isinstance(data, Mapping):
         raise config_error("experiment", "experiment", "[experiment] must be a table")
     for key in data:
@@ -103,50 +128,65 @@ def readings_from_dict(data: Mapping[str, Any] | None) -> Readings:
                 key,
                 f"unknown field {key!r} (allowed: {', '.join(_READING_FIELDS)})",
             )
-    return Readings(**dict(data))
+    return Interpretation(**dict(data))
 
 
-def load_readings(path: str | Path) -> Readings:
-    """The ``[experiment]`` table of a config file (defaults where it has none).
-
-    Raises:
-        ConfigError: If the file cannot be read or the table is invalid, naming the file.
-    """
-    from sgreward.config import read_toml
-
-    data = read_toml(path)
+def _readings_in(path: str | Path, table: object) -> Interpretation:
     try:
-        return readings_from_dict(data.get("experiment"))
+        return readings_from_dict(table)
     except ConfigError as exc:
         raise ConfigError(
             f"{path}: experiment: {exc.detail}", file=str(path), field=exc.field
         ) from None
 
 
-def experiment_config(path: str | Path | None = None) -> tuple[Any, Readings]:
+def load_readings(path: str | Path) -> Interpretation:
+    """The ``[experiment]`` table of a config file (defaults where it has none).
+
+    Raises:
+        ConfigError: If the file cannot be read or the table is invalid, naming the file.
+    """
+    return experiment_config(path)[1]
+
+
+def experiment_config(path: str | Path | None = None) -> tuple[SGRConfig, Interpretation]:
     """The SGR config and the readings of a config file (None: ``configs/paper.toml``).
 
+    The file is read and parsed once (:func:`sgreward.config.read_toml`); its SGR tables
+    are validated by :func:`sgreward.config.config_from_dict`, its ``[experiment]`` table
+    by :func:`readings_from_dict`.
+
     Returns:
-        ``(SGRConfig, Readings)``.
+        ``(SGRConfig, Interpretation)``.
+
+    Raises:
+        ConfigError: As :func:`sgreward.config.load_config` and :func:`load_readings`.
     """
     from importlib import resources
 
-    from sgreward.config import load_config
-
     if path is not None:
-        return load_config(path), load_readings(path)
+        return _parse_once(Path(path))
     ref = resources.files("sgreward").joinpath("configs", "paper.toml")
     with resources.as_file(ref) as packaged:
-        return load_config(packaged), load_readings(packaged)
+        return _parse_once(packaged)
 
 
-def readings_toml(readings: Readings) -> str:
+def _parse_once(path: Path) -> tuple[SGRConfig, Interpretation]:
+    from sgreward.config import config_in_file, read_toml, split_document
+
+    data = read_toml(path)
+    _, table = split_document(data)
+    return config_in_file(data, path), _readings_in(path, table)
+
+
+def readings_to_dict(readings: Interpretation) -> dict[str, Any]:
+    """The ``[experiment]`` table of ``readings`` as a TOML document."""
+    return {EXPERIMENT_TABLE: {name: str(getattr(readings, name)) for name in _READING_FIELDS}}
+
+
+def readings_toml(readings: Interpretation) -> str:
     """The ``[experiment]`` table of ``readings``, as :func:`readings_from_dict` reads it."""
-    lines = ["[experiment]"]
-    for name in _READING_FIELDS:
-        value = str(getattr(readings, name)).replace("\\", "\\\\").replace('"', '\\"')
-        lines.append(f'{name} = "{value}"')
-    return "\n".join(lines) + "\n"
+    return _toml.dumps(readings_to_dict(readings))
 
 
 @dataclass(frozen=True)
@@ -181,7 +221,7 @@ class ExperimentSettings:
     methods: tuple[str, ...] = METHODS
     branches: tuple[str, ...] = field(default=PAPER_BRANCHES)
     engine: str = "fast"
-    readings: Readings = field(default_factory=Readings)
+    readings: Interpretation = field(default_factory=Interpretation)
 
     def __post_init__(self) -> None:
         owner = "ExperimentSettings"
@@ -207,8 +247,8 @@ class ExperimentSettings:
                     owner, "methods", f"unknown method {method!r}; choose from {', '.join(METHODS)}"
                 )
 
-        if not isinstance(self.readings, Readings):
-            raise config_error(owner, "readings", "readings must be a Readings")
+        if not isinstance(self.readings, Interpretation):
+            raise config_error(owner, "readings", "readings must be an Interpretation")
         if self.engine not in ENGINES:
             raise config_error(
                 owner, "engine", f"engine must be one of {ENGINES}, got {self.engine!r}"

@@ -36,14 +36,26 @@ from sgreward.core.generator import ActionEvaluation
 from sgreward.engines import SGRGenerator, make_generator
 from sgreward.errors import ConfigError, SensorInputError
 
-__all__ = ["MODES", "Mode", "SGRReward", "SensorFn", "env_name", "make_sgr_env", "sgr_info"]
+__all__ = ["REWARD_MODES", "Mode", "SGRReward", "SensorFn", "env_name", "make_sgr_env", "sgr_info"]
 
 SensorFn = Callable[[Any, dict[str, Any]], Any]
 """``sensors(obs, info) -> block``: extracts a step's sensor block, ``(n_inputs, n_sensors)``."""
 
 Mode = Literal["add", "replace"]
-MODES: tuple[Mode, ...] = ("add", "replace")
-"""``"add"``: ``r = r_env + M*`` (Eqs. 30-31); ``"replace"``: ``r = M*``."""
+REWARD_MODES: tuple[Mode, ...] = ("add", "replace")
+"""How the wrapped reward is made: ``"add"``: ``r = r_env + M*`` (Eqs. 30-31);
+``"replace"``: ``r = M*``. (Formerly ``MODES``, a deprecated alias: sweeps have modes too.)"""
+
+
+def __getattr__(name: str) -> Any:
+    if name == "MODES":
+        import warnings
+
+        warnings.warn(
+            f"{__name__}.MODES is deprecated; use REWARD_MODES", DeprecationWarning, stacklevel=2
+        )
+        return REWARD_MODES
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def check_mode(owner: str, mode: object) -> Mode:
@@ -64,30 +76,22 @@ def check_mode(owner: str, mode: object) -> Mode:
 def check_generator(owner: str, generator: object) -> SGRGenerator:
     """Check that ``generator`` offers the SGR generator API (a common slip: a config).
 
-    Accepts any :class:`~sgreward.SGRGenerator`: a :class:`~sgreward.RewardGenerator` or
-    a :class:`~sgreward.testing.reference.ReferenceGenerator` (see :func:`sgreward.make_generator`).
+    Accepts any :class:`~sgreward.SGRGenerator` (``isinstance``): a
+    :class:`~sgreward.RewardGenerator` or a
+    :class:`~sgreward.engines.reference.ReferenceGenerator` (see
+    :func:`sgreward.make_generator`).
 
     Raises:
         TypeError: Otherwise, saying how to build one.
     """
-    needed = (
-        "check_block",
-        "evaluate_action",
-        "begin_action",
-        "observe",
-        "end_action",
-        "copy",
-        "reset",
-        "begin_episode",
-    )
-    if not all(callable(getattr(generator, m, None)) for m in needed) or not isinstance(
+    if not isinstance(generator, SGRGenerator) or not isinstance(
         getattr(generator, "sensor_names", None), tuple
     ):
         raise TypeError(
             f"{owner}: generator must be an SGR generator, got {type(generator).__name__}; "
             "build one with RewardGenerator.from_config(config) or make_generator(config)"
         )
-    return generator  # type: ignore[return-value]
+    return generator
 
 
 def combine_reward(mode: Mode, env_reward: float, sgr_reward: float) -> float:

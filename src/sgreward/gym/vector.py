@@ -140,7 +140,7 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
         owner = f"SGRVectorReward on {self._name()}"
         self.mode: Mode = check_mode(owner, mode)
         n = self.num_envs
-        if hasattr(generators, "evaluate_action"):
+        if isinstance(generators, SGRGenerator):
             raise ConfigError(
                 f"{owner}: pass one generator per sub-environment ({n}) or a factory, e.g. "
                 "lambda: RewardGenerator.from_config(config); one generator cannot be shared",

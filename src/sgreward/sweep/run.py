@@ -33,7 +33,6 @@ import contextlib
 import dataclasses
 import hashlib
 import json
-import os
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -43,7 +42,7 @@ from typing import Any
 from sgreward import __version__
 from sgreward._io import folder_lock, remove_stale_temp_files, write_atomic
 from sgreward._jit import SOURCES_HASH
-from sgreward._parallel import loky_worker_init
+from sgreward._pool import map_unordered
 from sgreward._progress import Progress
 from sgreward.config import dump_config
 from sgreward.errors import ConfigError
@@ -208,25 +207,11 @@ def _dask(scheduler: str | None, jobs: int) -> Iterator[None]:
 def _execute(
     todo: list[Task], backend: str, jobs: int, scheduler: str | None
 ) -> Iterator[tuple[str, tuple[RunResult, ...]]]:
-    from joblib import Parallel, delayed
-
-    if backend == "loky":
-        if jobs <= 1:
-            yield from (run_task(t) for t in todo)
-            return
-        # Each worker watches this process and exits when it is gone (SIGKILL included).
-        parallel = Parallel(
-            n_jobs=jobs,
-            backend="loky",
-            return_as="generator_unordered",
-            initializer=loky_worker_init,
-            initargs=(os.getpid(),),
-        )
-        yield from parallel(delayed(run_task)(t) for t in todo)
+    if backend == "loky":  # each worker exits when this process is gone (sgreward._pool)
+        yield from map_unordered(run_task, todo, jobs)
         return
     with _dask(scheduler, jobs):
-        parallel = Parallel(n_jobs=-1, return_as="generator_unordered")
-        yield from parallel(delayed(run_task)(t) for t in todo)
+        yield from map_unordered(run_task, todo, jobs, backend="joblib")
 
 
 def _manifest(
@@ -381,9 +366,6 @@ def _execute_connected(
     if not todo:
         return
     if backend == "dask-connected":  # the client is already connected (_run_locked)
-        from joblib import Parallel, delayed
-
-        parallel = Parallel(n_jobs=-1, return_as="generator_unordered")
-        yield from parallel(delayed(run_task)(t) for t in todo)
+        yield from map_unordered(run_task, todo, jobs, backend="joblib")
         return
     yield from _execute(todo, backend, jobs, scheduler)

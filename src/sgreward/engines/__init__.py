@@ -4,16 +4,17 @@
   (:mod:`sgreward.core.sensor`) and a compiled transcription of libsvm's SVR solver
   (:mod:`sgreward.core.svr`); the experiment trains its SGR designs in one compiled loop
   (:mod:`sgreward.experiment.compiled`);
-* ``"reference"``: :class:`~sgreward.testing.reference.ReferenceGenerator`, the literal per-input
-  loop with one scikit-learn call per prediction.
+* ``"reference"``: :class:`~sgreward.engines.reference.ReferenceGenerator`, the literal
+  per-input loop with one scikit-learn call per prediction (the oracle the tests hold the
+  fast engine to, and the benchmarks' baseline).
 
-Both satisfy :class:`SGRGenerator`, which is what the wrappers, the replay and the
-experiment accept.
+Both satisfy :class:`SGRGenerator`, a runtime-checkable protocol: the wrappers, the replay
+and the experiment check ``isinstance(generator, SGRGenerator)``.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from sgreward._validation import config_error
 from sgreward.core.generator import ActionEvaluation, RewardGenerator
@@ -28,6 +29,7 @@ __all__ = ["ENGINES", "SGRGenerator", "make_generator"]
 ENGINES = ("fast", "reference")
 
 
+@runtime_checkable
 class SGRGenerator(Protocol):
     """What both engines offer: the batch and streaming APIs, copies and resets."""
 
@@ -78,7 +80,7 @@ def make_generator(
         config: A validated config.
         integration: Override of the config's integration method.
         engine: ``"fast"`` (:class:`RewardGenerator`, compiled per-sensor passes) or
-            ``"reference"`` (:class:`sgreward.testing.reference.ReferenceGenerator`, the literal
+            ``"reference"`` (:class:`sgreward.engines.reference.ReferenceGenerator`, the literal
             per-input loop with one scikit-learn call per prediction); same API, same
             numbers to 1e-9.
 
@@ -88,7 +90,7 @@ def make_generator(
     if engine == "fast":
         return RewardGenerator.from_config(config, integration)
     if engine == "reference":
-        from sgreward.testing.reference import ReferenceGenerator
+        from sgreward.engines.reference import ReferenceGenerator
 
         return ReferenceGenerator.from_config(config, integration)
     raise config_error(
