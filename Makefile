@@ -20,7 +20,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e '.[test,sb3,mujoco,dask,optuna,docs]'
+	$(PIP) install -e '.[test,sb3,mujoco,dask,optuna,docs,ros]'
 	touch $@
 
 install: $(VENV)/.installed  ## create .venv and install sgreward

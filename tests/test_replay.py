@@ -190,7 +190,7 @@ def test_cli_writes_results(
         rows = list(csv.DictReader(f))
     assert list(rows[0]) == [
         "index", "first_line", "last_line", "n_inputs", "t_start", "t_end", "reward",
-        *(f"M_E_{n}" for n in NAMES), *(f"active_{n}" for n in NAMES),
+        *(f"M_E_{n}" for n in NAMES), *(f"active_{n}" for n in NAMES), "warming_up", "alarm",
     ]  # fmt: skip
     reference = generator()
     for row, block in zip(rows, blocks, strict=True):

@@ -30,6 +30,16 @@ tail beyond the data):
   higher crossing than ``(max + m) / 2`` to keep its rate (readings never reach the
   raised part, so nothing is clipped that was not before).
 
+Thresholds the data cannot support are capped (:func:`sgreward.calibration.tail.tail_quantile`):
+where a fitted tail puts a test's threshold beyond the empirical bound, the bound is used
+instead and the test's method is ``"capped"`` (:attr:`SensorCalibration.methods`), so that
+no test is silently switched off by an extrapolation.
+
+The warm-up: until a sensor's history holds ``H`` inputs (Eq. 5's history; one input for
+the ``"last"`` predictor), its predictor has no full fit and its threshold has seen little
+or nothing; :func:`warmup_actions` counts those leading actions, which ``sgreward evaluate``
+marks ``warming_up`` and never counts as alarms, and the in-sample rate leaves them out.
+
 What SGR cannot see, whatever the constants: a sensor stuck at a normal non-zero value
 (perfectly predictable, normal in magnitude, never 0), and a fall of the level (Eq. 1
 looks only upwards).
@@ -47,13 +57,22 @@ from scipy import signal
 
 from sgreward._types import FloatArray
 from sgreward._validation import check_number, real_array
-from sgreward.calibration.tail import upper_quantile
+from sgreward.calibration.tail import TailEstimate, tail_quantile
 from sgreward.config import SGRConfig, paper_config
 from sgreward.core.generator import RewardGenerator
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
+from sgreward.replay.log import warming_up
 
-__all__ = ["INDICATORS", "Calibration", "SensorCalibration", "calibrate", "fit_calibration"]
+__all__ = [
+    "INDICATORS",
+    "Calibration",
+    "SensorCalibration",
+    "calibrate",
+    "fit_calibration",
+    "warming_up",
+    "warmup_actions",
+]
 
 #: The indicators a calibration sets, in the order of the rates it reports.
 INDICATORS = ("magnitude", "predictability", "no_input")
@@ -78,6 +97,10 @@ class SensorCalibration:
         maxima: Per-action maxima of ``mu``, ``D`` and ``d`` (for the report's plot).
         replaced: The error above which the SVR's Eq. 4 would have fired, where the linear
             predictor replaced it (``choose_predictor``); else ``None``.
+        tails: How each test's threshold was found (:data:`INDICATORS` order;
+            ``None`` for a test that is off).
+        warmup: Leading normal actions during which the sensor was warming up
+            (:func:`warmup_actions`).
     """
 
     name: str
@@ -90,6 +113,25 @@ class SensorCalibration:
     measured: tuple[float, float, float]
     maxima: tuple[FloatArray, FloatArray, FloatArray]
     replaced: float | None = None
+    tails: tuple[TailEstimate | None, TailEstimate | None, TailEstimate | None] = (
+        None,
+        None,
+        None,
+    )
+    warmup: int = 0
+
+    @property
+    def methods(self) -> dict[str, str]:
+        """Per test, how its threshold was found: empirical, gpd, capped, or off."""
+        return {
+            name: "off" if tail is None else tail.method
+            for name, tail in zip(INDICATORS, self.tails, strict=True)
+        }
+
+    @property
+    def capped(self) -> list[str]:
+        """The tests whose fitted threshold was capped at the empirical bound."""
+        return [name for name, method in self.methods.items() if method == "capped"]
 
 
 @dataclass(frozen=True)
@@ -101,7 +143,10 @@ class Calibration:
         sensors: One :class:`SensorCalibration` per sensor.
         false_alarm: The requested rate per action, over all sensors and indicators.
         n_actions: Actions of normal operation used.
-        measured: The share of those actions on which any sensor indicated danger.
+        measured: The share of those actions on which any sensor indicated danger, the
+            warm-up actions left out.
+        warmup: Leading actions during which some sensor was warming up.
+        warmup_alarms: Of those, how many indicated danger (never counted as alarms).
     """
 
     config: SGRConfig
@@ -109,6 +154,13 @@ class Calibration:
     false_alarm: float
     n_actions: int
     measured: float
+    warmup: int = 0
+    warmup_alarms: int = 0
+
+    @property
+    def capped(self) -> list[tuple[str, str]]:
+        """``(sensor, test)`` of every threshold capped at its empirical bound."""
+        return [(s.name, test) for s in self.sensors for test in s.capped]
 
 
 def _blocks(
@@ -146,6 +198,17 @@ def _blocks(
     if not blocks:
         raise SensorInputError("normal holds no action")
     return blocks
+
+
+def warmup_actions(lengths: Iterable[int], spec: SensorSpec) -> int:
+    """How many leading actions of these lengths (inputs each) a sensor warms up for."""
+    seen = count = 0
+    for n in lengths:
+        if not warming_up(spec, seen):
+            break
+        count += 1
+        seen += int(n)
+    return count
 
 
 def _spec_for(item: str | SensorSpec) -> tuple[str, SensorSpec | None]:
@@ -215,9 +278,11 @@ def fit_calibration(
     p = alpha / tests
     specs: list[SensorSpec] = []
     found: list[tuple[float, float, FloatArray]] = []
+    theta_tails: list[TailEstimate] = []
     for j, (name, given) in enumerate(named):
         template = templates.get(name, base.sensors[0])
-        level, theta, delta_low, mu_max = _magnitude(blocks, j, p, name, template.beta)
+        level, theta_tail, delta_low, mu_max = _magnitude(blocks, j, p, name, template.beta)
+        theta = theta_tail.value
         low = float(min(0.0, data[:, j].min()))
         if given is not None:  # the given range, widened upwards if the rate needs it
             lo, hi = given.min, max(given.max, 2.0 * theta - delta_low)
@@ -246,11 +311,13 @@ def fit_calibration(
             )
         )
         found.append((level, theta, mu_max))
+        theta_tails.append(theta_tail)
     err_max, zero_max = _errors_and_zeros(blocks, specs, base)
-    errors = [
-        upper_quantile(e, p, f"prediction error of {spec.name!r}")
+    error_tails = [
+        tail_quantile(e, p, f"prediction error of {spec.name!r}")
         for spec, e in zip(specs, err_max, strict=True)
     ]
+    errors = [t.value for t in error_tails]
     replaced: list[float | None] = [None] * len(specs)
     svr = [j for j, spec in enumerate(specs) if spec.predictor.kind == "svr"]
     if choose_predictor and svr:
@@ -263,36 +330,54 @@ def fit_calibration(
         ]
         err_linear, _ = _errors_and_zeros([block[:, svr] for block in blocks], linear, base)
         for j, spec_linear, err in zip(svr, linear, err_linear, strict=True):
-            q_linear = upper_quantile(err, p, f"prediction error of {specs[j].name!r}")
-            if q_linear < errors[j]:
-                replaced[j], errors[j] = errors[j], q_linear
-                specs[j], err_max[j] = spec_linear, err
+            linear_tail = tail_quantile(err, p, f"prediction error of {specs[j].name!r}")
+            if linear_tail.value < errors[j]:
+                replaced[j], errors[j] = errors[j], linear_tail.value
+                specs[j], err_max[j], error_tails[j] = spec_linear, err, linear_tail
     final, calibrated = [], []
+    zero_tails: list[TailEstimate | None] = []
     for j, spec in enumerate(specs):
         level, theta, mu_max = found[j]
         span = spec.max - spec.min
         error = max(errors[j], 1e-6 * span)
         if kinds[j] == "busy":
-            zeros = max(upper_quantile(zero_max[j], p, f"zero runs of {spec.name!r}"),
-                        float(zero_max[j].max())) + 1.0  # fmt: skip
+            zero_tail = tail_quantile(zero_max[j], p, f"zero runs of {spec.name!r}")
+            zeros = max(zero_tail.value, float(zero_max[j].max())) + 1.0
             k = zeros / _LN2
+            zero_tails.append(zero_tail)
         else:
             zeros, k = math.inf, _K_OFF
+            zero_tails.append(None)
         s = min(error * error / _LN2, 1e30)
         final.append(dataclasses.replace(spec, s=s, k=min(k, _K_OFF)))
         calibrated.append((spec.name, kinds[j], level, theta, error, zeros))
     config = base.replace(sensors=tuple(final), source=None)
-    measured, any_rate = _measure(blocks, config)
+    lengths = [block.shape[0] for block in blocks]
+    warmups = [warmup_actions(lengths, spec) for spec in config.sensors]
+    warmup = max(warmups)
+    measured, any_rate, warmup_alarms = _measure(blocks, config, warmup)
     out = []
     for j, (name, kind, level, theta, error, zeros) in enumerate(calibrated):
         rate = (p, p, p if kind == "busy" else 0.0)
         maxima = (found[j][2], err_max[j], zero_max[j])
+        tails = (theta_tails[j], error_tails[j], zero_tails[j])
         out.append(
             SensorCalibration(
-                name, kind, level, theta, error, zeros, rate, measured[j], maxima, replaced[j]
+                name,
+                kind,
+                level,
+                theta,
+                error,
+                zeros,
+                rate,
+                measured[j],
+                maxima,
+                replaced[j],
+                tails,
+                warmups[j],
             )
         )
-    return Calibration(config, tuple(out), alpha, len(blocks), any_rate)
+    return Calibration(config, tuple(out), alpha, len(blocks), any_rate, warmup, warmup_alarms)
 
 
 def calibrate(
@@ -310,7 +395,7 @@ def calibrate(
 
 def _magnitude(
     blocks: list[FloatArray], j: int, p: float, name: str, beta: float
-) -> tuple[float, float, float, FloatArray]:
+) -> tuple[float, TailEstimate, float, FloatArray]:
     """Column ``j`` under Eqs. 1-3: ``(m, theta, lowest delta, per-action max of mu)``.
 
     ``delta`` (Eq. 3) follows the running means from ``delta0 = m``; its lowest value
@@ -327,7 +412,7 @@ def _magnitude(
     level = float(np.concatenate([b[:, j] for b in blocks]).mean())
     # delta_t = delta_{t-1} + beta (mu_t - delta_{t-1}), from delta0 = m (a linear filter)
     delta, _ = signal.lfilter([beta], [1.0, beta - 1.0], mu, zi=[(1.0 - beta) * level])
-    theta = upper_quantile(maxima, p, f"running mean of {name!r}")
+    theta = tail_quantile(maxima, p, f"running mean of {name!r}")
     return level, theta, float(min(delta.min(), level)), maxima
 
 
@@ -357,20 +442,32 @@ def _errors_and_zeros(
 
 
 def _measure(
-    blocks: list[FloatArray], config: SGRConfig
-) -> tuple[list[tuple[float, float, float]], float]:
-    """In sample: per sensor, the share of actions each indicator fired on; and any sensor."""
+    blocks: list[FloatArray], config: SGRConfig, warmup: int = 0
+) -> tuple[list[tuple[float, float, float]], float, int]:
+    """In sample: per sensor, the share of actions each indicator fired on; any sensor.
+
+    The share of any sensor leaves the first ``warmup`` actions out; the third value is
+    how many of those indicated danger.
+    """
     gen = RewardGenerator.from_config(config)
     n = len(config.sensors)
     fired = np.zeros((n, 3))
-    any_active = 0
-    for block in blocks:
+    any_active = warmup_alarms = 0
+    for a, block in enumerate(blocks):
         result = gen.evaluate_action(block, trace=True)
         trace = result.trace
         assert trace is not None
         fired[:, 0] += (trace.e_m < 0.5).any(axis=0)
         fired[:, 1] += (trace.e_p < 0.5).any(axis=0)
         fired[:, 2] += (trace.e_t < 0.5).any(axis=0)
-        any_active += bool(result.active.any())
+        if a < warmup:
+            warmup_alarms += bool(result.active.any())
+        else:
+            any_active += bool(result.active.any())
     rates = fired / len(blocks)
-    return [tuple(float(v) for v in row) for row in rates], any_active / len(blocks)  # type: ignore[misc]
+    counted = max(len(blocks) - warmup, 1)
+    return (
+        [tuple(float(v) for v in row) for row in rates],  # type: ignore[misc]
+        any_active / counted,
+        warmup_alarms,
+    )

@@ -23,11 +23,12 @@ import numpy as np
 from sgreward._io import TempFiles
 from sgreward._types import FloatArray
 from sgreward.calibration.fit import INDICATORS, Calibration, SensorCalibration
+from sgreward.calibration.tail import CAP_FACTOR, TailEstimate
 from sgreward.config import dump_config
 from sgreward.core.indicators import magnitude, no_input, predictability
 from sgreward.core.sensor import SensorSpec
 
-__all__ = ["calibration_summary", "write_calibration"]
+__all__ = ["calibration_summary", "capped_lines", "write_calibration"]
 
 
 def calibration_summary(cal: Calibration) -> dict[str, Any]:
@@ -54,14 +55,64 @@ def calibration_summary(cal: Calibration) -> dict[str, Any]:
                 },
                 "rate_set": dict(zip(INDICATORS, found.rate, strict=True)),
                 "rate_measured": dict(zip(INDICATORS, found.measured, strict=True)),
+                "method": found.methods,
+                "tails": {
+                    name: None if tail is None else _tail(tail)
+                    for name, tail in zip(INDICATORS, found.tails, strict=True)
+                },
+                "warmup_actions": found.warmup,
             }
         )
     return {
         "false_alarm": cal.false_alarm,
         "actions": cal.n_actions,
         "any_sensor_rate_measured": cal.measured,
+        "warmup_actions": cal.warmup,
+        "warmup_alarms": cal.warmup_alarms,
+        "capped": [{"sensor": name, "test": test} for name, test in cal.capped],
         "sensors": sensors,
     }
+
+
+def _finite(v: float | None) -> float | str | None:
+    return v if v is None or math.isfinite(v) else "inf"
+
+
+def _tail(tail: TailEstimate) -> dict[str, Any]:
+    return {
+        "method": tail.method,
+        "value": tail.value,
+        "fitted": _finite(tail.fitted),
+        "bound": tail.bound,
+        "largest_normal": tail.largest,
+    }
+
+
+#: What each test's threshold is a threshold of, for the report.
+_STATISTIC = {
+    "magnitude": "running mean (Eq. 2)",
+    "predictability": "prediction error (Eq. 5)",
+    "no_input": "zero run (Eq. 8)",
+}
+
+
+def capped_lines(cal: Calibration) -> list[str]:
+    """One sentence per capped threshold (for stderr and ``calibration.md``)."""
+    lines = []
+    for found in cal.sensors:
+        for name, tail in zip(INDICATORS, found.tails, strict=True):
+            if tail is None or tail.method != "capped":
+                continue
+            fitted = "no finite value" if tail.fitted is None or math.isinf(tail.fitted) else (
+                f"{tail.fitted:.6g}"
+            )  # fmt: skip
+            lines.append(
+                f"sensor {found.name!r}, {name} test: the fitted tail put the threshold of the "
+                f"{_STATISTIC[name]} at {fitted}, beyond what the data support (largest normal "
+                f"value {tail.largest:.6g}); capped at the empirical bound {tail.bound:.6g} "
+                f"(median + {CAP_FACTOR:g} x the largest value's distance from it)"
+            )
+    return lines
 
 
 def _rate(v: float) -> str:
@@ -74,11 +125,12 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
         "",
         f"{cal.n_actions} actions of normal operation; requested false-alarm rate "
         f"{cal.false_alarm:g} per action over all sensors and indicators; measured on the "
-        f"same data: {cal.measured:.2e}.",
+        f"same data: {cal.measured:.2e} (the {cal.warmup} warm-up actions left out).",
         "",
         "| sensor | kind | level | Eq. 1 fires above (mean) | predictor | Eq. 4 above (error) | "
-        "Eq. 7 above (zeros) | rate set M / P / T | measured M / P / T |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "Eq. 7 above (zeros) | rate set M / P / T | measured M / P / T | threshold from "
+        "M / P / T |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary["sensors"]:
         zeros = "off" if s["zero_run_threshold"] is None else f"{s['zero_run_threshold']:.1f}"
@@ -87,12 +139,32 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
         predictor = s["predictor"]
         if s["svr_error_threshold_replaced"] is not None:
             predictor += f" (SVR's errors up to {s['svr_error_threshold_replaced']:.6g})"
+        methods = " / ".join(s["method"].values())
         lines.append(
             f"| {s['name']} | {s['kind']} | {s['level']:.6g} | {s['magnitude_threshold']:.6g} "
             f"| {predictor} | {s['prediction_error_threshold']:.6g} | {zeros} | {rates} "
-            f"| {measured} |"
+            f"| {measured} | {methods} |"
         )
+    capped = capped_lines(cal)
     lines += [
+        "",
+        "Thresholds come from the empirical quantile where the log holds enough actions, "
+        "else from a generalized Pareto tail (gpd); a fitted tail beyond the empirical bound "
+        f"(median + {CAP_FACTOR:g} x the largest normal value's distance from it) is capped "
+        "there (capped), so that no test is silently switched off.",
+    ]
+    if capped:
+        lines += ["", "## Capped thresholds", "", *(f"* {line}." for line in capped)]
+    lines += [
+        "",
+        "## Warm-up",
+        "",
+        f"The first {cal.warmup} actions are a warm-up (a sensor's predictor has not yet "
+        "been fitted on a full history, or its threshold has seen no data): `sgreward "
+        "evaluate` marks them `warming_up` and never counts them as alarms. "
+        f"{cal.warmup_alarms} of them indicated danger on this log. Per sensor: "
+        + ", ".join(f"{s['name']} {s['warmup_actions']}" for s in summary["sensors"])
+        + ".",
         "",
         "A *silent* sensor (mostly 0 in normal operation) has Eq. 7 switched off. SGR cannot "
         "see a sensor stuck at a normal non-zero value, nor a fall of the level.",

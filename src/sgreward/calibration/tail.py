@@ -8,12 +8,21 @@ exceedances of the largest 5% (at least 20) over their threshold ``u`` are fitte
 generalized Pareto distribution (:data:`scipy.stats.genpareto`, maximum likelihood, location
 0), whose quantile extrapolates (Pickands-Balkema-de Haan). The estimate is never below
 the largest value seen.
+
+A fitted tail can lie far beyond anything the data support: a heavy tail (shape > 0) at a
+rate far below ``1 / n`` extrapolates to thresholds that no reading ever reaches, which
+switches the test off without a word (seen on a real machine's log: a threshold of 832,469
+on a sensor whose maximum was 15,164). :func:`tail_quantile` therefore caps the fitted
+value at an empirical bound, the median of the maxima plus :data:`CAP_FACTOR` times the
+largest maximum's distance from it, and says which method it used
+(:class:`TailEstimate`: ``"empirical"``, ``"gpd"`` or ``"capped"``).
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
@@ -21,14 +30,50 @@ from scipy import stats
 from sgreward._types import FloatArray
 from sgreward.errors import ConfigError
 
-__all__ = ["EMPIRICAL_EXCEEDANCES", "MIN_EXPECTED", "min_samples", "upper_quantile"]
+__all__ = [
+    "CAP_FACTOR",
+    "EMPIRICAL_EXCEEDANCES",
+    "MIN_EXPECTED",
+    "TAIL_METHODS",
+    "TailEstimate",
+    "min_samples",
+    "tail_quantile",
+    "upper_quantile",
+]
 
 #: Expected exceedances above which the empirical quantile is used.
 EMPIRICAL_EXCEEDANCES = 10
 #: Fewest expected exceedances ``n p`` the tail model may extrapolate from.
 MIN_EXPECTED = 0.05
+#: A fitted tail quantile beyond ``median + CAP_FACTOR (max - median)`` of the maxima is
+#: capped there: the data support no threshold that far out.
+CAP_FACTOR = 3.0
+#: How :func:`tail_quantile` found its value.
+TAIL_METHODS: tuple[str, ...] = ("empirical", "gpd", "capped")
 _TAIL_SHARE = 0.05
 _MIN_TAIL = 20
+
+
+@dataclass(frozen=True)
+class TailEstimate:
+    """An upper quantile and how it was found.
+
+    Attributes:
+        value: The quantile used (capped, if ``method == "capped"``).
+        method: ``"empirical"`` (enough exceedances in the data), ``"gpd"`` (a generalized
+            Pareto tail beyond them) or ``"capped"`` (the fitted tail lay beyond the
+            empirical bound, ``value`` is that bound).
+        fitted: The generalized Pareto quantile before any cap (``None`` if empirical;
+            ``inf`` if the fit gave no finite quantile).
+        bound: The empirical bound ``median + CAP_FACTOR (max - median)`` of the maxima.
+        largest: The largest maximum seen.
+    """
+
+    value: float
+    method: str
+    fitted: float | None
+    bound: float
+    largest: float
 
 
 def min_samples(p: float) -> int:
@@ -37,7 +82,7 @@ def min_samples(p: float) -> int:
 
 
 def upper_quantile(maxima: FloatArray, p: float, what: str = "statistic") -> float:
-    """The value a per-action maximum exceeds with probability ``p``.
+    """The value a per-action maximum exceeds with probability ``p`` (capped, see the module).
 
     Args:
         maxima: One maximum per action of normal operation, finite.
@@ -45,7 +90,25 @@ def upper_quantile(maxima: FloatArray, p: float, what: str = "statistic") -> flo
         what: What the maxima are, for the error message.
 
     Returns:
-        The estimate, at least ``max(maxima)``.
+        :attr:`TailEstimate.value` of :func:`tail_quantile`: at least ``max(maxima)``.
+
+    Raises:
+        ConfigError: If there are fewer than :func:`min_samples` maxima.
+    """
+    return tail_quantile(maxima, p, what).value
+
+
+def tail_quantile(maxima: FloatArray, p: float, what: str = "statistic") -> TailEstimate:
+    """The value a per-action maximum exceeds with probability ``p``, and how it was found.
+
+    Args:
+        maxima: One maximum per action of normal operation, finite.
+        p: The exceedance probability, in (0, 1).
+        what: What the maxima are, for the error message.
+
+    Returns:
+        A :class:`TailEstimate`; its value is at least ``max(maxima)`` and at most the
+        empirical bound ``median + CAP_FACTOR (max - median)`` unless empirical.
 
     Raises:
         ConfigError: If there are fewer than :func:`min_samples` maxima.
@@ -59,17 +122,23 @@ def upper_quantile(maxima: FloatArray, p: float, what: str = "statistic") -> flo
             "operation or ask for a larger false_alarm",
             field="false_alarm",
         )
+    largest = float(x[-1])
+    median = float(np.median(x))
+    bound = median + CAP_FACTOR * (largest - median)
     if n * p >= EMPIRICAL_EXCEEDANCES:
-        return float(np.quantile(x, 1.0 - p, method="higher"))
+        return TailEstimate(
+            float(np.quantile(x, 1.0 - p, method="higher")), "empirical", None, bound, largest
+        )
     k = max(_MIN_TAIL, int(_TAIL_SHARE * n))
     u = x[n - k - 1]
     excess = x[n - k :] - u
     if excess.max() <= 0.0:  # the tail is flat (ties at the top): nothing to extrapolate
-        return float(x[-1])
+        return TailEstimate(largest, "empirical", None, bound, largest)
     with warnings.catch_warnings():  # the optimizer's own warnings on awkward samples
         warnings.simplefilter("ignore")
         shape, _, scale = stats.genpareto.fit(excess, floc=0.0)
-    q = u + stats.genpareto.ppf(1.0 - p * n / k, shape, loc=0.0, scale=scale)
-    if not math.isfinite(q):
-        q = x[-1] + (x[-1] - u)
-    return float(max(q, x[-1]))
+    q = float(u + stats.genpareto.ppf(1.0 - p * n / k, shape, loc=0.0, scale=scale))
+    fitted = q if math.isfinite(q) else math.inf
+    if fitted > bound:
+        return TailEstimate(max(bound, largest), "capped", fitted, bound, largest)
+    return TailEstimate(max(fitted, largest), "gpd", fitted, bound, largest)

@@ -80,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
     add_search_parser(sub)
     add_compile_parser(sub)
+    __import__("sgreward.cli.inspect", fromlist=["x"]).add_inspect_parser(sub)  # sgreward inspect
     return parser
 
 

@@ -1,6 +1,7 @@
 """``sgreward calibrate``: set every sensor's constants from a log of normal operation.
 
-A thin layer over :func:`sgreward.replay.log.read_blocks`,
+A thin layer over :func:`sgreward.replay.log.read_blocks` (a CSV log) or
+:func:`sgreward.replay.bag.read_bag_blocks` (a ROS 2 bag),
 :func:`sgreward.calibration.fit_calibration` and
 :func:`sgreward.calibration.report.write_calibration`.
 """
@@ -13,21 +14,26 @@ from pathlib import Path
 
 from sgreward._io import STDIN, log_header, output_folder
 from sgreward.calibration.fit import fit_calibration
-from sgreward.calibration.report import write_calibration
+from sgreward.calibration.report import capped_lines, write_calibration
+from sgreward.cli.evaluate import add_action_options, check_action_options
 from sgreward.config import load_config, paper_config
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.replay.log import read_blocks
+from sgreward.replay.bag import bag_sensors, is_bag, read_bag_blocks
+from sgreward.replay.log import LogReplay, read_blocks
 
 __all__ = ["add_calibrate_parser", "run_calibrate"]
 
 DESCRIPTION = """\
-Set each sensor's SGR constants (min, max, N, delta0, S, k) from a CSV log of normal
-operation, so that normal operation indicates danger on at most --false-alarm of its
-actions (over all sensors and indicators) and departures beyond it do. Writes the config
-to --out and calibration.png (each normal action's lowest indicator value against the 0.5
-line), calibration.md and calibration.json (thresholds; rates set and measured) beside it.
-The config is read by `sgreward evaluate --config` and RewardGenerator.from_config.
+Set each sensor's SGR constants (min, max, N, delta0, S, k) from a log of normal
+operation (a CSV, or a ROS 2 bag read from the topics and fields of --config's sensors),
+so that normal operation indicates danger on at most --false-alarm of its actions (over
+all sensors and indicators) and departures beyond it do. Writes the config to --out and
+calibration.png (each normal action's lowest indicator value against the 0.5 line),
+calibration.md and calibration.json (thresholds and how each was found; rates set and
+measured; the warm-up) beside it. A fitted tail beyond what the data support is capped at
+an empirical bound and reported (--strict: exit status 1 then). The config is read by
+`sgreward evaluate --config` and RewardGenerator.from_config.
 """
 
 
@@ -41,7 +47,11 @@ def add_calibrate_parser(
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("log", metavar="LOG.csv", help="the log of normal operation")
+    p.add_argument(
+        "log",
+        metavar="LOG",
+        help="the log of normal operation: a CSV, a rosbag2 folder or an .mcap file",
+    )
     p.add_argument("--out", required=True, metavar="FILE.toml", help="the config to write")
     p.add_argument(
         "--false-alarm",
@@ -50,11 +60,7 @@ def add_calibrate_parser(
         metavar="P",
         help="false-alarm rate per action over all sensors and indicators (default 1e-3)",
     )
-    group = p.add_mutually_exclusive_group(required=True)
-    group.add_argument("--inputs-per-action", type=int, metavar="N", help="rows per action")
-    group.add_argument(
-        "--action-column", metavar="NAME", help="a column labelling the action instead"
-    )
+    add_action_options(p)
     p.add_argument(
         "--sensors",
         nargs="+",
@@ -75,7 +81,13 @@ def add_calibrate_parser(
         metavar="FILE",
         help="where gamma_e, the integration, beta, gamma_t and the predictor come from: a "
         "sensor's own if FILE has a sensor of that name, else its first sensor's (default: "
-        "the paper's config)",
+        "the paper's config); for a bag, its sensors' topics and fields (needed)",
+    )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit with status 1 if a threshold had to be capped at its empirical bound "
+        "(the files are written all the same, the cap reported in calibration.md)",
     )
     p.add_argument(
         "--report",
@@ -112,6 +124,14 @@ def _ranges(items: list[str]) -> dict[str, tuple[float, float]]:
 def run_calibrate(args: argparse.Namespace) -> int:
     """``sgreward calibrate``: returns 0; raises :class:`~sgreward.SGRError` on bad input."""
     log, out = Path(args.log), Path(args.out)
+    bag = args.log != STDIN and is_bag(log)
+    check_action_options(args, bag)
+    if bag and args.config is None:
+        raise ConfigError(
+            "calibrating from a bag needs --config: a config whose [[sensor]] tables name "
+            "each sensor's topic and field (sgreward inspect BAG lists them)",
+            field="config",
+        )
     base = paper_config() if args.config is None else load_config(args.config)
     skip = {c for c in (args.action_column, args.time_column) if c}
     if args.log == STDIN and not args.sensors:
@@ -119,7 +139,14 @@ def run_calibrate(args: argparse.Namespace) -> int:
             "LOG '-' (standard input) needs --sensors: the header cannot be read twice",
             field="sensors",
         )
-    names = args.sensors or [h for h in log_header(log) if h and h not in skip]
+    if bag:
+        sources = {s.name: s for s in bag_sensors(base)}
+        names = args.sensors or list(sources)
+        unknown_names = [n for n in names if n not in sources]
+        if unknown_names:
+            raise ConfigError(f"--sensors {unknown_names} are not sensors of {args.config}")
+    else:
+        names = args.sensors or [h for h in log_header(log) if h and h not in skip]
     if not names:
         raise SensorInputError(f"{log}:1: no sensor columns in the header")
     ranges = _ranges(args.range)
@@ -132,9 +159,22 @@ def run_calibrate(args: argparse.Namespace) -> int:
         SensorSpec(n, *ranges[n], predictor=predictor.get(n, default)) if n in ranges else n
         for n in names
     ]
-    reader = read_blocks(
-        log, tuple(names), args.inputs_per_action, args.action_column, args.skip_bad
-    )
+    reader: LogReplay
+    if bag:
+        reader = read_bag_blocks(
+            log,
+            [sources[n] for n in names],
+            inputs_per_action=args.inputs_per_action,
+            action_duration=args.action_duration,
+            action_topic=args.action_topic,
+            action_field=args.action_field,
+            skip_bad=args.skip_bad,
+            clock_topic=args.clock_topic,
+        )
+    else:
+        reader = read_blocks(
+            log, tuple(names), args.inputs_per_action, args.action_column, args.skip_bad
+        )
     blocks = [block for block, _, _ in reader.blocks()]
     with output_folder(out.parent if str(out.parent) else Path("."), replaces=False):
         cal = fit_calibration(
@@ -142,7 +182,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
         )
         write_calibration(cal, out, plot=not args.no_plot, report=args.report)
     if reader.skipped:
-        print(f"sgreward calibrate: skipped {reader.skipped} bad rows", file=sys.stderr)
+        what = "messages" if bag else "rows"
+        print(f"sgreward calibrate: skipped {reader.skipped} bad {what}", file=sys.stderr)
+    capped = capped_lines(cal)
+    for line in capped:
+        print(f"sgreward calibrate: {line}", file=sys.stderr)
     for c in cal.sensors:
         if c.replaced is not None:
             print(
@@ -152,6 +196,13 @@ def run_calibrate(args: argparse.Namespace) -> int:
     print(
         f"calibrated {len(names)} sensors from {cal.n_actions} actions ({reader.rows} rows); "
         f"normal actions indicating danger: {cal.measured:.2e} (requested "
-        f"{args.false_alarm:g}) -> {out}"
+        f"{args.false_alarm:g}; warm-up: {cal.warmup} actions) -> {out}"
     )
+    if capped and args.strict:
+        print(
+            f"sgreward calibrate: --strict: {len(capped)} thresholds capped (see "
+            "calibration.md); exit status 1",
+            file=sys.stderr,
+        )
+        return 1
     return 0

@@ -1,7 +1,8 @@
 """``sgreward evaluate``: replay a recorded sensor log through SGR (command line).
 
-A thin layer over :func:`sgreward.replay.evaluate_log` and
-:func:`sgreward.replay.report.write_replay`.
+A thin layer over :func:`sgreward.replay.evaluate_log` (a CSV log),
+:func:`sgreward.replay.bag.evaluate_bag` (a ROS 2 bag: a rosbag2 folder or an ``.mcap``
+file) and :func:`sgreward.replay.report.write_replay`.
 """
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ from pathlib import Path
 from sgreward._io import STDIN, output_folder
 from sgreward.config import load_config
 from sgreward.engines import ENGINES, make_generator
+from sgreward.errors import ConfigError
 from sgreward.registry import integration_names
-from sgreward.replay.log import evaluate_log
+from sgreward.replay.bag import REORDER_WINDOW, bag_sensors, evaluate_bag, is_bag
+from sgreward.replay.log import LogReplay, evaluate_log
 from sgreward.replay.report import write_replay
 
 __all__ = ["add_evaluate_parser", "run_evaluate"]
@@ -26,25 +29,26 @@ def add_evaluate_parser(
     """Register ``sgreward evaluate`` (its ``func`` is :func:`run_evaluate`)."""
     p = subparsers.add_parser(
         "evaluate",
-        help="replay a recorded sensor log (CSV) through SGR",
+        help="replay a recorded sensor log (CSV or a ROS 2 bag) through SGR",
         description=(
-            "Evaluate every action of a recorded sensor log with SGR. The CSV has a header "
+            "Evaluate every action of a recorded sensor log with SGR. A CSV has a header "
             "row and a column per sensor named as in the config (other columns are ignored). "
-            "Writes actions.csv, evaluations.png, config.toml and summary.json into --out."
+            "A ROS 2 bag (a rosbag2 folder, sqlite3 or MCAP storage, or an .mcap file; needs "
+            "the [ros] extra) is read from each sensor's topic and field in the config. "
+            "Writes actions.csv (warm-up actions marked, never alarms), evaluations.png, "
+            "config.toml and summary.json into --out."
         ),
     )
-    p.add_argument("log", metavar="LOG.csv", help="the sensor log (a file, or - for stdin)")
+    p.add_argument(
+        "log",
+        metavar="LOG",
+        help="the sensor log: a CSV file (- for stdin), a rosbag2 folder or an .mcap file",
+    )
     p.add_argument("--config", required=True, metavar="FILE", help="the SGR config (TOML)")
-    group = p.add_mutually_exclusive_group(required=True)
-    group.add_argument(
-        "--inputs-per-action", type=int, metavar="N", help="a fixed number of rows per action"
+    add_action_options(p)
+    p.add_argument(
+        "--time-column", metavar="NAME", help="a CSV column of times, reported per action"
     )
-    group.add_argument(
-        "--action-column",
-        metavar="NAME",
-        help="a column labelling the action; a new action starts where the label changes",
-    )
-    p.add_argument("--time-column", metavar="NAME", help="a column of times, reported per action")
     p.add_argument(
         "--integration",
         choices=integration_names(),  # sgreward.registry.INTEGRATIONS
@@ -58,32 +62,112 @@ def add_evaluate_parser(
         help="evaluation engine (default: fast; reference: the literal per-input loop)",
     )
     p.add_argument("--out", metavar="DIR", help="output directory (default: ./<log name>-sgr)")
-    p.add_argument("--skip-bad", action="store_true", help="skip malformed rows and count them")
+    p.add_argument(
+        "--skip-bad", action="store_true", help="skip malformed rows (bag: messages), count them"
+    )
     p.add_argument("--no-plot", action="store_true", help="do not draw evaluations.png")
     p.set_defaults(func=run_evaluate)
     return p
 
 
+def add_action_options(p: argparse.ArgumentParser) -> None:
+    """How a log is cut into actions (shared by ``evaluate`` and ``calibrate``)."""
+    group = p.add_mutually_exclusive_group(required=True)
+    group.add_argument(
+        "--inputs-per-action", type=int, metavar="N", help="a fixed number of inputs per action"
+    )
+    group.add_argument(
+        "--action-column",
+        metavar="NAME",
+        help="CSV: a column labelling the action; a new action starts where the label changes",
+    )
+    group.add_argument(
+        "--action-duration",
+        type=float,
+        metavar="SECONDS",
+        help="bag: actions of a fixed duration, from the first input",
+    )
+    group.add_argument(
+        "--action-topic",
+        metavar="TOPIC",
+        help="bag: a topic of action labels; a new action starts where the label changes",
+    )
+    p.add_argument(
+        "--action-field",
+        default="data",
+        metavar="PATH",
+        help="bag: the label's field in --action-topic's messages (default: data)",
+    )
+    p.add_argument(
+        "--clock-topic",
+        metavar="TOPIC",
+        help="bag: the topic whose messages make inputs (default: the first sensor's)",
+    )
+    p.add_argument(
+        "--reorder-window",
+        type=float,
+        default=REORDER_WINDOW,
+        metavar="SECONDS",
+        help=f"bag: seconds of header stamps held to merge topics in stamp order "
+        f"(default {REORDER_WINDOW:g})",
+    )
+
+
+def check_action_options(args: argparse.Namespace, bag: bool) -> None:
+    """Refuse the options of the other kind of log."""
+    if bag and args.action_column is not None:
+        raise ConfigError("--action-column is for a CSV log; for a bag use --action-topic")
+    if bag and getattr(args, "time_column", None):
+        raise ConfigError("--time-column is for a CSV log; a bag's inputs carry their times")
+    if not bag:
+        for flag, value in (
+            ("--action-duration", args.action_duration),
+            ("--action-topic", args.action_topic),
+            ("--clock-topic", args.clock_topic),
+        ):
+            if value is not None:
+                raise ConfigError(f"{flag} is for a ROS 2 bag (a folder or an .mcap file)")
+
+
 def run_evaluate(args: argparse.Namespace) -> int:
     """``sgreward evaluate``: returns 0; raises :class:`~sgreward.SGRError` on bad input."""
     log = Path(args.log)  # "-" is standard input (sgreward._io.open_log)
-    stem = "stdin" if args.log == STDIN else log.stem
+    bag = args.log != STDIN and is_bag(log)
+    check_action_options(args, bag)
+    stem = "stdin" if args.log == STDIN else (log.name if log.is_dir() else log.stem)
     out = Path(args.out) if args.out else Path.cwd() / f"{stem}-sgr"
     config = load_config(args.config)
+    check_engine(config, args.engine)
     generator = make_generator(config, args.integration, args.engine)
     with output_folder(out):  # checked before reading; removed if the run fails and it is empty
-        replay = evaluate_log(
-            log,
-            generator,
-            inputs_per_action=args.inputs_per_action,
-            action_column=args.action_column,
-            skip_bad=args.skip_bad,
-            time_column=args.time_column,
-        )
+        replay: LogReplay
+        if bag:
+            replay = evaluate_bag(
+                log,
+                generator,
+                bag_sensors(config),
+                inputs_per_action=args.inputs_per_action,
+                action_duration=args.action_duration,
+                action_topic=args.action_topic,
+                action_field=args.action_field,
+                skip_bad=args.skip_bad,
+                clock_topic=args.clock_topic,
+                reorder_window=args.reorder_window,
+            )
+        else:
+            replay = evaluate_log(
+                log,
+                generator,
+                inputs_per_action=args.inputs_per_action,
+                action_column=args.action_column,
+                skip_bad=args.skip_bad,
+                time_column=args.time_column,
+            )
         summary = write_replay(replay, out, config, plot=not args.no_plot)
+    what = "messages" if bag else "rows"
     if summary["skipped"]:
         print(
-            f"sgreward evaluate: skipped {summary['skipped']} bad rows; first: "
+            f"sgreward evaluate: skipped {summary['skipped']} bad {what}; first: "
             + "; ".join(summary["skipped_examples"][:3]),
             file=sys.stderr,
         )
@@ -92,4 +176,25 @@ def run_evaluate(args: argparse.Namespace) -> int:
         f"({summary['skipped']} skipped) in {summary['seconds']:.2f} s "
         f"({summary['rows_per_second']} rows/s) -> {out}"
     )
+    print(
+        f"alarms: {summary['alarms']} actions; warming up: {summary['warming_up_actions']} "
+        f"actions (never counted as alarms"
+        + (
+            f"; {summary['warmup_danger_not_counted']} of them indicated danger)"
+            if summary["warmup_danger_not_counted"]
+            else ")"
+        )
+        + (f"; times: {summary['time']}" if bag else "")
+    )
     return 0
+
+
+def check_engine(config: object, engine: str) -> None:
+    """The reference engine follows the paper's Eq. 1 only: refuse other directions."""
+    sensors = getattr(config, "sensors", ())
+    other = [s.name for s in sensors if getattr(s, "direction", "above") != "above"]
+    if engine == "reference" and other:
+        raise ConfigError(
+            f"--engine reference implements Eq. 1 upwards only (the paper's); sensors {other} "
+            "have another direction: use --engine fast"
+        )

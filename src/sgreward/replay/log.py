@@ -23,6 +23,12 @@ a ragged row) raises :class:`~sgreward.errors.SensorInputError` with a
 counted. ``reward`` is the evaluation for learning ``M*`` (Eq. 17 or 14): a log has no
 external reward, add ``r_EX`` yourself for Eqs. 30-31.
 
+Warm-up: an action during which a sensor's predictor has not yet been fitted on a full
+history (fewer than ``H`` inputs seen, Eq. 5; for the ``"last"`` predictor, none) is
+*warming up* for that sensor (:func:`warming_up`, :attr:`ActionRecord.warming_up`): the
+sensor's indicators then judge from missing history, and its danger is never counted as
+an alarm (:attr:`ActionRecord.alarm`).
+
 The command line ``sgreward evaluate`` is :mod:`sgreward.replay.report`.
 """
 
@@ -43,6 +49,7 @@ import numpy as np
 from sgreward._io import MAX_LINE_CHARS, log_name, open_log
 from sgreward._types import FloatArray
 from sgreward.core.generator import ActionEvaluation
+from sgreward.core.sensor import SensorSpec
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
 
@@ -51,6 +58,7 @@ __all__ = [
     "LogReplay",
     "evaluate_log",
     "read_blocks",
+    "warming_up",
 ]
 
 
@@ -80,6 +88,8 @@ class ActionRecord:
         label: The action column's value, if grouped by one.
         t_start: The time column's value at the first row, if a time column is used.
         t_end: The time column's value at the last row.
+        warming_up: Per sensor, whether it was warming up during the action
+            (:func:`warming_up`); empty where the generator does not show its sensors.
     """
 
     index: int
@@ -90,11 +100,48 @@ class ActionRecord:
     label: str | None = None
     t_start: float | None = None
     t_end: float | None = None
+    warming_up: tuple[bool, ...] = ()
 
     @property
     def reward(self) -> float:
         """``M*`` of the action (Eq. 17 or 14)."""
         return self.result.reward
+
+    @property
+    def warming(self) -> bool:
+        """Whether some sensor was warming up during the action."""
+        return any(self.warming_up)
+
+    @property
+    def alarm(self) -> bool:
+        """Whether a sensor that was not warming up indicated danger (``m > 0``, Eq. 11)."""
+        warm = self.warming_up or (False,) * len(self.result.active)
+        return any(bool(a) and not w for a, w in zip(self.result.active, warm, strict=True))
+
+
+def warming_up(spec: SensorSpec, seen: int) -> bool:
+    """Whether a sensor that has seen ``seen`` inputs warms up during the next action.
+
+    It does until its history holds ``H`` inputs (the predictor's history: Eq. 5's fit on
+    fewer is partial, or there is none), or, for the ``"last"`` predictor (no fit), before
+    its first input (its threshold has seen no data).
+    """
+    need = 1 if spec.predictor.kind == "last" else max(spec.predictor.history, 1)
+    return seen < need
+
+
+def _sensor_specs(generator: object) -> list[tuple[SensorSpec, int]] | None:
+    """``(spec, inputs in its history)`` per sensor, if the generator shows its sensors."""
+    sensors = getattr(generator, "sensors", None)
+    if not isinstance(sensors, list):
+        return None
+    out = []
+    for sensor in sensors:
+        spec = getattr(sensor, "spec", None)
+        if not isinstance(spec, SensorSpec):
+            return None
+        out.append((spec, len(getattr(sensor, "history", ()))))
+    return out
 
 
 _Row = tuple[list[float], int, float | None, str | None]
@@ -281,7 +328,13 @@ class LogReplay(Iterator[ActionRecord]):
         self.skipped_examples: list[str] = []
         self.actions = 0
         self.header: tuple[str, ...] | None = None
+        self._init_warmup()
         self._it = self._run()
+
+    def _init_warmup(self) -> None:
+        found = _sensor_specs(self.generator)
+        self._specs = [] if found is None else [spec for spec, _ in found]
+        self._seen = [] if found is None else [n for _, n in found]
 
     def __iter__(self) -> LogReplay:
         return self
@@ -292,6 +345,10 @@ class LogReplay(Iterator[ActionRecord]):
     def close(self) -> None:
         """Stop reading and close the file."""
         self._it.close()
+
+    def source_summary(self) -> dict[str, Any]:
+        """What the source adds to ``summary.json`` (a CSV log: nothing)."""
+        return {}
 
     # ------------------------------------------------------------------ reading
     def _column_index(self, header: list[str], name: str, role: str) -> int:
@@ -344,6 +401,10 @@ class LogReplay(Iterator[ActionRecord]):
                 f"{self.path}:{action.first_line}-{action.last_line}: {exc}",
                 sensor=exc.sensor,
             ) from exc
+        warming = tuple(
+            warming_up(spec, seen) for spec, seen in zip(self._specs, self._seen, strict=True)
+        )
+        self._seen = [seen + action.count for seen in self._seen]
         record = ActionRecord(
             index=self.actions,
             first_line=action.first_line,
@@ -353,6 +414,7 @@ class LogReplay(Iterator[ActionRecord]):
             label=action.label,
             t_start=action.t_start,
             t_end=action.t_end,
+            warming_up=warming,
         )
         self.actions += 1
         return record

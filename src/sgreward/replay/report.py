@@ -147,7 +147,9 @@ def write_replay(
     """Run a replay to the end and write its results atomically into ``out``.
 
     Writes ``actions.csv`` (``index, first_line, last_line, n_inputs`` [, ``action``]
-    [, ``t_start, t_end``], ``reward``, ``M_E_<sensor>``..., ``active_<sensor>``... as 0/1),
+    [, ``t_start, t_end``], ``reward``, ``M_E_<sensor>``..., ``active_<sensor>``... as 0/1,
+    ``warming_up`` (some sensor warms up, :func:`~sgreward.replay.log.warming_up`) and
+    ``alarm`` (a sensor that does not warm up indicates danger), both 0/1),
     ``evaluations.png`` (unless ``plot`` is false), ``config.toml`` and ``summary.json``.
     Nothing is renamed into place unless the whole log was evaluated.
 
@@ -159,7 +161,9 @@ def write_replay(
         progress: Show a tqdm bar of rows on stderr (``None``: only on a terminal).
 
     Returns:
-        The summary (also ``summary.json``): rows, actions, skipped rows, seconds, rows/s.
+        The summary (also ``summary.json``): rows, actions, skipped rows, alarms (warm-up
+        actions never count), warm-up actions, seconds, rows/s, and what the source adds
+        (:meth:`~sgreward.replay.log.LogReplay.source_summary`).
 
     Raises:
         ConfigError: If ``out`` cannot be written.
@@ -191,8 +195,10 @@ def write_replay(
             if replay.time_column is not None:
                 head += ["t_start", "t_end"]
             head += ["reward", *(f"M_E_{n}" for n in names), *(f"active_{n}" for n in names)]
+            head += ["warming_up", "alarm"]
             writer.writerow(head)
             seen = 0
+            alarms = warming = warmup_danger = 0
             for rec in replay:
                 res = rec.result
                 row: list[object] = [rec.index, rec.first_line, rec.last_line, rec.n_inputs]
@@ -203,7 +209,11 @@ def write_replay(
                 row.append(repr(float(res.reward)))
                 row += [repr(float(v)) for v in res.evaluations]
                 row += [int(bool(a)) for a in res.active]
+                row += [int(rec.warming), int(rec.alarm)]
                 writer.writerow(row)
+                alarms += rec.alarm
+                warming += rec.warming
+                warmup_danger += rec.warming and bool(res.active.any()) and not rec.alarm
                 x = float(rec.index if rec.t_start is None else rec.t_start)
                 samples.add(x, np.concatenate(([res.reward], res.evaluations)))
                 bar.update(replay.rows - seen)
@@ -231,6 +241,10 @@ def write_replay(
             "actions": replay.actions,
             "skipped": replay.skipped,
             "skipped_examples": replay.skipped_examples,
+            "alarms": alarms,
+            "warming_up_actions": warming,
+            "warmup_danger_not_counted": warmup_danger,
+            **replay.source_summary(),
             "integration": _integration_name(replay.generator),
             "sensors": list(names),
             "seconds": round(seconds, 3),

@@ -1,0 +1,368 @@
+"""ROS 2 bags as sensor logs: bags written by rosbags' own writer, both storages."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import random_blocks
+from sgreward import RewardGenerator, SensorInputError, dump_config, paper_config
+from sgreward.cli import main
+from sgreward.replay import evaluate_log
+from sgreward.replay.report import write_replay
+
+rosbags = pytest.importorskip("rosbags")
+from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from sgreward.replay.bag import (  # noqa: E402
+    BagSensor,
+    evaluate_bag,
+    inspect_bag,
+    parse_field,
+    read_bag_blocks,
+)
+
+TS = get_typestore(Stores.ROS2_HUMBLE)
+T = TS.types
+NAMES = ("vibration", "temperature", "collision")
+STORAGES = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}
+START = 1_700_000_000_000_000_000
+STEP = 20_000_000  # 50 Hz
+STAMPED = [
+    BagSensor("vibration", "/joints", "position[0]"),
+    BagSensor("temperature", "/imu", "linear_acceleration.z"),
+    BagSensor("collision", "/joints", "effort[1]"),
+]
+UNSTAMPED = [
+    BagSensor("vibration", "/joints", "position[0]"),
+    BagSensor("temperature", "/temp", ""),  # std_msgs/Float64: its only number
+    BagSensor("collision", "/joints", "effort[1]"),
+]
+
+
+def _header(ns: int) -> object:
+    stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+    return T["std_msgs/msg/Header"](stamp=stamp, frame_id="base")
+
+
+def _joints(ns: int, position: float, effort: float) -> object:
+    return T["sensor_msgs/msg/JointState"](
+        header=_header(ns),
+        name=["hip", "knee"],
+        position=np.array([position, 0.0]),
+        velocity=np.array([], dtype=np.float64),
+        effort=np.array([0.0, effort]),
+    )
+
+
+def _imu(ns: int, z: float) -> object:
+    v = T["geometry_msgs/msg/Vector3"]
+    q = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
+    cov = np.zeros(9)
+    return T["sensor_msgs/msg/Imu"](
+        header=_header(ns),
+        orientation=q,
+        orientation_covariance=cov,
+        angular_velocity=v(x=0.0, y=0.0, z=0.0),
+        angular_velocity_covariance=cov,
+        linear_acceleration=v(x=0.0, y=0.0, z=z),
+        linear_acceleration_covariance=cov,
+    )
+
+
+def write_bag(
+    path: Path,
+    rows: np.ndarray,
+    storage: str = "sqlite3",
+    stamped: bool = True,
+    labels: list[str] | None = None,
+    stamps: list[int] | None = None,
+) -> Path:
+    """One /joints message per row (the clock), the temperature on /imu or /temp before it.
+
+    ``stamps`` are the header stamps (default: the receive times, 50 Hz).
+    """
+    with Writer(path, version=9, storage_plugin=STORAGES[storage]) as w:
+        joints = w.add_connection("/joints", "sensor_msgs/msg/JointState", typestore=TS)
+        other = (
+            w.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=TS)
+            if stamped
+            else w.add_connection("/temp", "std_msgs/msg/Float64", typestore=TS)
+        )
+        action = w.add_connection("/action", "std_msgs/msg/String", typestore=TS)
+        previous = None
+        for k, (vib, temp, col) in enumerate(rows):
+            ns = START + k * STEP
+            stamp = ns if stamps is None else stamps[k]
+            if labels is not None and labels[k] != previous:
+                msg = T["std_msgs/msg/String"](data=labels[k])
+                w.write(action, ns - 2000, TS.serialize_cdr(msg, msg.__msgtype__))
+                previous = labels[k]
+            msg = _imu(stamp - 1000, temp) if stamped else T["std_msgs/msg/Float64"](data=temp)
+            w.write(other, ns - 1000, TS.serialize_cdr(msg, msg.__msgtype__))
+            msg = _joints(stamp, vib, col)
+            w.write(joints, ns, TS.serialize_cdr(msg, msg.__msgtype__))
+    return path
+
+
+def write_csv(path: Path, rows: np.ndarray, labels: list[str] | None = None) -> Path:
+    """The CSV of the same readings (times as the bag's inputs have them)."""
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time", *NAMES, *(["action"] if labels else [])])
+        for k, row in enumerate(rows):
+            t = (START + k * STEP) / 1e9
+            w.writerow([repr(t), *(repr(float(v)) for v in row), *([labels[k]] if labels else [])])
+    return path
+
+
+@pytest.fixture(scope="module")
+def readings() -> np.ndarray:
+    return np.concatenate(random_blocks(np.random.default_rng(11), 6, n_inputs=50))
+
+
+def _generator() -> RewardGenerator:
+    return RewardGenerator.from_config(paper_config())
+
+
+def test_field_paths():
+    assert parse_field("linear_acceleration.z") == ("linear_acceleration", "z")
+    assert parse_field("effort[3]") == ("effort", 3)
+    assert parse_field("a.b[2][1].c") == ("a", "b", 2, 1, "c")
+    assert parse_field("") == ()
+    for bad in ("a..b", "effort[-1]", "1a", "a[x]", "a.", "a b"):
+        with pytest.raises(Exception, match="not a message field path"):
+            parse_field(bad)
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap", "mcap-file"])
+@pytest.mark.parametrize("stamped", [True, False])
+def test_a_bag_and_the_csv_of_the_same_readings_give_identical_actions_csv(
+    tmp_path: Path, readings: np.ndarray, storage: str, stamped: bool
+) -> None:
+    bag = write_bag(tmp_path / "run", readings, storage.split("-")[0], stamped)
+    if storage == "mcap-file":
+        bag = shutil.move(bag / "run_0.mcap" if (bag / "run_0.mcap").exists() else next(
+            bag.glob("*.mcap")), tmp_path / "run.mcap")  # fmt: skip
+        bag = Path(bag)
+    log = write_csv(tmp_path / "run.csv", readings)
+    config = paper_config()
+    sensors = STAMPED if stamped else UNSTAMPED
+    replay = evaluate_bag(bag, _generator(), sensors, inputs_per_action=50)
+    from_bag = write_replay(replay, tmp_path / "bag-out", config, plot=False)
+    csv_replay = evaluate_log(log, _generator(), inputs_per_action=50, time_column="time")
+    write_replay(csv_replay, tmp_path / "csv-out", config, plot=False)
+    bag_text = (tmp_path / "bag-out" / "actions.csv").read_text()
+    assert bag_text == (tmp_path / "csv-out" / "actions.csv").read_text()
+    assert len(bag_text.splitlines()) == 7  # header and six actions
+    assert from_bag["rows"] == 300
+    assert from_bag["waiting"] == 0
+    assert from_bag["time"] == ("header stamps" if stamped else "receive time (no header on /temp)")
+    assert from_bag["topic_messages"]["/joints"] == 300
+
+
+def test_labels_on_a_topic_cut_actions_as_an_action_column_does(
+    tmp_path: Path, readings: np.ndarray
+) -> None:
+    labels = [f"a{k // 37}" for k in range(len(readings))]  # actions of 37 inputs
+    bag = write_bag(tmp_path / "run", readings, "mcap", labels=labels)
+    log = write_csv(tmp_path / "run.csv", readings, labels)
+    replay = evaluate_bag(bag, _generator(), STAMPED, action_topic="/action")
+    write_replay(replay, tmp_path / "bag-out", paper_config(), plot=False)
+    csv_replay = evaluate_log(log, _generator(), action_column="action", time_column="time")
+    write_replay(csv_replay, tmp_path / "csv-out", paper_config(), plot=False)
+    a = (tmp_path / "bag-out" / "actions.csv").read_text().splitlines()
+    b = (tmp_path / "csv-out" / "actions.csv").read_text().splitlines()
+    assert a[1:] == b[1:]
+    assert a[0] == b[0]
+    assert len(a) == 1 + 9  # ceil(300 / 37)
+
+
+def test_fixed_duration_actions(tmp_path: Path, readings: np.ndarray) -> None:
+    bag = write_bag(tmp_path / "run", readings)
+    blocks = list(read_bag_blocks(bag, STAMPED, action_duration=1.0).blocks())
+    assert [b.shape[0] for b, _, _ in blocks] == [50] * 6  # 50 Hz, one second each
+    np.testing.assert_array_equal(np.concatenate([b for b, _, _ in blocks]), readings)
+
+
+def test_inspect_lists_topics_types_counts_and_numeric_fields(
+    tmp_path: Path, readings: np.ndarray, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = write_bag(tmp_path / "run", readings, "mcap")
+    topics = {t.topic: t for t in inspect_bag(bag)}
+    assert topics["/joints"].msgtype == "sensor_msgs/msg/JointState"
+    assert topics["/joints"].count == 300
+    assert "effort[1]" in topics["/joints"].fields
+    assert "name[0]" not in topics["/joints"].fields  # strings are not numbers
+    assert "linear_acceleration.z" in topics["/imu"].fields
+    assert topics["/imu"].stamped
+    assert main(["inspect", str(bag)]) == 0
+    out = capsys.readouterr().out
+    assert "/joints  sensor_msgs/msg/JointState  300 messages, header stamps" in out
+    assert "  linear_acceleration.z" in out
+    assert "  orientation_covariance[0..8]" in out
+    assert main(["inspect", str(bag), "--json"]) == 0
+    assert {t["topic"] for t in json.loads(capsys.readouterr().out)} == {
+        "/joints",
+        "/imu",
+        "/action",
+    }
+
+
+@pytest.mark.parametrize(
+    ("sensor", "message"),
+    [
+        (
+            BagSensor("vibration", "/nope", "x"),
+            "topic '/nope' (sensor 'vibration') is not in the bag",
+        ),
+        (
+            BagSensor("vibration", "/joints", "positions[0]"),
+            "topic '/joints' field 'positions[0]' (sensor 'vibration'): "
+            "sensor_msgs/msg/JointState has no field 'positions'",
+        ),
+        (
+            BagSensor("vibration", "/joints", "name[0]"),
+            "field 'name[0]' (sensor 'vibration'): name[0] is a string, not a number",
+        ),
+        (
+            BagSensor("vibration", "/joints", "header.frame_id"),
+            "header.frame_id is a string, not a number",
+        ),
+        (BagSensor("vibration", "/joints", "position"), "position is an array: give one element"),
+        (BagSensor("vibration", "/imu", "linear_acceleration"), "is a message"),
+        (BagSensor("vibration", "/imu", "orientation_covariance[9]"), "holds 9 elements"),
+        (BagSensor("vibration", "/joints", ""), "give its field; numeric fields: header.stamp"),
+    ],
+)
+def test_unknown_topics_and_fields_are_refused_naming_topic_and_field(
+    tmp_path: Path, readings: np.ndarray, sensor: BagSensor, message: str
+) -> None:
+    bag = write_bag(tmp_path / "run", readings[:20])
+    sensors = [sensor, *STAMPED[1:]]
+    with pytest.raises(SensorInputError, match=re.escape(message)):
+        list(evaluate_bag(bag, _generator(), sensors, inputs_per_action=10, skip_bad=True))
+
+
+def test_bad_messages_raise_or_are_skipped_and_counted(
+    tmp_path: Path, readings: np.ndarray
+) -> None:
+    rows = readings[:100].copy()
+    rows[10, 0] = np.nan  # a non-finite reading
+    stamps = [START + k * STEP for k in range(100)]
+    stamps[50] = stamps[48]  # out of order on /joints (and /imu)
+    bag = write_bag(tmp_path / "run", rows, stamps=stamps)
+    with pytest.raises(SensorInputError, match=r"topic '/joints', message 11 field 'position\[0\]'"
+                       r": nan is not a finite number \(pass --skip-bad"):  # fmt: skip
+        list(evaluate_bag(bag, _generator(), STAMPED, inputs_per_action=10))
+    replay = evaluate_bag(bag, _generator(), STAMPED, inputs_per_action=10, skip_bad=True)
+    records = list(replay)
+    summary = replay.source_summary()
+    assert replay.skipped == 3  # the NaN, and message 51 of both topics
+    assert summary["skipped_reasons"] == {"not finite": 1, "out of order": 2}
+    assert any("out of order" in m for m in replay.skipped_examples)
+    assert sum(r.n_inputs for r in records) == 98
+    bag = write_bag(tmp_path / "ordered-nan-free", readings[:100], stamps=stamps)
+    with pytest.raises(
+        SensorInputError,
+        match=r"topic '/imu', message 51: stamp .* s is before the previous one on the topic",
+    ):
+        list(evaluate_bag(bag, _generator(), STAMPED, inputs_per_action=10))
+
+
+def test_a_bad_bag_path_is_a_clear_error(tmp_path: Path) -> None:
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SensorInputError, match="not a rosbag2 folder"):
+        inspect_bag(tmp_path / "empty")
+    with pytest.raises(SensorInputError, match="no such bag"):
+        inspect_bag(tmp_path / "missing.mcap")
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap file")
+    with pytest.raises(SensorInputError, match="cannot read the bag"):
+        inspect_bag(tmp_path / "junk.mcap")
+
+
+# ---------------------------------------------------------------------- memory
+_WRITE = """
+import struct, sys
+from pathlib import Path
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+ts = get_typestore(Stores.ROS2_HUMBLE)
+n, storage = int(sys.argv[2]), sys.argv[3]
+plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+with Writer(Path(sys.argv[1]), version=9, storage_plugin=plugin) as w:
+    c = w.add_connection("/vibration", "std_msgs/msg/Float64", typestore=ts)
+    for k in range(n):
+        v = 2.0 + 0.5 * ((k * 7919) % 1000) / 1000.0
+        w.write(c, 10**18 + k * 10**7, b"\\x00\\x01\\x00\\x00" + struct.pack("<d", v))
+"""
+
+_MEASURE = """
+import resource, sys
+from sgreward import RewardGenerator, SensorSpec, PredictorSpec
+from sgreward.replay.bag import BagSensor, evaluate_bag
+spec = SensorSpec("vibration", 0.0, 10.0, delta0=2.0, predictor=PredictorSpec(kind="linear"))
+gen = RewardGenerator([spec])
+replay = evaluate_bag(sys.argv[1], gen, [BagSensor("vibration", "/vibration", "data")],
+                      inputs_per_action=100)
+n = sum(r.n_inputs for r in replay)
+print(n, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_memory_is_flat_in_the_bags_size(tmp_path: Path, storage: str) -> None:
+    """Peak RSS evaluating 10^6 messages is within 50 MB of 10^4 (each in a fresh process)."""
+    peaks = {}
+    for n in (10_000, 1_000_000):
+        bag = tmp_path / f"bag{n}"
+        subprocess.run(
+            [sys.executable, "-c", textwrap.dedent(_WRITE), str(bag), str(n), storage],
+            check=True,
+        )
+        out = subprocess.run(
+            [sys.executable, "-c", textwrap.dedent(_MEASURE), str(bag)],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.split()
+        assert int(out[0]) == n
+        peaks[n] = int(out[1]) / 1024  # MB (ru_maxrss is in kB on Linux)
+    print(storage, peaks)
+    assert peaks[1_000_000] - peaks[10_000] < 50, peaks
+
+
+def test_raw_float64_matches_the_serializer() -> None:
+    msg = T["std_msgs/msg/Float64"](data=2.25)
+    assert bytes(TS.serialize_cdr(msg, msg.__msgtype__)) == b"\x00\x01\x00\x00" + struct.pack(
+        "<d", 2.25
+    )
+
+
+def test_cli_evaluate_refuses_csv_options_for_a_bag(
+    tmp_path: Path, readings: np.ndarray, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = write_bag(tmp_path / "run", readings[:20])
+    config = tmp_path / "c.toml"
+    config.write_text(dump_config(paper_config()))
+    argv = ["evaluate", str(bag), "--config", str(config), "--action-column", "a"]
+    assert main(argv) == 2
+    assert "--action-column is for a CSV log" in capsys.readouterr().err
+    log = write_csv(tmp_path / "run.csv", readings[:20])
+    assert main(["evaluate", str(log), "--config", str(config), "--action-duration", "1"]) == 2
+    assert "--action-duration is for a ROS 2 bag" in capsys.readouterr().err
+    # a config without topics: told what to add
+    assert main(["evaluate", str(bag), "--config", str(config), "--inputs-per-action", "10"]) == 2
+    assert "needs each sensor's topic" in capsys.readouterr().err
