@@ -42,7 +42,7 @@ test: lint typecheck docs pytest  ## everything CI runs: ruff, mypy, the docs, p
 
 .PHONY: docs
 docs: $(VENV)/.installed-test  ## the documentation site into site/ (mkdocs --strict: a broken link fails)
-	$(BIN)/mkdocs build --strict --site-dir site
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 
 reproduce: $(VENV)/.installed  ## the paper's experiment, 10 seeds, at the default readings
 	$(BIN)/sgreward reproduce --out $(OUT)

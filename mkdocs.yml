@@ -16,6 +16,7 @@ nav:
   - Reproducing the paper: reproducing.md
   - Performance: performance.md
   - The input contract: contract.md
+  - Architecture: architecture.md
   - API reference: api.md
 
 theme:

@@ -28,12 +28,11 @@ import copy
 import dataclasses
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from sgreward._io import write_atomic
 from sgreward._types import FloatArray, IntArray
@@ -45,6 +44,7 @@ from sgreward._validation import (
     config_error,
 )
 from sgreward.core import savefile
+from sgreward.core.evaluation import ActionEvaluation, ActionTrace, SensorState
 from sgreward.core.integration import (
     Integration,
     LogarithmicIntegration,
@@ -79,109 +79,6 @@ __all__ = [
 DEFAULT_GAMMA_E = 0.02
 
 SensorReadings = ArrayLike | Mapping[str, ArrayLike]
-
-
-@dataclass(frozen=True)
-class ActionTrace:
-    """Per-input traces of one action; every array has shape ``(n_inputs, n_sensors)``.
-
-    Attributes:
-        mu: Running mean of the action's inputs (Eq. 2), sensor units.
-        threshold: Threshold used by Eq. 1 at each input (Eq. 3), sensor units.
-        prediction: Predicted input (Eq. 6), sensor units; NaN where none was made.
-        e_m: Magnitude indicator (Eq. 1).
-        e_p: Predictability indicator (Eq. 4).
-        e_t: No-input indicator (Eq. 7).
-        e: Sensor evaluation of each input (Eq. 9).
-        m: Number of indicators below 0.5 (Eq. 11), integers.
-        m_e: Running multi-input evaluation ``M_E`` (Eq. 12).
-    """
-
-    mu: FloatArray
-    threshold: FloatArray
-    prediction: FloatArray
-    e_m: FloatArray
-    e_p: FloatArray
-    e_t: FloatArray
-    e: FloatArray
-    m: NDArray[np.int64]
-    m_e: FloatArray
-
-    @classmethod
-    def from_arrays(cls, parts: Sequence[FloatArray]) -> ActionTrace:
-        """Join the step's trace arrays, each ``(n_sensors, 9, n_inputs_k)``, in order."""
-        rows = np.concatenate(list(parts), axis=2).transpose(1, 2, 0)  # (9, n_inputs, n)
-        fields = dict(zip(TRACE_FIELDS, rows, strict=True))
-        m = fields.pop("m").astype(np.int64)
-        return cls(m=m, **{k: np.ascontiguousarray(v) for k, v in fields.items()})
-
-
-@dataclass(frozen=True)
-class ActionEvaluation:
-    """The self-generated evaluation of one action.
-
-    Attributes:
-        reward: The evaluation for learning ``M*`` (Eq. 17 or Eq. 14); 0.0 when no sensor
-            indicated danger. Add ``r_EX`` for the paper's reward (Eqs. 30-31).
-        evaluations: ``M_E`` per sensor (Eq. 12), shape ``(n_sensors,)``, in ``[0, 1]``.
-        active: Whether each sensor indicated danger at some input, shape ``(n_sensors,)``.
-        sensor_names: Names of the sensors, in column order.
-        n_inputs: Number of inputs per sensor in the action.
-        clipped: Inputs of each sensor outside its ``[min, max]``: clipped to it, or kept
-            for ``out_of_range = "keep"``; shape ``(n_sensors,)``.
-        trace: Per-input traces, when requested.
-    """
-
-    reward: float
-    evaluations: FloatArray
-    active: NDArray[np.bool_]
-    sensor_names: tuple[str, ...]
-    n_inputs: int
-    clipped: IntArray
-    trace: ActionTrace | None = None
-
-    def as_dict(self) -> dict[str, float]:
-        """``{sensor name: M_E}``."""
-        return {n: float(v) for n, v in zip(self.sensor_names, self.evaluations, strict=True)}
-
-
-class SensorState:
-    """What one sensor of a generator has learned (a read-only view of its state).
-
-    Attributes:
-        spec: The sensor's constants.
-    """
-
-    def __init__(self, state: GeneratorState, index: int, spec: SensorSpec):
-        self._state = state
-        self._index = index
-        self.spec = spec
-
-    @property
-    def delta(self) -> float:
-        """The threshold ``delta`` (Eq. 3), sensor units."""
-        return float(self._state.delta[self._index])
-
-    @property
-    def d(self) -> float:
-        """The no-input counter ``d`` (Eq. 8), in inputs."""
-        return float(self._state.d[self._index])
-
-    @property
-    def history(self) -> FloatArray:
-        """The sensor's last ``H`` inputs, oldest first (a copy)."""
-        return self._state.hist[self._index, : self._state.hist_len[self._index]].copy()
-
-    @property
-    def fitted(self) -> bool:
-        """Whether the input predictor has been fitted (or needs no fit)."""
-        return self.spec.predictor.kind == "last" or bool(self._state.slot[self._index] >= 0)
-
-    def __repr__(self) -> str:
-        return (
-            f"SensorState({self.spec.name!r}, delta={self.delta:.6g}, d={self.d:.6g}, "
-            f"history={int(self._state.hist_len[self._index])})"
-        )
 
 
 class RewardGenerator:
