@@ -522,6 +522,8 @@ class BagReplay(LogReplay):
         self._init_warmup()
         self._it = self._run()
 
+    relative_time = True
+
     def source_summary(self) -> dict[str, Any]:
         """The bag's part of ``summary.json``: time source, messages, waiting, skips."""
         out: dict[str, Any] = {

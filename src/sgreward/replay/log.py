@@ -346,6 +346,9 @@ class LogReplay(Iterator[ActionRecord]):
         """Stop reading and close the file."""
         self._it.close()
 
+    #: Whether the plot's times count from the first input (a bag's epoch stamps).
+    relative_time = False
+
     def source_summary(self) -> dict[str, Any]:
         """What the source adds to ``summary.json`` (a CSV log: nothing)."""
         return {}

@@ -199,6 +199,7 @@ def write_replay(
             writer.writerow(head)
             seen = 0
             alarms = warming = warmup_danger = 0
+            origin: float | None = None  # a bag's plot: seconds from its first input
             for rec in replay:
                 res = rec.result
                 row: list[object] = [rec.index, rec.first_line, rec.last_line, rec.n_inputs]
@@ -214,7 +215,9 @@ def write_replay(
                 alarms += rec.alarm
                 warming += rec.warming
                 warmup_danger += rec.warming and bool(res.active.any()) and not rec.alarm
-                x = float(rec.index if rec.t_start is None else rec.t_start)
+                if replay.relative_time and origin is None and rec.t_start is not None:
+                    origin = rec.t_start
+                x = float(rec.index if rec.t_start is None else rec.t_start - (origin or 0.0))
                 samples.add(x, np.concatenate(([res.reward], res.evaluations)))
                 bar.update(replay.rows - seen)
                 seen = replay.rows
@@ -231,6 +234,8 @@ def write_replay(
                 f"{replay.rows} rows"
             )
             xlabel = "action" if replay.time_column is None else f"{replay.time_column} (start)"
+            if origin is not None:
+                xlabel = f"seconds from the first input (start of each action; t0 = {origin!r})"
             _plot(tmp, samples, names, title, xlabel)
         _, f = files.new("config.toml")
         with f:
