@@ -434,7 +434,7 @@ class _Pending:
     seq: int
     topic: str = dataclasses.field(compare=False)
     number: int = dataclasses.field(compare=False)
-    values: list[float] | str | None = dataclasses.field(compare=False)
+    values: list[float] | str = dataclasses.field(compare=False)  # readings, or a label
 
 
 class BagReplay(LogReplay):
@@ -559,6 +559,14 @@ class BagReplay(LogReplay):
                 raise SensorInputError(
                     f"{self.path}: topic {topic!r} ({who}) is not in the bag; its topics: {known}"
                 )
+        if self.action_topic is not None and self.action_topic in {
+            s.topic for s in self.bag_sensors
+        }:
+            raise ConfigError(
+                f"evaluate_bag: the action topic {self.action_topic!r} also carries sensors; "
+                "labels come from a topic of their own",
+                field="action_topic",
+            )
         if self.clock_topic not in {s.topic for s in self.bag_sensors}:
             raise ConfigError(
                 f"evaluate_bag: the clock topic {self.clock_topic!r} carries no sensor",
@@ -653,7 +661,7 @@ class BagReplay(LogReplay):
                         continue
                 elif use_stamps:  # the label topic without a header: its receive time
                     stamp = received
-                values: list[float] | str | None
+                values: list[float] | str
                 if topic == self.action_topic:
                     try:
                         value = _read(msg, self._label_parts)
@@ -666,8 +674,6 @@ class BagReplay(LogReplay):
                     if not values:
                         self._skip("empty label", f"{where}: empty action label", None)
                         continue
-                    if topic in per_topic:
-                        values = None  # a label topic that also carries sensors: rare
                 else:
                     values = []
                     bad = False
@@ -742,7 +748,7 @@ class BagReplay(LogReplay):
         held: list[float | None],
         label: str | None,
     ) -> _Row | None:
-        if isinstance(item.values, str) or item.values is None:
+        if isinstance(item.values, str):
             return None
         for (j, _), v in zip(per_topic[item.topic], item.values, strict=True):
             held[j] = v
