@@ -114,10 +114,27 @@ def test_frozen_generator_keeps_its_threshold_under_per_action_updates():
     assert gen.sensors[0].delta == 10.0
 
 
-@pytest.mark.parametrize(
-    ("update", "scope"),
-    list(itertools.product(("input", "action", "action_inputs"), ("run", "episode", "action"))),
-)
+VALID_READINGS = [
+    (u, s)
+    for u, s in itertools.product(
+        ("input", "action", "action_inputs"), ("run", "episode", "action")
+    )
+    if s != "action" or u == "input"
+]
+
+
+@pytest.mark.parametrize("update", ["action", "action_inputs"])
+def test_a_per_action_update_with_the_action_scope_is_refused(update):
+    # The threshold would restart from delta0 before its update is used: Eq. 3 switched off.
+    with pytest.raises(ConfigError, match=r"never uses Eq\. 3"):
+        CONFIG.replace(delta_update=update, delta_scope="action")
+    with pytest.raises(ConfigError, match=r"never uses Eq\. 3"):
+        RewardGenerator([HOT], delta_update=update, delta_scope="action")
+    with pytest.raises(ConfigError, match=r"never uses Eq\. 3"):
+        ReferenceGenerator([], delta_update=update, delta_scope="action")
+
+
+@pytest.mark.parametrize(("update", "scope"), VALID_READINGS)
 def test_reference_engine_follows_every_reading(update, scope):
     cfg = CONFIG.replace(delta_update=update, delta_scope=scope)
     fast = RewardGenerator.from_config(cfg)

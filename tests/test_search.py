@@ -150,3 +150,12 @@ def test_search_killed_after_a_trial_resumes_to_the_same_result(tmp_path):
 def test_bad_search_files_are_refused_before_any_work(doc, message):
     with pytest.raises(ConfigError, match=message):
         search_from_dict(doc, source="s.toml")
+
+
+def test_combinations_the_config_refuses_are_pruned_not_fatal(tmp_path):
+    path = tmp_path / "toy.toml"
+    space = '[space]\ndelta_update = ["action"]\ndelta_scope = ["action", "run"]\n'
+    path.write_text(TOY.split("[space]")[0] + space)
+    report = run_search(load_search(path), tmp_path / "out", jobs=1, progress=False)
+    assert len(report["screened"]) == 3
+    assert all(t["values"]["delta_scope"] == "run" for t in report["screened"])

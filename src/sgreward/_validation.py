@@ -136,6 +136,30 @@ def check_choice(owner: str, field: str, value: object, allowed: tuple[str, ...]
     return value
 
 
+def check_threshold_reading(
+    owner: str, update: object, scope: object, updates: tuple[str, ...], scopes: tuple[str, ...]
+) -> tuple[str, str]:
+    """Check Eq. 3's reading: ``delta_update`` in ``updates``, ``delta_scope`` in ``scopes``.
+
+    A per-action update with the ``"action"`` scope is refused: the threshold would restart
+    from ``delta0`` before its update is ever used, which switches Eq. 3 off.
+
+    Raises:
+        ConfigError: Naming the field.
+    """
+    check_choice(owner, "delta_update", update, updates)
+    check_choice(owner, "delta_scope", scope, scopes)
+    if scope == "action" and update != "input":
+        raise config_error(
+            owner,
+            "delta_scope",
+            f'delta_scope = "action" with delta_update = "{update}" never uses Eq. 3 (the '
+            "threshold restarts from delta0 before its update is used); use delta_update = "
+            '"input", or the "run" or "episode" scope',
+        )
+    return str(update), str(scope)
+
+
 # ---------------------------------------------------------------------- sensor readings
 def check_name(owner: str, field: str, name: object) -> str:
     """A name that can be written anywhere (TOML, CSV headers, messages): printable text.

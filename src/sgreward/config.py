@@ -49,9 +49,9 @@ from typing import Any, TypeVar
 
 from sgreward import _toml
 from sgreward._validation import (
-    check_choice,
     check_name,
     check_number,
+    check_threshold_reading,
     config_error,
     decode_text,
 )
@@ -133,8 +133,9 @@ class SGRConfig:
             if names.count(name) > 1:
                 raise config_error("SGRConfig", "name", f"sensor name {name!r} appears twice")
         check_number("SGRConfig", "gamma_e", self.gamma_e, gt=0, le=1, why="Eq. 12's rate")
-        check_choice("SGRConfig", "delta_update", self.delta_update, DELTA_UPDATES)
-        check_choice("SGRConfig", "delta_scope", self.delta_scope, DELTA_SCOPES)
+        check_threshold_reading(
+            "SGRConfig", self.delta_update, self.delta_scope, DELTA_UPDATES, DELTA_SCOPES
+        )
         if integration_class(self.integration) is None:
             raise config_error(
                 "SGRConfig",

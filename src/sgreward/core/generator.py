@@ -38,9 +38,9 @@ from sgreward._io import write_atomic
 from sgreward._types import FloatArray, IntArray
 from sgreward._validation import (
     ReadingRules,
-    check_choice,
     check_name,
     check_number,
+    check_threshold_reading,
     config_error,
 )
 from sgreward.core import savefile
@@ -121,10 +121,9 @@ class RewardGenerator:
                 "RewardGenerator", "sensors", f"sensor names must be unique, repeated: {duplicated}"
             )
         self.gamma_e = check_number("RewardGenerator", "gamma_e", gamma_e, gt=0, le=1)
-        self.delta_update = check_choice(
-            "RewardGenerator", "delta_update", delta_update, DELTA_UPDATES
+        self.delta_update, self.delta_scope = check_threshold_reading(
+            "RewardGenerator", delta_update, delta_scope, DELTA_UPDATES, DELTA_SCOPES
         )
-        self.delta_scope = check_choice("RewardGenerator", "delta_scope", delta_scope, DELTA_SCOPES)
         self.integration: Integration = integration or LogarithmicIntegration()
         self.specs = specs
         self.sensor_names = tuple(names)

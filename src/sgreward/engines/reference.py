@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from sgreward._validation import ReadingRules, check_choice
+from sgreward._validation import ReadingRules, check_threshold_reading
 from sgreward.core.generator import ActionEvaluation
 from sgreward.core.predictors import MAX_SVR_ITERATIONS
 from sgreward.core.sensor import SensorSpec
@@ -133,11 +133,8 @@ class ReferenceGenerator:
         self.gamma_e = gamma_e
         self.rho = rho
         self.x = x
-        self.delta_update = check_choice(
-            "ReferenceGenerator", "delta_update", delta_update, DELTA_UPDATES
-        )
-        self.delta_scope = check_choice(
-            "ReferenceGenerator", "delta_scope", delta_scope, DELTA_SCOPES
+        self.delta_update, self.delta_scope = check_threshold_reading(
+            "ReferenceGenerator", delta_update, delta_scope, DELTA_UPDATES, DELTA_SCOPES
         )
         self._in_action = False
         self._clipped = np.zeros(len(self.sensors), dtype=np.int64)

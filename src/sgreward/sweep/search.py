@@ -282,17 +282,22 @@ def run_search(
 
     def objective(trial: Any) -> float:
         values = _suggest(trial, spec.space)
-        scored = evaluate(spec, values, spec.seeds, out, **backend)
+        try:
+            scored = evaluate(spec, values, spec.seeds, out, **backend)
+        except ConfigError as exc:  # a combination the config refuses: not a candidate
+            trial.set_user_attr("refused", str(exc))
+            raise optuna.TrialPruned(str(exc)) from None
         for key, value in zip(RESULTS, scored["constraints"], strict=True):
             trial.set_constraint(key, value)  # feasible where <= 0
         for key in ("held", "results"):
             trial.set_user_attr(key, scored[key])
         return float(scored["score"])
 
-    done = optuna.trial.TrialState.COMPLETE
-    while (count := len(study.get_trials(deepcopy=False, states=(done,)))) < spec.trials:
-        # seeded by the trials completed so far: a trial cut short by a stop is rerun with its
+    done, refused = optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED
+    while len(study.get_trials(deepcopy=False, states=(done,))) < spec.trials:
+        # seeded by the trials finished so far: a trial cut short by a stop is rerun with its
         # own values (enqueued above), and the next one is drawn as without the stop
+        count = len(study.get_trials(deepcopy=False, states=(done, refused)))
         study.sampler = optuna.samplers.TPESampler(
             seed=spec.sampler_seed + count, n_startup_trials=10
         )
