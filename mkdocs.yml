@@ -11,6 +11,7 @@ nav:
   - The method: method.md
   - Using SGR: using.md
   - Calibration: calibration.md
+  - Calibrating a real robot: robot-logs.md
   - The SensorAnt: ant.md
   - Sweeps and searches: sweeps.md
   - Reproducing the paper: reproducing.md

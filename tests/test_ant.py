@@ -144,5 +144,7 @@ def test_ppo_smoke_with_sgr_and_the_logger_callback(tmp_path):
     generator.save(tmp_path / "sgr.npz")
     twin = RewardGenerator.load(tmp_path / "sgr.npz")
     for key, value in generator.state._asdict().items():
+        if key == "scratch":  # work space, not learned state: never saved
+            continue
         np.testing.assert_array_equal(value, getattr(twin.state, key), err_msg=key)
     PPO.load(tmp_path / "ppo", device="cpu")

@@ -168,4 +168,5 @@ def test_rho_variant_differs_from_the_paper_only_in_rho():
 def test_gamma_e_variant_differs_from_the_paper_only_in_gamma_e():
     variant = load_config(PAPER.parent / "gamma_e0.005.toml")
     assert variant.gamma_e == 0.005
-    assert variant.replace(gamma_e=0.02) == sgreward.paper_config()
+    paper = sgreward.paper_config()
+    assert variant.replace(gamma_e=paper.gamma_e) == paper

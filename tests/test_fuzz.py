@@ -33,6 +33,7 @@ from sgreward import (
     make_generator,
 )
 from sgreward.config import config_from_dict, dump_config
+from sgreward.core import indicators
 from sgreward.envs import PathGridEnv, parse_map
 from sgreward.gym import SGRReward
 from sgreward.replay import evaluate_log
@@ -302,13 +303,13 @@ def test_fuzz_indicators_and_integrations():
             fn = k % 5
             try:
                 if fn == 0:
-                    v = sgreward.magnitude(a[:, None], b[:1], c[:1], d[:1])
+                    v = indicators.magnitude(a[:, None], b[:1], c[:1], d[:1])
                 elif fn == 1:
-                    v = sgreward.predictability(a, b[:1])
+                    v = indicators.predictability(a, b[:1])
                 elif fn == 2:
-                    v = sgreward.no_input(np.abs(a), b[:1])
+                    v = indicators.no_input(np.abs(a), b[:1])
                 elif fn == 3:
-                    v = sgreward.combine(np.clip(a, 0, 1), np.clip(b[:1], 0, 1), 0.7)
+                    v = indicators.combine(np.clip(a, 0, 1), np.clip(b[:1], 0, 1), 0.7)
                 else:
                     v = _integration_case(a, b, rng)
             except (SensorInputError, ConfigError):

@@ -36,12 +36,7 @@ def test_streaming_batch_and_reference_agree(paper_config, integration):
     blocks = random_blocks(rng, 12)
     batch = RewardGenerator.from_config(paper_config, integration)
     stream = RewardGenerator.from_config(paper_config, integration)
-    ref = ReferenceGenerator(
-        paper_config.sensors,
-        integration,
-        paper_config.gamma_e,
-        rho=paper_config.logarithmic.rho,
-    )
+    ref = ReferenceGenerator.from_config(paper_config, integration)
     seen_active = False
     for block in blocks:
         b = batch.evaluate_action(block)

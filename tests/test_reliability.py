@@ -28,6 +28,7 @@ from sgreward import (
     make_generator,
 )
 from sgreward.cli import main
+from sgreward.core import indicators
 from sgreward.core.predictors import LinearARPredictor, training_pairs
 from sgreward.core.svr import solve_epsilon_svr
 from sgreward.gym import SGRReward
@@ -188,29 +189,29 @@ def test_2_linear_predictor_without_ridge_on_a_constant_stream():
 
 # ---------------------------------------------------------------------- 3. public functions
 def test_3_magnitude_is_in_range_where_it_returned_nan():
-    assert 0.0 <= float(sgreward.magnitude(1.6e308, -1e308, 0.0, 2.0)) <= 1.0
-    assert float(sgreward.magnitude(math.inf, 8.988e307, 0.0, 2.0)) in (0.0, 1.0)
+    assert 0.0 <= float(indicators.magnitude(1.6e308, -1e308, 0.0, 2.0)) <= 1.0
+    assert float(indicators.magnitude(math.inf, 8.988e307, 0.0, 2.0)) in (0.0, 1.0)
     values = [-1.7e308, -1e308, -1e154, -1.0, -1e-310, 0.0, 1e-310, 1.0, 1e154, 1e308, 1.7e308]
     grid = np.array(list(itertools.product([*values, math.inf, -math.inf], values, values)))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         for n in (1e-300, 0.08, 2.0, 1e300):
-            out = sgreward.magnitude(grid[:, 0], grid[:, 1], grid[:, 2], n)
+            out = indicators.magnitude(grid[:, 0], grid[:, 1], grid[:, 2], n)
             assert ((out >= 0) & (out <= 1)).all()
 
 
 def test_3_limits_and_refusals_of_the_other_indicators():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert float(sgreward.predictability(1e300, 20.0)) == 0.0
-        assert float(sgreward.predictability(math.inf, 20.0)) == 0.0
-        assert float(sgreward.no_input(math.inf, 250.0)) == 0.0
+        assert float(indicators.predictability(1e300, 20.0)) == 0.0
+        assert float(indicators.predictability(math.inf, 20.0)) == 0.0
+        assert float(indicators.no_input(math.inf, 250.0)) == 0.0
     with pytest.raises(ConfigError, match="s must be finite and > 0"):
-        sgreward.predictability(1e300, math.inf)
+        indicators.predictability(1e300, math.inf)
     with pytest.raises(ConfigError, match="k must be finite and > 0"):
-        sgreward.no_input(math.inf, math.inf)
+        indicators.no_input(math.inf, math.inf)
     with pytest.raises(SensorInputError, match="NaN"):
-        sgreward.magnitude(math.nan, 5.0, 10.0, 0.08)
+        indicators.magnitude(math.nan, 5.0, 10.0, 0.08)
 
 
 # ---------------------------------------------------------------------- 4. reference engine

@@ -154,8 +154,8 @@ def test_bad_search_files_are_refused_before_any_work(doc, message):
 
 def test_combinations_the_config_refuses_are_pruned_not_fatal(tmp_path):
     path = tmp_path / "toy.toml"
-    space = '[space]\ndelta_update = ["action"]\ndelta_scope = ["action", "run"]\n'
+    space = '[space]\ndelta_update = ["action", "input"]\ndelta_scope = ["action"]\n'
     path.write_text(TOY.split("[space]")[0] + space)
     report = run_search(load_search(path), tmp_path / "out", jobs=1, progress=False)
-    assert len(report["screened"]) == 3
-    assert all(t["values"]["delta_scope"] == "run" for t in report["screened"])
+    assert len(report["screened"]) == 3  # (action, action) is refused: only (input, action)
+    assert all(t["values"]["delta_update"] == "input" for t in report["screened"])

@@ -33,6 +33,7 @@ proposes what an uninterrupted one would have.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from collections.abc import Callable, Mapping
@@ -164,12 +165,28 @@ def search_from_dict(data: Mapping[str, Any], source: str | None = None) -> Sear
     )
     for candidate in spec.start:
         _cell_spec(spec, candidate, 1)
-    # Every choice must make a valid cell: build the corners once, before any work.
+    # Every choice must make a valid cell with the base, or with some choice of one other
+    # field (delta_scope = "action" needs delta_update = "input"): checked before any work.
     for field, dim in spec.space.items():
         values = dim if isinstance(dim, tuple) else (dim["low"], dim["high"])
         for value in values:
-            _cell_spec(spec, {field: value}, 1)
+            _check_choice(spec, field, value)
     return spec
+
+
+def _check_choice(spec: SearchSpec, field: str, value: Any) -> None:
+    try:
+        _cell_spec(spec, {field: value}, 1)
+        return
+    except ConfigError as first:
+        for other, dim in spec.space.items():
+            if other == field or not isinstance(dim, tuple):
+                continue
+            for choice in dim:
+                with contextlib.suppress(ConfigError):
+                    _cell_spec(spec, {field: value, other: choice}, 1)
+                    return
+        raise first from None
 
 
 def load_search(path: str | Path) -> SearchSpec:
