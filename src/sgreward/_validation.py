@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -158,6 +158,48 @@ def check_threshold_reading(
             '"input", or the "run" or "episode" scope',
         )
     return str(update), str(scope)
+
+
+#: Most sensors a generator takes (each adds a predictor fit per action).
+MAX_SENSORS = 256
+#: Most predictor work per action, in ``window x history x (history + 1000)`` units summed
+#: over the sensors (the kernel matrix of a fit, and the predictions of a 1,000-input
+#: action): about 1 s on one core of this project's machines (measured in docs/contract.md).
+MAX_WORK = 2e9
+
+
+def check_work(owner: str, specs: Sequence[Any]) -> None:
+    """Refuse sensors whose predictors would make one action cost more than about 1 s.
+
+    Args:
+        owner: Who checks (named in the message).
+        specs: Sensor specs with ``name`` and ``predictor`` (``kind``, ``window``,
+            ``history``).
+
+    Raises:
+        ConfigError: Naming the count, or the work and the costliest sensor.
+    """
+    if len(specs) > MAX_SENSORS:
+        raise config_error(
+            owner,
+            "sensor",
+            f"at most {MAX_SENSORS} sensors (each is refitted every action), got {len(specs)}",
+        )
+    costs = [
+        (s.predictor.window * s.predictor.history * (s.predictor.history + 1000), s.name)
+        for s in specs
+        if s.predictor.kind != "last"
+    ]
+    total = sum(c for c, _ in costs)
+    if total > MAX_WORK:
+        worst = max(costs, key=lambda c: c[0])[1]  # the first of the costliest
+        raise config_error(
+            owner,
+            "history",
+            f"the predictors' work per action, sum of window x history x (history + 1000) = "
+            f"{total:.3g}, exceeds {MAX_WORK:.0e} (about 1 s per action on one core); "
+            f"reduce window or history (largest: sensor {worst!r}) or the number of sensors",
+        )
 
 
 # ---------------------------------------------------------------------- sensor readings

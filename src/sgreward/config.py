@@ -52,6 +52,7 @@ from sgreward._validation import (
     check_name,
     check_number,
     check_threshold_reading,
+    check_work,
     config_error,
     decode_text,
 )
@@ -136,6 +137,7 @@ class SGRConfig:
         check_threshold_reading(
             "SGRConfig", self.delta_update, self.delta_scope, DELTA_UPDATES, DELTA_SCOPES
         )
+        check_work("SGRConfig", self.sensors)
         if integration_class(self.integration) is None:
             raise config_error(
                 "SGRConfig",

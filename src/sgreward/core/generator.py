@@ -41,6 +41,7 @@ from sgreward._validation import (
     check_name,
     check_number,
     check_threshold_reading,
+    check_work,
     config_error,
 )
 from sgreward.core import savefile
@@ -124,6 +125,7 @@ class RewardGenerator:
         self.delta_update, self.delta_scope = check_threshold_reading(
             "RewardGenerator", delta_update, delta_scope, DELTA_UPDATES, DELTA_SCOPES
         )
+        check_work("RewardGenerator", specs)
         self.integration: Integration = integration or LogarithmicIntegration()
         self.specs = specs
         self.sensor_names = tuple(names)
