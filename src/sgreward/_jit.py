@@ -37,6 +37,7 @@ KERNEL_MODULES: tuple[str, ...] = (
     "core/svr_fit.py",
     "envs/path_grid.py",
     "experiment/compiled.py",
+    "experiment/record.py",
 )
 
 

@@ -11,8 +11,9 @@ manual design) adds its share.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
-from typing import Any, Literal, SupportsInt
+from typing import Any, Literal, NamedTuple, SupportsInt
 
 import gymnasium
 import numpy as np
@@ -42,11 +43,58 @@ __all__ = [
     "VIBRATION_NOISE",
     "VIBRATION_PAVED",
     "VIBRATION_UNEVEN",
+    "GridArrays",
     "PathGridEnv",
     "collision_levels",
     "fill_sensor_rows",
+    "grid_arrays",
     "sensor_block",
 ]
+
+
+class GridArrays(NamedTuple):
+    """A map's transitions and terrain levels per state index ``row * n_cols + col``.
+
+    Built once per map (:func:`grid_arrays`) and shared by :class:`PathGridEnv` and the
+    compiled training loop (:mod:`sgreward.experiment.compiled`).
+
+    Attributes:
+        next_state: ``(n_states, 4)``: the state a move leads to (the same on a collision).
+        collide: ``(n_states, 4)``: whether the move hits a wall or the edge.
+        vib: ``(n_states,)``: mean vibration of the square (Eq. 20).
+        temp: ``(n_states,)``: temperature of the square (Eq. 21).
+    """
+
+    next_state: NDArray[np.int64]
+    collide: NDArray[np.bool_]
+    vib: NDArray[np.float64]
+    temp: NDArray[np.float64]
+
+
+def grid_arrays(grid: GridMap) -> GridArrays:
+    """The :class:`GridArrays` of ``grid`` (read-only arrays, cached per map)."""
+    return _grid_arrays(grid)
+
+
+@functools.cache
+def _grid_arrays(grid: GridMap) -> GridArrays:
+    n_states = grid.n_rows * grid.n_cols
+    next_state = np.zeros((n_states, len(ACTION_NAMES)), dtype=np.int64)
+    collide = np.zeros((n_states, len(ACTION_NAMES)), dtype=np.bool_)
+    vib = np.zeros(n_states)
+    temp = np.zeros(n_states)
+    for pos in grid.free_squares():
+        s = pos[0] * grid.n_cols + pos[1]
+        vib[s] = VIBRATION_UNEVEN if grid.uneven(pos) else VIBRATION_PAVED
+        temp[s] = TEMPERATURE_HOT if grid.hot(pos) else TEMPERATURE_NORMAL
+        for a in range(len(ACTION_NAMES)):
+            dst, hit = grid.transition(pos, a)
+            next_state[s, a] = dst[0] * grid.n_cols + dst[1]
+            collide[s, a] = hit
+    for array in (next_state, collide, vib, temp):
+        array.setflags(write=False)
+    return GridArrays(next_state, collide, vib, temp)
+
 
 SENSOR_NAMES: tuple[str, ...] = ("vibration", "temperature", "collision")
 """Column order of every sensor block."""
@@ -237,12 +285,10 @@ class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
         self.action_space = spaces.Discrete(len(ACTION_NAMES))
         self.observation_space = spaces.MultiDiscrete([n_rows, n_cols], dtype=np.int64)
 
-        # Lookup tables, so that a step costs a few dict reads and one vectorized block.
+        # The map's arrays (shared with the compiled loop), and names for the info dict.
         free = grid.free_squares()
-        self._vib = {p: VIBRATION_UNEVEN if grid.uneven(p) else VIBRATION_PAVED for p in free}
-        self._temp = {p: TEMPERATURE_HOT if grid.hot(p) else TEMPERATURE_NORMAL for p in free}
+        self.arrays = grid_arrays(grid)
         self._names = {p: square_name(p) for p in free}
-        self._next = {(p, a): grid.transition(p, a) for p in free for a in range(len(ACTION_NAMES))}
         self._labels = {(p, a): branch_label(p, a) for p in free for a in range(len(ACTION_NAMES))}
 
         self._pos: Position = grid.start
@@ -339,11 +385,14 @@ class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
         if not 0 <= a < len(ACTION_NAMES):
             raise InvalidActionError(f"{_OWNER}: action must be in 0..3, got {action!r}")
         src = self._pos
-        dst, collision = self._next[(src, a)]
+        n_cols, arrays = self.grid.n_cols, self.arrays
+        s = src[0] * n_cols + src[1]
+        nxt = int(arrays.next_state[s, a])
+        dst, collision = (nxt // n_cols, nxt % n_cols), bool(arrays.collide[s, a])
         block = _fill_block(
             self.inputs_per_action,
-            (self._vib[src], self._vib[dst]),
-            (self._temp[src], self._temp[dst]),
+            (float(arrays.vib[s]), float(arrays.vib[nxt])),
+            (float(arrays.temp[s]), float(arrays.temp[nxt])),
             collision_levels(collision, self.collision_duration),
             self.np_random,
         )

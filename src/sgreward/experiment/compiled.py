@@ -5,19 +5,21 @@ Through :class:`~sgreward.envs.PathGridEnv`, :class:`~sgreward.gym.SGRReward` an
 the action itself (``make bench``), and an SGR design that never settles on the path takes
 ~200,000 actions per seed. :func:`train_sgr_compiled` runs the same loop without Python in
 between, and it is made of the same kernels, not copies of them: the grid's sensor model
-(:func:`~sgreward.envs.path_grid.fill_sensor_rows`), the generator step on the generator's
+(:func:`~sgreward.envs.path_grid.fill_sensor_rows`) on the env's own map arrays
+(:func:`~sgreward.envs.path_grid.grid_arrays`), the generator step on the generator's
 own state (:func:`~sgreward.core.state.begin_action`,
 :func:`~sgreward.core.state.observe_block`), the integration
 (:func:`~sgreward.core.integration.integrate_row`) and the agent
 (:func:`~sgreward.agents.qlearning.epsilon_greedy`,
-:func:`~sgreward.agents.qlearning.q_update`), drawing from the same NumPy generators in
+:func:`~sgreward.agents.qlearning.q_update`) and the branch record
+(:func:`~sgreward.experiment.record.record_step`), drawing from the same NumPy generators in
 the same order (numba shares NumPy's bit generators). So its actions, returns, Q-table and
 final SGR state equal the Python loop's bit for bit (``tests/test_compiled.py``).
 """
 
 from __future__ import annotations
 
-from typing import Any, TypeGuard
+from typing import Any, NamedTuple, TypeGuard
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,19 +35,11 @@ from sgreward.core.state import (
     empty_trace,
     observe_block,
 )
-from sgreward.envs.maps import MOVES, GridMap
-from sgreward.envs.path_grid import (
-    SENSOR_NAMES,
-    TEMPERATURE_HOT,
-    TEMPERATURE_NORMAL,
-    VIBRATION_PAVED,
-    VIBRATION_UNEVEN,
-    PathGridEnv,
-    fill_sensor_rows,
-)
+from sgreward.envs.path_grid import SENSOR_NAMES, GridArrays, PathGridEnv, fill_sensor_rows
 from sgreward.experiment.probes import BranchRecorder
+from sgreward.experiment.record import RecorderArrays, record_step
 
-__all__ = ["TRIALS_PER_CALL", "supports_compiled", "train_sgr_compiled"]
+__all__ = ["TRIALS_PER_CALL", "LoopSettings", "supports_compiled", "train_sgr_compiled"]
 
 #: Trials per call of the compiled loop (the latency of Ctrl-C and SIGTERM in a run).
 TRIALS_PER_CALL = 10
@@ -64,77 +58,80 @@ def supports_compiled(generator: object) -> TypeGuard[RewardGenerator]:
     return callable(getattr(generator.integration, "kernel_params", None))
 
 
+class LoopSettings(NamedTuple):
+    """The scalars of the training loop (Table 1, the env's limits and rewards, readings).
+
+    Attributes:
+        start: State index of the start square.
+        goal: State index of the goal square.
+        alpha: Q-learning rate (Eq. 18).
+        gamma: Q-learning discount (Eq. 18).
+        max_steps: Actions after which a trial ends (Table 1).
+        step_reward: ``r_step`` (Eq. 29).
+        goal_reward: ``r_goal`` (Eq. 29).
+        whole_collision: A collision reads 1 for the whole action, not the second half.
+        terminal_truncation: The action limit ends a trial without bootstrapping.
+        integration: The integration's kernel code (Eq. 14 or Eq. 16).
+    """
+
+    start: int
+    goal: int
+    alpha: float
+    gamma: float
+    max_steps: int
+    step_reward: float
+    goal_reward: float
+    whole_collision: bool
+    terminal_truncation: bool
+    integration: int
+
+
 @jit
 def _train(
-    next_state: NDArray[np.int64],
-    collide: NDArray[np.bool_],
-    vib: NDArray[np.float64],
-    temp: NDArray[np.float64],
-    start: int,
-    goal: int,
+    grid: GridArrays,
+    loop: LoopSettings,
     q: NDArray[np.float64],
     epsilons: NDArray[np.float64],
-    alpha: float,
-    gamma: float,
-    max_steps: int,
-    step_reward: float,
-    goal_reward: float,
     env_rng: Any,
     agent_rng: Any,
     sgr: GeneratorState,
+    params: NDArray[np.float64],
     rows: NDArray[np.float64],
     trace: NDArray[np.float64],
-    integration: int,
-    params: NDArray[np.float64],
-    whole_collision: bool,
-    terminal_truncation: bool,
-    rec_slot: NDArray[np.int64],
-    rec_reward: NDArray[np.float64],
-    rec_eval: NDArray[np.float64],
-    rec_active: NDArray[np.bool_],
-    rec_seen: NDArray[np.int64],
+    rec: RecorderArrays,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """The loop of ``run_one`` for an SGR design; ``q``, ``sgr`` and ``rec_*`` change in place.
-
-    ``rec_*`` are the arrays of a :class:`~sgreward.experiment.probes.BranchRecorder`.
-    """
+    """The loop of ``run_one`` for an SGR design; ``q``, ``sgr`` and ``rec`` change in place."""
     trials = epsilons.shape[0]
     actions = np.zeros(trials, dtype=np.int64)
     returns = np.zeros(trials)
     n_in = rows.shape[1]
     for trial in range(trials):
-        state = start
+        state = loop.start
         total = 0.0
         steps = 0
         begin_episode(sgr)  # SGRReward.reset
         while True:
             action = epsilon_greedy(q[state], epsilons[trial], agent_rng)  # agent.act
-            nxt = next_state[state, action]  # PathGridEnv.step
-            coll = 1.0 if collide[state, action] else 0.0  # collision_levels
+            nxt = grid.next_state[state, action]  # PathGridEnv.step
+            coll = 1.0 if grid.collide[state, action] else 0.0  # collision_levels
             noise = env_rng.uniform(-1.0, 1.0, n_in)
             fill_sensor_rows(
-                (vib[state], vib[nxt]),
-                (temp[state], temp[nxt]),
-                (coll if whole_collision else 0.0, coll),
+                (grid.vib[state], grid.vib[nxt]),
+                (grid.temp[state], grid.temp[nxt]),
+                (coll if loop.whole_collision else 0.0, coll),
                 noise,
                 rows,
             )
             steps += 1
-            terminated = nxt == goal
-            truncated = not terminated and steps >= max_steps
+            terminated = nxt == loop.goal
+            truncated = not terminated and steps >= loop.max_steps
             begin_action(sgr)  # SGRReward: generator.evaluate_action, mode "add"
             observe_block(sgr, rows, trace)
-            r_env = step_reward + (goal_reward if terminated else 0.0)
-            reward = r_env + integrate_row(integration, params, sgr.m_e, sgr.active)
-            end = terminated or (truncated and terminal_truncation)
-            q_update(q, state, action, reward, nxt, end, alpha, gamma)
-            slot = rec_slot[state, action]  # BranchRecorder.record
-            if slot >= 0:
-                pos = rec_seen[slot] % rec_reward.shape[1]
-                rec_reward[slot, pos] = reward
-                rec_eval[slot, pos, :] = sgr.m_e
-                rec_active[slot, pos, :] = sgr.active
-                rec_seen[slot] += 1
+            r_env = loop.step_reward + (loop.goal_reward if terminated else 0.0)
+            reward = r_env + integrate_row(loop.integration, params, sgr.m_e, sgr.active)
+            end = terminated or (truncated and loop.terminal_truncation)
+            q_update(q, state, action, reward, nxt, end, loop.alpha, loop.gamma)
+            record_step(rec, state, action, reward, sgr.m_e, sgr.active)  # BranchRecorder
             total += reward
             state = nxt
             if terminated or truncated:
@@ -142,26 +139,6 @@ def _train(
         actions[trial] = steps
         returns[trial] = total
     return actions, returns
-
-
-def _grid_arrays(
-    grid: GridMap,
-) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
-    """Transitions and terrain levels per state index ``row * n_cols + col``."""
-    n_states = grid.n_rows * grid.n_cols
-    next_state = np.zeros((n_states, len(MOVES)), dtype=np.int64)
-    collide = np.zeros((n_states, len(MOVES)), dtype=np.bool_)
-    vib = np.zeros(n_states)
-    temp = np.zeros(n_states)
-    for pos in grid.free_squares():
-        s = pos[0] * grid.n_cols + pos[1]
-        vib[s] = VIBRATION_UNEVEN if grid.uneven(pos) else VIBRATION_PAVED
-        temp[s] = TEMPERATURE_HOT if grid.hot(pos) else TEMPERATURE_NORMAL
-        for a in range(len(MOVES)):
-            dst, hit = grid.transition(pos, a)
-            next_state[s, a] = dst[0] * grid.n_cols + dst[1]
-            collide[s, a] = hit
-    return next_state, collide, vib, temp
 
 
 def train_sgr_compiled(
@@ -191,7 +168,6 @@ def train_sgr_compiled(
         Actions and summed rewards per trial, shapes ``(trials,)``.
     """
     grid = env.grid
-    next_state, collide, vib, temp = _grid_arrays(grid)
     generator.prepare(env.inputs_per_action)
     kind, params = generator.integration.kernel_params()  # type: ignore[attr-defined]
     rows = np.empty((len(SENSOR_NAMES), env.inputs_per_action))
@@ -199,40 +175,28 @@ def train_sgr_compiled(
     eps = np.ascontiguousarray(epsilons, dtype=np.float64)
     if recorder is None:
         recorder = BranchRecorder(grid, (), 1, len(SENSOR_NAMES))
+    loop = LoopSettings(
+        start=grid.start[0] * grid.n_cols + grid.start[1],
+        goal=grid.goal[0] * grid.n_cols + grid.goal[1],
+        alpha=float(agent.alpha),
+        gamma=float(agent.gamma),
+        max_steps=int(env.max_steps),
+        step_reward=float(env.step_reward),
+        goal_reward=float(env.goal_reward),
+        whole_collision=env.collision_duration == "whole",
+        terminal_truncation=bool(terminal_truncation),
+        integration=int(kind),
+    )
+    rec = recorder.arrays
     parts = []
     # A few trials per compiled call: Ctrl-C and SIGTERM are handled between calls, so a
     # run stops within one chunk's time (compiled code cannot be interrupted).
     for first in range(0, eps.shape[0], TRIALS_PER_CALL):
+        chunk = eps[first : first + TRIALS_PER_CALL]
+        rngs = (env.np_random, agent.rng)
+        state = generator.state
         parts.append(
-            _train(
-                next_state,
-                collide,
-                vib,
-                temp,
-                grid.start[0] * grid.n_cols + grid.start[1],
-                grid.goal[0] * grid.n_cols + grid.goal[1],
-                agent.q,
-                eps[first : first + TRIALS_PER_CALL],
-                agent.alpha,
-                agent.gamma,
-                env.max_steps,
-                env.step_reward,
-                env.goal_reward,
-                env.np_random,
-                agent.rng,
-                generator.state,
-                rows,
-                trace,
-                kind,
-                params,
-                env.collision_duration == "whole",
-                terminal_truncation,
-                recorder.slot,
-                recorder.reward,
-                recorder.evaluations,
-                recorder.active,
-                recorder.seen,
-            )
+            _train(env.arrays, loop, agent.q, chunk, *rngs, state, params, rows, trace, rec)
         )
     actions = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, dtype=np.int64)
     returns = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)

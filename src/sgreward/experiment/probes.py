@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from sgreward.envs.maps import MOVES, GridMap, Position, parse_branch_label
 from sgreward.envs.path_grid import PathGridEnv, sensor_block
+from sgreward.experiment.record import RecorderArrays, record_step
 from sgreward.gym.reward import SGRReward
 from sgreward.manual import manual_reward
 
@@ -159,11 +160,15 @@ def probe_final_state(
     return out
 
 
+_NO_SENSORS = np.zeros(0)
+_NO_MASK = np.zeros(0, dtype=np.bool_)
+
+
 class BranchRecorder:
     """The last ``k`` rewards (and evaluations) received at each branch action in learning.
 
     The arrays are filled by the Python training loop (:meth:`record`) and by the compiled
-    one (which writes them directly), so both record alike.
+    one, both through :func:`~sgreward.experiment.record.record_step`, so both record alike.
 
     Attributes:
         slot: ``(n_states, n_actions)``: the recording slot of a (state, action), or -1.
@@ -194,17 +199,21 @@ class BranchRecorder:
         self.active = np.zeros((n, k, max(n_sensors, 1)), dtype=np.bool_)
         self.seen = np.zeros(n, dtype=np.int64)
 
+    @property
+    def arrays(self) -> RecorderArrays:
+        """The ring buffers, as the compiled loop and :func:`record_step` take them."""
+        return RecorderArrays(self.slot, self.reward, self.evaluations, self.active, self.seen)
+
     def record(self, state: int, action: int, reward: float, sgr: dict[str, Any] | None) -> None:
         """Record one step of learning (a no-op unless it is a branch action)."""
-        slot = int(self.slot[state, action])
-        if slot < 0:
+        if self.slot[state, action] < 0:
             return
-        pos = int(self.seen[slot] % self.k)
-        self.reward[slot, pos] = reward
-        if sgr is not None:
-            self.evaluations[slot, pos] = list(sgr["evaluations"].values())
-            self.active[slot, pos] = list(sgr["active"].values())
-        self.seen[slot] += 1
+        if sgr is None:
+            m_e, active = _NO_SENSORS, _NO_MASK
+        else:
+            m_e = np.array(list(sgr["evaluations"].values()), dtype=np.float64)
+            active = np.array(list(sgr["active"].values()), dtype=np.bool_)
+        record_step(self.arrays, state, action, float(reward), m_e, active)
 
     def probes(self, reading: str) -> dict[str, BranchProbe]:
         """The recorded measurements of each branch under a label reading, oldest first.
