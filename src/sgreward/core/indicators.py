@@ -29,6 +29,7 @@ from sgreward._validation import config_error, real_array
 from sgreward.errors import SensorInputError
 
 __all__ = [
+    "BELOW_LN2",
     "DANGER_THRESHOLD",
     "NEUTRAL_EVALUATION",
     "combine",
@@ -45,8 +46,12 @@ __all__ = [
 
 #: Indicators strictly below this value indicate danger (Eq. 10).
 DANGER_THRESHOLD = 0.5
-#: The sensor evaluation when no indicator indicates danger (Eq. 9, m = 0).
+#: The sensor evaluation when no indicator indicates danger (Eq. 9, m = 0), and where
+#: ``M_E`` starts every action (Eq. 12).
 NEUTRAL_EVALUATION = 0.5
+#: An exponent ``x`` below this gives ``exp(-x) > 0.50002``: no danger (0.6931 < ln 2, so
+#: the kernels may skip the exponential and take 1.0).
+BELOW_LN2 = 0.6931
 
 _MAGNITUDE, _PREDICTABILITY, _NO_INPUT = 0, 1, 2
 
@@ -124,11 +129,11 @@ def combine_indicators(e_m: float, e_p: float, e_t: float) -> tuple[float, int]:
     m = 0
     log_sum = 0.0
     for v in (e_m, e_p, e_t):
-        if v < 0.5:  # Eq. 10
+        if v < DANGER_THRESHOLD:  # Eq. 10
             m += 1
             log_sum += math.log(v) if v > 0.0 else -math.inf
     if m == 0:
-        return 0.5, 0
+        return NEUTRAL_EVALUATION, 0
     return math.exp(log_sum / m), m  # Eq. 9 with Eq. 11's m
 
 

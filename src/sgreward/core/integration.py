@@ -293,12 +293,6 @@ class WeightedAverageIntegration:
                 owner, "x4", f"x4 must be non-zero with |x4| >= 1e-06, got {self.x4!r} ({why})"
             )
 
-    def weight(self, m_prime: ArrayLike) -> FloatArray:
-        """Eq. 15: the weight of a range-changed evaluation ``M'`` in ``[-1, 1]``."""
-        u = np.asarray(m_prime, dtype=np.float64) + 1.0
-        w = np.exp(-self.x1 * u) * np.cos(self.x2 * u + self.x3) / self.x4
-        return np.asarray(w, dtype=np.float64)
-
     def __call__(self, evaluations: ArrayLike, active: ArrayLike | None = None) -> FloatArray:
         """Eqs. 13-15 over the last axis.
 

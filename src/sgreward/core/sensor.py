@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._validation import check_number, config_error
 from sgreward.core.indicators import (
+    BELOW_LN2,
     combine_indicators,
     logistic,
     magnitude_exponent,
@@ -55,9 +56,6 @@ OutOfRange = Literal["clip", "error", "keep"]
 #: reading before it saturates (so that sums and squared errors stay finite).
 KEEP_SPANS = 1000.0
 
-
-#: An exponent below this gives ``exp(-x) > 0.50002``, no danger (0.6931 < ln 2).
-_BELOW_LN2 = 0.6931
 
 #: Rows of the trace array filled by :func:`sensor_pass`.
 TRACE_FIELDS = ("mu", "threshold", "prediction", "e_m", "e_p", "e_t", "e", "m", "m_e")
@@ -199,11 +197,11 @@ def sensor_pass(
         e_p = 1.0
         if not math.isnan(p):
             q = predictability_exponent(xj - p, s)  # Eqs. 4-5
-            if keep or q >= _BELOW_LN2:
+            if keep or q >= BELOW_LN2:
                 e_p = math.exp(-q)
         d = d + 1.0 if xj == 0.0 else gamma_t * d  # Eq. 8
         r = no_input_exponent(d, k)
-        e_t = math.exp(-r) if (keep or r >= _BELOW_LN2) else 1.0  # Eq. 7
+        e_t = math.exp(-r) if (keep or r >= BELOW_LN2) else 1.0  # Eq. 7
         e, m = combine_indicators(e_m, e_p, e_t)  # Eqs. 9-11
         if m > 0:
             active = True

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from sgreward._jit import jit
 from sgreward._types import BoolArray, FloatArray, IntArray
+from sgreward.core.indicators import NEUTRAL_EVALUATION
 from sgreward.core.predictors import KIND_CODES, fit_predictor, predict_stream
 from sgreward.core.sensor import TRACE_FIELDS, SensorSpec, sensor_pass
 
@@ -166,7 +167,7 @@ def new_state(
         cache_next=np.zeros(n, dtype=np.int64),
         total=np.zeros(n),
         inputs=np.zeros(n, dtype=np.int64),
-        m_e=np.full(n, 0.5),
+        m_e=np.full(n, NEUTRAL_EVALUATION),
         active=np.zeros(n, dtype=np.bool_),
         scratch=np.zeros((2, capacity + int(ipar[:, 0].max()))),
     )
@@ -240,7 +241,7 @@ def begin_action(st: GeneratorState) -> None:
         _threshold_at_action_start(st, i)
         st.total[i] = 0.0
         st.inputs[i] = 0
-        st.m_e[i] = 0.5  # Eq. 12 starts every action at 0.5
+        st.m_e[i] = NEUTRAL_EVALUATION  # Eq. 12 starts every action at 0.5
         st.active[i] = False
         window, kind, n = st.ipar[i, _WINDOW], st.ipar[i, _KIND], st.hist_len[i]
         if kind == KIND_LAST or n <= window or st.glob[1] != 0.0:  # no fit (yet), or frozen
