@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import re
 import shutil
@@ -16,7 +17,14 @@ import numpy as np
 import pytest
 
 from conftest import random_blocks
-from sgreward import RewardGenerator, SensorInputError, dump_config, paper_config
+from sgreward import (
+    ConfigError,
+    RewardGenerator,
+    SensorInputError,
+    dump_config,
+    load_config,
+    paper_config,
+)
 from sgreward.cli import main
 from sgreward.replay import evaluate_log
 from sgreward.replay.report import write_replay
@@ -366,3 +374,70 @@ def test_cli_evaluate_refuses_csv_options_for_a_bag(
     # a config without topics: told what to add
     assert main(["evaluate", str(bag), "--config", str(config), "--inputs-per-action", "10"]) == 2
     assert "needs each sensor's topic" in capsys.readouterr().err
+
+
+def _bag_config() -> str:
+    """The paper's config, each sensor with a topic and a field (TOML text)."""
+    config = paper_config()
+    fields = {s.name: s for s in STAMPED}
+    sensors = tuple(
+        dataclasses.replace(s, topic=fields[s.name].topic, field=fields[s.name].field)
+        for s in config.sensors
+    )
+    return dump_config(config.replace(sensors=sensors))
+
+
+def test_topic_and_field_round_trip_through_a_config(tmp_path: Path) -> None:
+    path = tmp_path / "robot.toml"
+    path.write_text(_bag_config())
+    config = load_config(path)
+    assert [(s.topic, s.field) for s in config.sensors] == [
+        ("/joints", "position[0]"),
+        ("/imu", "linear_acceleration.z"),
+        ("/joints", "effort[1]"),
+    ]
+    assert load_config(path).replace(source=None) == config.replace(source=None)
+    assert "topic" not in dump_config(paper_config())  # no topic, nothing written
+
+
+def test_cli_from_a_bag_to_a_config_and_its_evaluation(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """sgreward calibrate BAG, then sgreward evaluate BAG with the config it wrote."""
+    rng = np.random.default_rng(3)
+    n = 300 * 50
+    rows = np.column_stack(
+        [2.0 + 0.5 * rng.uniform(-1, 1, n), 20.0 + rng.normal(0, 0.3, n), np.zeros(n)]
+    )
+    bag = write_bag(tmp_path / "normal", rows, "mcap")
+    base = tmp_path / "base.toml"
+    base.write_text(_bag_config())
+    out = tmp_path / "cal" / "robot.toml"
+    argv = ["calibrate", str(bag), "--config", str(base), "--out", str(out),
+            "--action-duration", "1", "--false-alarm", "1e-2", "--range", "collision=0:1",
+            "--no-plot"]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr().err
+    assert "calibrated 3 sensors from 300 actions (15000 rows)" in capsys.readouterr().out
+    config = load_config(out)
+    assert [(s.topic, s.field) for s in config.sensors] == [
+        (s.topic, s.field) for s in STAMPED
+    ]  # the topics and fields are kept
+    held = write_bag(tmp_path / "held", rows[:2500], "sqlite3")
+    result = tmp_path / "eval"
+    argv = ["evaluate", str(held), "--config", str(out), "--action-duration", "1",
+            "--out", str(result), "--no-plot"]  # fmt: skip
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "evaluated 50 actions from 2500 rows (0 skipped)" in printed
+    assert "times: header stamps" in printed
+    summary = json.loads((result / "summary.json").read_text())
+    assert summary["time"] == "header stamps"
+    assert summary["sources"]["temperature"] == {"topic": "/imu", "field": "linear_acceleration.z"}
+
+
+def test_a_label_topic_must_not_carry_sensors(tmp_path: Path, readings: np.ndarray) -> None:
+    bag = write_bag(tmp_path / "run", readings[:20], labels=["a"] * 20)
+    with pytest.raises(ConfigError, match="also carries sensors"):
+        list(evaluate_bag(bag, _generator(), STAMPED, action_topic="/joints"))
+    with pytest.raises(SensorInputError, match=r"topic '/nope' \(the action topic\)"):
+        list(evaluate_bag(bag, _generator(), STAMPED, action_topic="/nope"))

@@ -87,6 +87,9 @@ __all__ = [
 
 _PREDICTOR_FIELDS = tuple(f.name for f in dataclasses.fields(PredictorSpec))
 _SENSOR_FIELDS = tuple(f.name for f in dataclasses.fields(SensorSpec) if f.name != "predictor")
+#: Sensor fields written only when set (beyond the paper: Eq. 1's direction, a ROS 2 bag's
+#: topic and field), so that a config without them is written as before (TOML has no null).
+_SENSOR_OPTIONAL: dict[str, object] = {"direction": "above", "topic": None, "field": None}
 #: The top-level keys of a config file (:data:`sgreward.registry.CONFIG_TABLES`); the
 #: ``[experiment]`` table is the experiment's, validated by
 #: :func:`sgreward.experiment.settings.readings_from_dict`, not by the SGR config.
@@ -343,7 +346,11 @@ def config_to_dict(config: SGRConfig) -> dict[str, Any]:
     doc["integration"] = integration
     doc["sensor"] = [
         {
-            **{name: getattr(spec, name) for name in _SENSOR_FIELDS},
+            **{
+                name: getattr(spec, name)
+                for name in _SENSOR_FIELDS
+                if name not in _SENSOR_OPTIONAL or getattr(spec, name) != _SENSOR_OPTIONAL[name]
+            },
             "predictor": {name: getattr(spec.predictor, name) for name in _PREDICTOR_FIELDS},
         }
         for spec in config.sensors

@@ -40,9 +40,19 @@ the ``"last"`` predictor), its predictor has no full fit and its threshold has s
 or nothing; :func:`warmup_actions` counts those leading actions, which ``sgreward evaluate``
 marks ``warming_up`` and never counts as alarms, and the in-sample rate leaves them out.
 
+Directions (beyond the paper): a sensor whose Eq. 1 also looks down (``direction =
+"below"`` or ``"both"``, :class:`~sgreward.core.sensor.SensorSpec`) gets a second magnitude
+test: ``theta_below``, the lower quantile of the per-action minimum of ``mu``, must lie at
+or above the mirrored crossing ``(3 delta - max) / 2`` for every threshold Eq. 3 reaches,
+so ``max >= 3 delta_high - 2 theta_below`` (for "both", the larger of the two maxima).
+``directions="auto"`` gives "both" to a busy sensor whose normal readings have room below
+them and "above" to one that sits at the floor of its range (a silent or constant sensor,
+or one whose lowest reading holds at least :data:`FLOOR_SHARE` of its inputs, such as a
+switch at 0 or a clipped force).
+
 What SGR cannot see, whatever the constants: a sensor stuck at a normal non-zero value
-(perfectly predictable, normal in magnitude, never 0), and a fall of the level (Eq. 1
-looks only upwards).
+(perfectly predictable, normal in magnitude, never 0), and, with the paper's Eq. 1
+(``"above"``), a fall of the level.
 """
 
 from __future__ import annotations
@@ -60,7 +70,7 @@ from sgreward._validation import check_number, real_array
 from sgreward.calibration.tail import TailEstimate, tail_quantile
 from sgreward.config import SGRConfig, paper_config
 from sgreward.core.generator import RewardGenerator
-from sgreward.core.sensor import SensorSpec
+from sgreward.core.sensor import DIRECTIONS, SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.log import warming_up
 
@@ -78,6 +88,11 @@ __all__ = [
 INDICATORS = ("magnitude", "predictability", "no_input")
 _LN2 = math.log(2.0)
 _K_OFF = 1e15  # SensorSpec's bound: E_T < 0.5 only after ~7e14 zero inputs in a row
+#: ``directions="auto"``: a sensor whose lowest normal reading holds at least this share of
+#: its inputs sits at the floor of its range, and keeps Eq. 1 upwards only.
+FLOOR_SHARE = 0.01
+#: What ``directions`` may be: a direction for every sensor, or "auto".
+DIRECTION_CHOICES = (*DIRECTIONS, "auto")
 
 
 @dataclass(frozen=True)
@@ -119,14 +134,24 @@ class SensorCalibration:
         None,
     )
     warmup: int = 0
+    direction: str = "above"
+    theta_below: float | None = None
+    tail_below: TailEstimate | None = None
+    mu_min: FloatArray | None = None
+    direction_reason: str = ""
 
     @property
     def methods(self) -> dict[str, str]:
         """Per test, how its threshold was found: empirical, gpd, capped, or off."""
-        return {
+        out = {
             name: "off" if tail is None else tail.method
             for name, tail in zip(INDICATORS, self.tails, strict=True)
         }
+        if self.direction == "below":
+            out["magnitude"] = "off"
+        if self.tail_below is not None:
+            out["magnitude_below"] = self.tail_below.method
+        return out
 
     @property
     def capped(self) -> list[str]:
@@ -226,6 +251,7 @@ def fit_calibration(
     inputs_per_action: int | None = None,
     base: SGRConfig | None = None,
     choose_predictor: bool = True,
+    directions: str | None = None,
 ) -> Calibration:
     """Calibrate every sensor from normal operation; see the module docstring.
 
@@ -246,6 +272,9 @@ def fit_calibration(
             has the narrower tail of normal prediction errors (the smaller ``D_q``, so
             that Eq. 4 sees more of an anomaly): the RBF SVR extrapolates badly along a
             drift and fits white noise, where the linear AR does neither.
+        directions: Eq. 1's direction for every sensor (``"above"``, ``"below"``,
+            ``"both"``), or ``"auto"`` (see the module docstring); ``None``: each sensor's
+            own (a given SensorSpec's, else ``base``'s sensor of that name, else "above").
 
     Raises:
         ConfigError: On too little data for the rate, a constant sensor without a given
@@ -253,6 +282,12 @@ def fit_calibration(
         SensorInputError: On malformed or non-finite normal data.
     """
     alpha = check_number("calibrate", "false_alarm", false_alarm, gt=0, le=0.5)
+    if directions is not None and directions not in DIRECTION_CHOICES:
+        raise ConfigError(
+            f"calibrate: directions must be one of {', '.join(DIRECTION_CHOICES)}, got "
+            f"{directions!r}",
+            field="directions",
+        )
     base = paper_config() if base is None else base
     templates = {spec.name: spec for spec in base.sensors}
     named = [_spec_for(s) for s in sensors]
@@ -261,6 +296,7 @@ def fit_calibration(
     blocks = _blocks(normal, len(named), inputs_per_action)
     data = np.concatenate(blocks)
     kinds, tests = [], 0
+    chosen: list[tuple[str, str]] = []
     for j, (name, given) in enumerate(named):
         column = data[:, j]
         if column.min() == column.max() and given is None:
@@ -274,23 +310,33 @@ def fit_calibration(
             "silent" if np.mean(column == 0.0) >= 0.5 else "busy"
         )  # fmt: skip
         kinds.append(kind)
-        tests += 3 if kind == "busy" else 2
+        direction, reason = _direction(directions, name, given, templates, kind, column)
+        chosen.append((direction, reason))
+        tests += (3 if kind == "busy" else 2) + (direction == "both")
     p = alpha / tests
     specs: list[SensorSpec] = []
     found: list[tuple[float, float, FloatArray]] = []
     theta_tails: list[TailEstimate] = []
+    lowers: list[tuple[TailEstimate, FloatArray, float]] = []
     for j, (name, given) in enumerate(named):
         template = templates.get(name, base.sensors[0])
-        level, theta_tail, delta_low, mu_max = _magnitude(blocks, j, p, name, template.beta)
+        mag = _magnitude(blocks, j, p, name, template.beta)
+        level, theta_tail, delta_low, mu_max = mag.level, mag.upper, mag.delta_low, mag.maxima
         theta = theta_tail.value
+        direction = chosen[j][0]
         low = float(min(0.0, data[:, j].min()))
+        needed = 2.0 * theta - delta_low  # Eq. 1 upwards
+        if direction != "above":  # the mirrored crossing below theta_below
+            below = 3.0 * mag.delta_high - 2.0 * mag.lower.value
+            needed = below if direction == "below" else max(needed, below)
         if given is not None:  # the given range, widened upwards if the rate needs it
-            lo, hi = given.min, max(given.max, 2.0 * theta - delta_low)
+            lo, hi = given.min, max(given.max, needed)
             level = float(min(max(level, lo), hi - 1e-12 * (hi - lo)))
             theta = (hi + level) / 2.0
         else:
-            hi = max(2.0 * theta - delta_low, theta + 1e-9 * max(abs(theta), 1.0))
+            hi = max(needed, theta + 1e-9 * max(abs(theta), 1.0))
             lo = low if low < level else level - (hi - level)
+        lowers.append((mag.lower, mag.minima, (3.0 * level - hi) / 2.0))
         n = 1.0 / (2.0 * math.log((1.0 - p) / p))
         predictor = given.predictor if given is not None else template.predictor
         specs.append(
@@ -308,6 +354,9 @@ def fit_calibration(
                 # size for Eq. 4 (a spike), unless the template refuses them
                 out_of_range="error" if template.out_of_range == "error" else "keep",
                 predictor=predictor,
+                direction=direction,  # type: ignore[arg-type]
+                topic=_source(given, templates.get(name), "topic"),
+                field=_source(given, templates.get(name), "field"),
             )
         )
         found.append((level, theta, mu_max))
@@ -375,6 +424,11 @@ def fit_calibration(
                 replaced[j],
                 tails,
                 warmups[j],
+                chosen[j][0],
+                None if chosen[j][0] == "above" else lowers[j][2],
+                None if chosen[j][0] == "above" else lowers[j][0],
+                lowers[j][1],
+                chosen[j][1],
             )
         )
     return Calibration(config, tuple(out), alpha, len(blocks), any_rate, warmup, warmup_alarms)
@@ -393,27 +447,86 @@ def calibrate(
     return cal.config
 
 
-def _magnitude(
-    blocks: list[FloatArray], j: int, p: float, name: str, beta: float
-) -> tuple[float, TailEstimate, float, FloatArray]:
-    """Column ``j`` under Eqs. 1-3: ``(m, theta, lowest delta, per-action max of mu)``.
+def _source(given: SensorSpec | None, template: SensorSpec | None, key: str) -> str | None:
+    """A sensor's ``topic`` or ``field``: the given spec's, else its namesake's in ``base``."""
+    for spec in (given, template):
+        value = None if spec is None else getattr(spec, key)
+        if value is not None:
+            return str(value)
+    return None
+
+
+def _direction(
+    directions: str | None,
+    name: str,
+    given: SensorSpec | None,
+    templates: dict[str, SensorSpec],
+    kind: str,
+    column: FloatArray,
+) -> tuple[str, str]:
+    """Eq. 1's direction for a sensor, and why (for the report)."""
+    if directions is None:
+        own = given if given is not None and given.direction != "above" else templates.get(name)
+        return (own.direction if own is not None else "above"), "the sensor's own"
+    if directions != "auto":
+        return directions, "as asked"
+    if kind != "busy":
+        return "above", f"{kind}: its readings sit at the floor of its range"
+    share = float(np.mean(column == column.min()))
+    if share >= FLOOR_SHARE:
+        return "above", (
+            f"{share:.1%} of its readings sit at its lowest value, {float(column.min()):.6g} "
+            "(the floor of its range)"
+        )
+    return "both", "its normal readings have room below them"
+
+
+@dataclass(frozen=True)
+class _Magnitude:
+    level: float
+    upper: TailEstimate  # theta: the quantile of the per-action maxima of mu
+    lower: TailEstimate  # theta_below, as a tail of -minima (value: the threshold)
+    delta_low: float
+    delta_high: float
+    maxima: FloatArray
+    minima: FloatArray
+
+
+def _magnitude(blocks: list[FloatArray], j: int, p: float, name: str, beta: float) -> _Magnitude:
+    """Column ``j`` under Eqs. 1-3: the level, both tails of ``mu``, ``delta``'s range.
 
     ``delta`` (Eq. 3) follows the running means from ``delta0 = m``; its lowest value
-    lowers Eq. 1's crossing ``(max + delta) / 2`` most, so ``max`` is set against it.
+    lowers Eq. 1's crossing ``(max + delta) / 2`` most, so ``max`` is set against it (and
+    its highest value raises the mirrored crossing ``(3 delta - max) / 2`` most).
     """
     maxima = np.empty(len(blocks))
+    minima = np.empty(len(blocks))
     means = []
     for k, block in enumerate(blocks):
         x = block[:, j]
         running = np.cumsum(x) / np.arange(1, x.shape[0] + 1)
         maxima[k] = running.max()
+        minima[k] = running.min()
         means.append(running)
     mu = np.concatenate(means)
     level = float(np.concatenate([b[:, j] for b in blocks]).mean())
     # delta_t = delta_{t-1} + beta (mu_t - delta_{t-1}), from delta0 = m (a linear filter)
     delta, _ = signal.lfilter([beta], [1.0, beta - 1.0], mu, zi=[(1.0 - beta) * level])
     theta = tail_quantile(maxima, p, f"running mean of {name!r}")
-    return level, theta, float(min(delta.min(), level)), maxima
+    flipped = tail_quantile(-minima, p, f"running mean of {name!r} (below)")
+    lower = dataclasses.replace(
+        flipped, value=-flipped.value, bound=-flipped.bound, largest=-flipped.largest,
+        fitted=None if flipped.fitted is None else -flipped.fitted,
+    )  # fmt: skip
+    return _Magnitude(
+        level,
+        theta,
+        lower,
+        float(min(delta.min(), level)),
+        float(max(delta.max(), level)),
+        maxima,
+        minima,
+    )
 
 
 def _errors_and_zeros(

@@ -40,7 +40,10 @@ def calibration_summary(cal: Calibration) -> dict[str, Any]:
                 "name": found.name,
                 "kind": found.kind,
                 "level": found.level,
+                "direction": found.direction,
+                "direction_reason": found.direction_reason,
                 "magnitude_threshold": found.theta,
+                "magnitude_threshold_below": found.theta_below,
                 "predictor": spec.predictor.kind,
                 "prediction_error_threshold": found.error,
                 "svr_error_threshold_replaced": found.replaced,
@@ -57,8 +60,13 @@ def calibration_summary(cal: Calibration) -> dict[str, Any]:
                 "rate_measured": dict(zip(INDICATORS, found.measured, strict=True)),
                 "method": found.methods,
                 "tails": {
-                    name: None if tail is None else _tail(tail)
-                    for name, tail in zip(INDICATORS, found.tails, strict=True)
+                    **{
+                        name: None if tail is None else _tail(tail)
+                        for name, tail in zip(INDICATORS, found.tails, strict=True)
+                    },
+                    "magnitude_below": None
+                    if found.tail_below is None
+                    else _tail(found.tail_below),
                 },
                 "warmup_actions": found.warmup,
             }
@@ -70,6 +78,7 @@ def calibration_summary(cal: Calibration) -> dict[str, Any]:
         "warmup_actions": cal.warmup,
         "warmup_alarms": cal.warmup_alarms,
         "capped": [{"sensor": name, "test": test} for name, test in cal.capped],
+        "directions": {found.name: found.direction for found in cal.sensors},
         "sensors": sensors,
     }
 
@@ -91,6 +100,7 @@ def _tail(tail: TailEstimate) -> dict[str, Any]:
 #: What each test's threshold is a threshold of, for the report.
 _STATISTIC = {
     "magnitude": "running mean (Eq. 2)",
+    "magnitude_below": "running mean (Eq. 2), below",
     "predictability": "prediction error (Eq. 5)",
     "no_input": "zero run (Eq. 8)",
 }
@@ -100,17 +110,20 @@ def capped_lines(cal: Calibration) -> list[str]:
     """One sentence per capped threshold (for stderr and ``calibration.md``)."""
     lines = []
     for found in cal.sensors:
-        for name, tail in zip(INDICATORS, found.tails, strict=True):
+        tails = [*zip(INDICATORS, found.tails, strict=True), ("magnitude_below", found.tail_below)]
+        for name, tail in tails:
             if tail is None or tail.method != "capped":
                 continue
             fitted = "no finite value" if tail.fitted is None or math.isinf(tail.fitted) else (
                 f"{tail.fitted:.6g}"
             )  # fmt: skip
+            extreme = "smallest" if name == "magnitude_below" else "largest"
             lines.append(
                 f"sensor {found.name!r}, {name} test: the fitted tail put the threshold of the "
-                f"{_STATISTIC[name]} at {fitted}, beyond what the data support (largest normal "
-                f"value {tail.largest:.6g}); capped at the empirical bound {tail.bound:.6g} "
-                f"(median + {CAP_FACTOR:g} x the largest value's distance from it)"
+                f"{_STATISTIC[name]} at {fitted}, beyond what the data support ({extreme} "
+                f"normal value {tail.largest:.6g}); capped at the empirical bound "
+                f"{tail.bound:.6g} (median + {CAP_FACTOR:g} x the {extreme} value's distance "
+                "from it)"
             )
     return lines
 
@@ -127,10 +140,10 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
         f"{cal.false_alarm:g} per action over all sensors and indicators; measured on the "
         f"same data: {cal.measured:.2e} (the {cal.warmup} warm-up actions left out).",
         "",
-        "| sensor | kind | level | Eq. 1 fires above (mean) | predictor | Eq. 4 above (error) | "
-        "Eq. 7 above (zeros) | rate set M / P / T | measured M / P / T | threshold from "
-        "M / P / T |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| sensor | kind | Eq. 1 direction | level | Eq. 1 fires above (mean) | Eq. 1 below "
+        "(mean) | predictor | Eq. 4 above (error) | Eq. 7 above (zeros) | rate set M / P / T "
+        "| measured M / P / T | threshold from M / P / T |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary["sensors"]:
         zeros = "off" if s["zero_run_threshold"] is None else f"{s['zero_run_threshold']:.1f}"
@@ -140,8 +153,11 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
         if s["svr_error_threshold_replaced"] is not None:
             predictor += f" (SVR's errors up to {s['svr_error_threshold_replaced']:.6g})"
         methods = " / ".join(s["method"].values())
+        below = s["magnitude_threshold_below"]
+        above = "off" if s["direction"] == "below" else f"{s['magnitude_threshold']:.6g}"
         lines.append(
-            f"| {s['name']} | {s['kind']} | {s['level']:.6g} | {s['magnitude_threshold']:.6g} "
+            f"| {s['name']} | {s['kind']} | {s['direction']} | {s['level']:.6g} | {above} "
+            f"| {'off' if below is None else f'{below:.6g}'} "
             f"| {predictor} | {s['prediction_error_threshold']:.6g} | {zeros} | {rates} "
             f"| {measured} | {methods} |"
         )
@@ -157,6 +173,15 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
         lines += ["", "## Capped thresholds", "", *(f"* {line}." for line in capped)]
     lines += [
         "",
+        "## Directions of Eq. 1",
+        "",
+        "Beyond the paper (whose Eq. 1 looks upwards only): `below` mirrors Eq. 1's sigmoid "
+        "around the threshold, `both` takes the more dangerous of the two.",
+        "",
+        *(f"* {s.name}: {s.direction} ({s.direction_reason})." for s in cal.sensors),
+    ]
+    lines += [
+        "",
         "## Warm-up",
         "",
         f"The first {cal.warmup} actions are a warm-up (a sensor's predictor has not yet "
@@ -167,7 +192,8 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
         + ".",
         "",
         "A *silent* sensor (mostly 0 in normal operation) has Eq. 7 switched off. SGR cannot "
-        "see a sensor stuck at a normal non-zero value, nor a fall of the level.",
+        "see a sensor stuck at a normal non-zero value, nor, where Eq. 1 looks upwards only "
+        "(`above`, the paper's), a fall of the level.",
     ]
     return "\n".join(lines) + "\n"
 
@@ -175,8 +201,12 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
 def _lowest(found: SensorCalibration, spec: SensorSpec) -> list[FloatArray]:
     """Per action, the lowest value of each indicator implied by the per-action maxima."""
     mu, err, zeros = found.maxima
+    e_m = magnitude(mu, spec.delta0, spec.max, spec.n)  # Eq. 1
+    if found.direction != "above" and found.mu_min is not None:
+        mirrored = magnitude(2.0 * spec.delta0 - found.mu_min, spec.delta0, spec.max, spec.n)
+        e_m = mirrored if found.direction == "below" else np.minimum(e_m, mirrored)
     return [
-        magnitude(mu, spec.delta0, spec.max, spec.n),  # Eq. 1
+        e_m,
         predictability(err, spec.s),  # Eq. 4
         no_input(zeros, spec.k),  # Eq. 7
     ]

@@ -84,6 +84,14 @@ def add_calibrate_parser(
         "the paper's config); for a bag, its sensors' topics and fields (needed)",
     )
     p.add_argument(
+        "--directions",
+        choices=("above", "below", "both", "auto"),
+        help="Eq. 1's direction for every sensor written (beyond the paper, whose Eq. 1 "
+        "looks upwards): above, below, both, or auto (both where normal readings have room "
+        "below them, above where they sit at the floor of their range); default: each "
+        "sensor's own in --config, else above",
+    )
+    p.add_argument(
         "--strict",
         action="store_true",
         help="exit with status 1 if a threshold had to be capped at its empirical bound "
@@ -178,7 +186,12 @@ def run_calibrate(args: argparse.Namespace) -> int:
     blocks = [block for block, _, _ in reader.blocks()]
     with output_folder(out.parent if str(out.parent) else Path("."), replaces=False):
         cal = fit_calibration(
-            blocks, sensors, args.false_alarm, base=base, choose_predictor=not args.keep_svr
+            blocks,
+            sensors,
+            args.false_alarm,
+            base=base,
+            choose_predictor=not args.keep_svr,
+            directions=args.directions,
         )
         write_calibration(cal, out, plot=not args.no_plot, report=args.report)
     if reader.skipped:
@@ -193,6 +206,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
                 f"sensor {c.name!r}: the linear predictor replaces the SVR (normal errors up to "
                 f"{c.error:.4g} against {c.replaced:.4g}; --keep-svr keeps the SVR)"
             )
+    if args.directions is not None or any(c.direction != "above" for c in cal.sensors):
+        print(
+            "Eq. 1 directions: "
+            + "; ".join(f"{c.name} {c.direction} ({c.direction_reason})" for c in cal.sensors)
+        )
     print(
         f"calibrated {len(names)} sensors from {cal.n_actions} actions ({reader.rows} rows); "
         f"normal actions indicating danger: {cal.measured:.2e} (requested "

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from sgreward._io import STDIN, output_folder
-from sgreward.config import load_config
+from sgreward.config import SGRConfig, load_config
 from sgreward.engines import ENGINES, make_generator
 from sgreward.errors import ConfigError
 from sgreward.registry import integration_names
@@ -189,10 +189,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def check_engine(config: object, engine: str) -> None:
+def check_engine(config: SGRConfig, engine: str) -> None:
     """The reference engine follows the paper's Eq. 1 only: refuse other directions."""
-    sensors = getattr(config, "sensors", ())
-    other = [s.name for s in sensors if getattr(s, "direction", "above") != "above"]
+    other = [s.name for s in config.sensors if s.direction != "above"]
     if engine == "reference" and other:
         raise ConfigError(
             f"--engine reference implements Eq. 1 upwards only (the paper's); sensors {other} "

@@ -15,6 +15,12 @@ Reconstruction choices (the paper leaves them open, see the README):
   Until the stream holds ``L`` inputs, or before the predictor has been fitted once, the
   indicator is neutral (``E_P = 1``).
 * Eq. 7 at input ``t_n`` uses ``d`` after Eq. 8 has counted that input.
+
+Beyond the paper: Eq. 1 looks upwards only (``direction = "above"``, the default). A sensor
+may also declare ``"below"``, Eq. 1's sigmoid mirrored around the threshold (``mu``
+replaced by ``2 delta - mu``: danger where the running mean falls as far below ``delta``
+as ``(max + delta) / 2`` lies above it), or ``"both"``, the more dangerous of the two
+(the larger exponent). ``"above"`` runs exactly the paper's arithmetic.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ from sgreward.core.indicators import (
 from sgreward.core.predictors import PredictorSpec
 
 __all__ = [
+    "DIRECTIONS",
     "KEEP_SPANS",
     "OUT_OF_RANGE",
     "RANGE_LIMIT",
@@ -56,6 +63,11 @@ OutOfRange = Literal["clip", "error", "keep"]
 #: reading before it saturates (so that sums and squared errors stay finite).
 KEEP_SPANS = 1000.0
 
+
+#: Which way Eq. 1 looks (beyond the paper: the paper's is ``"above"``); the index is the
+#: code :func:`sensor_pass` takes.
+DIRECTIONS: tuple[str, ...] = ("above", "below", "both")
+Direction = Literal["above", "below", "both"]
 
 #: Rows of the trace array filled by :func:`sensor_pass`.
 TRACE_FIELDS = ("mu", "threshold", "prediction", "e_m", "e_p", "e_t", "e", "m", "m_e")
@@ -84,6 +96,13 @@ class SensorSpec:
             :func:`sgreward.calibrate` sets it, so that a spike above it keeps its size for
             Eq. 4.
         predictor: Settings of the input predictor (Eqs. 5-6).
+        direction: Which way Eq. 1 looks: ``"above"`` (the paper's), ``"below"`` (the
+            sigmoid mirrored around the threshold) or ``"both"`` (the more dangerous of
+            the two); beyond the paper.
+        topic: Where a ROS 2 bag holds the sensor's readings (``sgreward evaluate BAG``),
+            or ``None``.
+        field: The field path in the topic's messages (``linear_acceleration.z``,
+            ``effort[3]``), or ``None`` (the message's only number).
     """
 
     name: str
@@ -97,6 +116,9 @@ class SensorSpec:
     gamma_t: float = 0.9
     out_of_range: OutOfRange = "clip"
     predictor: PredictorSpec = field(default_factory=PredictorSpec)
+    direction: Direction = "above"
+    topic: str | None = None
+    field: str | None = None  # after every use of dataclasses.field above
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -123,6 +145,18 @@ class SensorSpec:
             )
         if not isinstance(self.predictor, PredictorSpec):
             raise config_error(owner, "predictor", "predictor must be a PredictorSpec")
+        if self.direction not in DIRECTIONS:
+            raise config_error(
+                owner,
+                "direction",
+                f"direction must be one of {', '.join(DIRECTIONS)}, got {self.direction!r}",
+            )
+        for key in ("topic", "field"):
+            value = getattr(self, key)
+            if value is not None and (not isinstance(value, str) or not value.strip()):
+                raise config_error(
+                    owner, key, f"{key} must be a non-empty string (or left out), got {value!r}"
+                )
 
     @property
     def span(self) -> float:
@@ -154,6 +188,7 @@ def sensor_pass(
     gamma_t: float,
     gamma_e: float,
     trace: NDArray[np.float64],
+    direction: int,
 ) -> tuple[float, int, float, float, float, bool]:
     """Eqs. 1-12 over one sensor's block, input by input.
 
@@ -173,6 +208,7 @@ def sensor_pass(
         gamma_t: Attenuation ``gamma_i`` (Eq. 8).
         gamma_e: Discount rate of Eq. 12.
         trace: Output, shape ``(9, n_inputs)`` (rows :data:`TRACE_FIELDS`) or ``(9, 0)``.
+        direction: Eq. 1's direction, the index in :data:`DIRECTIONS` (0: the paper's).
 
     Returns:
         ``(total, count, m_e, delta, d, active)`` after the block.
@@ -185,6 +221,9 @@ def sensor_pass(
         count += 1
         mu = total / count
         z = magnitude_exponent(mu, delta, vmax, n)  # Eq. 1
+        if direction != 0:  # beyond the paper: mirrored around the threshold
+            z_below = magnitude_exponent(2.0 * delta - mu, delta, vmax, n)
+            z = z_below if direction == 1 else max(z, z_below)
         # An indicator of 0.5 or more has weight 0 in Eqs. 9-11, so unless it is traced its
         # value is not needed: where it is certainly >= 0.5 (z <= 0 in Eq. 1; an exponent
         # below 0.6931 < ln 2 in Eqs. 4 and 7) the exp is skipped and 1.0 stands in.

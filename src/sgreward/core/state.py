@@ -28,7 +28,7 @@ from sgreward._jit import jit
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.indicators import NEUTRAL_EVALUATION
 from sgreward.core.predictors import KIND_CODES, fit_predictor, predict_stream
-from sgreward.core.sensor import TRACE_FIELDS, SensorSpec, sensor_pass
+from sgreward.core.sensor import DIRECTIONS, TRACE_FIELDS, SensorSpec, sensor_pass
 
 __all__ = [
     "CACHE_SLOTS",
@@ -58,6 +58,7 @@ DELTA_SCOPES: tuple[str, ...] = ("run", "episode", "action")
 # Columns of GeneratorState.par and .ipar, and entries of .glob.
 _LO, _SPAN, _MAX, _N, _BETA, _S, _K, _GAMMA_T, _C, _EPS, _GAMMA, _RIDGE, _LOW, _HIGH = range(14)
 _DELTA0 = 14
+_DIRECTION = 15  # Eq. 1's direction, an index of DIRECTIONS (beyond the paper)
 _WINDOW, _HISTORY, _KIND = range(3)
 _GAMMA_E, _FROZEN, _UPDATE, _SCOPE = range(4)
 KIND_LAST = KIND_CODES["last"]
@@ -69,7 +70,8 @@ class GeneratorState(NamedTuple):
     """A generator's constants and learned state, one row per sensor.
 
     Constants: ``par[i]`` = ``(lo, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma,
-    ridge, low, high, delta0)``, where the predictor sees ``(x - lo) / span``: ``(min, max - min)``,
+    ridge, low, high, delta0, direction)``, where the predictor sees ``(x - lo) / span``:
+    ``(min, max - min)``,
     or ``(0, 1)`` for ``units = "raw"``; readings saturate at ``[low, high]``
     (:attr:`~sgreward.core.sensor.SensorSpec.clip_bounds`); and ``gamma`` is
     :data:`sgreward.core.svr_fit.SCALE` for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``;
@@ -132,13 +134,14 @@ def new_state(
     """
     n = len(specs)
     width = max(s.predictor.history for s in specs)
-    par = np.empty((n, 15))
+    par = np.empty((n, 16))
     ipar = np.empty((n, 3), dtype=np.int64)
     for i, s in enumerate(specs):
         p = s.predictor
         lo, span = (s.min, s.span) if p.units == "range" else (0.0, 1.0)
         par[i, :_C] = (lo, span, s.max, s.n, s.beta, s.s, s.k, s.gamma_t)
-        par[i, _C:] = (p.c, p.epsilon, p.gamma_code, p.ridge, *s.clip_bounds, s.delta0)
+        par[i, _C:_DIRECTION] = (p.c, p.epsilon, p.gamma_code, p.ridge, *s.clip_bounds, s.delta0)
+        par[i, _DIRECTION] = DIRECTIONS.index(s.direction)
         ipar[i] = (p.window, p.history, KIND_CODES[p.kind])
     k = CACHE_SLOTS
     return GeneratorState(
@@ -314,7 +317,7 @@ def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArr
         total, count, m_e, delta, d, active = sensor_pass(
             x, prediction, st.total[i], st.inputs[i], st.m_e[i], st.delta[i], st.d[i],
             st.par[i, _MAX], st.par[i, _N], _input_beta(st, i), st.par[i, _S],
-            st.par[i, _K], st.par[i, _GAMMA_T], st.glob[0], trace[i],
+            st.par[i, _K], st.par[i, _GAMMA_T], st.glob[0], trace[i], int(st.par[i, _DIRECTION]),
         )  # fmt: skip
         st.total[i], st.inputs[i], st.m_e[i] = total, count, m_e
         st.delta[i], st.d[i] = delta, d

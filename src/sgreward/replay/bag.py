@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from sgreward.config import SGRConfig
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.log import (
@@ -152,7 +153,7 @@ class BagSensor:
     field: str = ""
 
 
-def bag_sensors(config: Any) -> list[BagSensor]:
+def bag_sensors(config: SGRConfig) -> list[BagSensor]:
     """The :class:`BagSensor` of every sensor of a config (its ``topic`` and ``field``).
 
     Raises:
@@ -161,11 +162,10 @@ def bag_sensors(config: Any) -> list[BagSensor]:
     out = []
     missing = []
     for spec in config.sensors:
-        topic = getattr(spec, "topic", None)
-        if not topic:
+        if spec.topic is None:
             missing.append(spec.name)
             continue
-        out.append(BagSensor(spec.name, topic, getattr(spec, "field", None) or ""))
+        out.append(BagSensor(spec.name, spec.topic, spec.field or ""))
     if missing:
         raise ConfigError(
             f"reading a bag needs each sensor's topic: sensors {missing} have none (add "
