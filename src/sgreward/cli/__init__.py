@@ -70,6 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     from sgreward.cli.calibrate import add_calibrate_parser
     from sgreward.cli.compile import add_compile_parser
     from sgreward.cli.evaluate import add_evaluate_parser
+    from sgreward.cli.inspect import add_inspect_parser
     from sgreward.cli.reproduce import add_reproduce_parser
     from sgreward.cli.search import add_search_parser
     from sgreward.cli.sweep import add_sweep_parser
@@ -80,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
     add_search_parser(sub)
     add_compile_parser(sub)
-    __import__("sgreward.cli.inspect", fromlist=["x"]).add_inspect_parser(sub)  # sgreward inspect
+    add_inspect_parser(sub)
     return parser
 
 
