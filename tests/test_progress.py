@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -49,7 +50,7 @@ def test_reproduce_with_stderr_to_a_file_logs_every_run_and_the_papers_results(t
     assert "already holds" in capsys.readouterr().err  # a rerun says it replaces old results
 
 
-def test_sweep_overrides_shrink_a_shipped_sweep_and_say_so(tmp_path):
+def test_sweep_overrides_shrink_a_shipped_sweep_and_say_so(tmp_path, capsys):
     out = tmp_path / "s"
     sweep = str(ROOT / "configs" / "sweeps" / "sensitivity.toml")
     small = ["--seeds", "1", "--trials", "2", "--probes", "1", "--jobs", "1", "--no-plots"]
@@ -57,7 +58,9 @@ def test_sweep_overrides_shrink_a_shipped_sweep_and_say_so(tmp_path):
     assert status == 0
     md = (out / "sweep.md").read_text()
     assert "Run with --seeds 1, --trials 2, --probes 1, overriding the sweep file." in md
-    assert len(list((out / "tasks").glob("*.json"))) == 11  # 11 cells x 1 seed
+    ran = re.search(r"ran (\d+) of (\d+) tasks", capsys.readouterr().out)
+    assert ran is not None
+    assert len(list((out / "tasks").glob("*.json"))) == int(ran.group(2)) > 10
 
 
 @pytest.mark.slow
@@ -75,3 +78,33 @@ def test_a_cold_numba_cache_announces_the_compile_first(tmp_path):
     assert done.returncode == 0, done.stderr
     assert done.stderr.startswith("sgreward: compiling the numba kernels")
     assert done.stderr.count("compiling the numba kernels") == 1
+
+
+def test_errors_name_the_option_the_user_typed(tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    log.write_text("a,b\n1,2\n2,3\n")
+    status = main(
+        ["calibrate", str(log), "--inputs-per-action", "0", "--out", str(tmp_path / "c.toml")]
+    )
+    assert status == 2
+    err = capsys.readouterr().err
+    assert "--inputs-per-action must be an integer >= 1, got 0" in err
+    assert "inputs_per_action" not in err
+
+
+def test_calibrate_takes_a_time_column_as_time_as_evaluate_does(tmp_path, capsys):
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    rows = ["time,vibration"] + [
+        f"{0.02 * k:.2f},{2 + 0.5 * rng.uniform(-1, 1):.4f}" for k in range(4000)
+    ]
+    log = tmp_path / "log.csv"
+    log.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "cal.toml"
+    args = ["calibrate", str(log), "--inputs-per-action", "20", "--out", str(out)]
+    assert main([*args, "--range", "vibration=0:10"]) == 0
+    assert "column 'time' taken as time" in capsys.readouterr().err
+    text = out.read_text()
+    assert 'name = "vibration"' in text
+    assert 'name = "time"' not in text

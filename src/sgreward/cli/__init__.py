@@ -19,6 +19,7 @@ stops every worker process and leaves no partial result and no temporary file.
 from __future__ import annotations
 
 import argparse
+import re
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -94,6 +95,29 @@ def _command(argv: Sequence[str] | None) -> str:
     return next((a for a in args if not a.startswith("-")), "")
 
 
+def _options(parser: argparse.ArgumentParser, command: str) -> set[str]:
+    """The long options of ``sgreward COMMAND``."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
+            sub = action.choices[command]
+            return {o for a in sub._actions for o in a.option_strings if o.startswith("--")}
+    return set()
+
+
+def _as_typed(message: str, options: set[str]) -> str:
+    """``message`` with the Python names of the command's options as a user types them.
+
+    A library error says ``inputs_per_action must be ...``; on the command line that is
+    ``--inputs-per-action``. A leading ``function_name: `` of the library is dropped.
+    """
+    for option in sorted(options, key=len, reverse=True):
+        python = option[2:].replace("-", "_")
+        if "_" not in python:  # one-word options are also ordinary words of a message
+            continue
+        message = re.sub(rf"(?<![\w-]){re.escape(python)}(?!\w)", option, message)
+    return re.sub(r"^[a-z_]+: (?=--)", "", message)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (see the module docstring)."""
     name = f"sgreward {_command(argv)}".rstrip()
@@ -102,12 +126,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread (e.g. called from a test runner's thread)
         previous = None
+    parser = build_parser()
     try:
-        parser = build_parser()
         args = parser.parse_args(argv)
         status: int = args.func(args)
     except SGRError as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
+        text = _as_typed(str(exc), _options(parser, _command(argv)))
+        print(f"{name}: error: {text}", file=sys.stderr)
         return 2
     except OSError as exc:  # e.g. the disk filled up while results were being written
         where = f": {exc.filename}" if exc.filename else ""

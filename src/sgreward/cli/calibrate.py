@@ -65,7 +65,8 @@ def add_calibrate_parser(
         "--sensors",
         nargs="+",
         metavar="NAME",
-        help="the sensor columns (default: every column but --action-column and --time-column)",
+        help="the sensor columns (default: every column but --action-column, --time-column "
+        "and a column named 'time')",
     )
     p.add_argument("--time-column", metavar="NAME", help="a time column (not a sensor)")
     p.add_argument(
@@ -129,6 +130,10 @@ def _ranges(items: list[str]) -> dict[str, tuple[float, float]]:
     return out
 
 
+#: A column of this name is the log's time, never a sensor, unless --sensors names it.
+TIME_COLUMN = "time"
+
+
 def run_calibrate(args: argparse.Namespace) -> int:
     """``sgreward calibrate``: returns 0; raises :class:`~sgreward.SGRError` on bad input."""
     log, out = Path(args.log), Path(args.out)
@@ -154,7 +159,12 @@ def run_calibrate(args: argparse.Namespace) -> int:
         if unknown_names:
             raise ConfigError(f"--sensors {unknown_names} are not sensors of {args.config}")
     else:
-        names = args.sensors or [h for h in log_header(log) if h and h not in skip]
+        header = log_header(log)
+        if args.time_column is None and TIME_COLUMN in header and not args.sensors:
+            skip.add(TIME_COLUMN)  # as `evaluate`: a "time" column is never a sensor
+            print(f"note: {log}: column {TIME_COLUMN!r} taken as time, not a sensor "
+                  "(name it in --sensors to calibrate it)", file=sys.stderr)  # fmt: skip
+        names = args.sensors or [h for h in header if h and h not in skip]
     if not names:
         raise SensorInputError(f"{log}:1: no sensor columns in the header")
     ranges = _ranges(args.range)
