@@ -42,7 +42,7 @@ def test_every_public_name_is_in_the_api_reference() -> None:
 def test_every_page_is_in_the_nav() -> None:
     nav = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
     pages = {p.name for p in DOCS.glob("*.md")}
-    assert pages == set(re.findall(r":\s*(\w+\.md)\s*$", nav, re.M))
+    assert pages == set(re.findall(r":\s*([\w-]+\.md)\s*$", nav, re.M))
 
 
 def test_results_markers_are_paired() -> None:

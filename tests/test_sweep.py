@@ -47,7 +47,7 @@ def test_shipped_sweep_files_load():
     sens = load_sweep(ROOT / "configs/sweeps/sensitivity.toml")
     assert sens.mode == "one-at-a-time"
     assert sens.cells[0].label == "base"
-    assert len(sens.cells) == 1 + 2 + 2 + 2 + 3 + 1
+    assert len(sens.cells) == 1 + 2 + 2 + 1 + 2 + 2 + 2 + 2 + 1 + 1  # the base, then each value
 
 
 def test_fields_reach_the_config_the_readings_and_the_settings():
