@@ -50,6 +50,10 @@ them and "above" to one that sits at the floor of its range (a silent or constan
 or one whose lowest reading holds at least :data:`FLOOR_SHARE` of its inputs, such as a
 switch at 0 or a clipped force).
 
+The steps live beside this module: the per-action statistics under the equations and
+their tails in :mod:`sgreward.calibration.maxima`, the choice of each threshold and
+constant in :mod:`sgreward.calibration.thresholds`; :func:`fit_calibration` runs them.
+
 What SGR cannot see, whatever the constants: a sensor stuck at a normal non-zero value
 (perfectly predictable, normal in magnitude, never 0), and, with the paper's Eq. 1
 (``"above"``), a fall of the level.
@@ -57,20 +61,26 @@ What SGR cannot see, whatever the constants: a sensor stuck at a normal non-zero
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from sgreward._types import FloatArray
 from sgreward._validation import check_number, real_array
+from sgreward.calibration.maxima import _errors_and_zeros, _measure
 from sgreward.calibration.tail import TailEstimate, tail_quantile
+from sgreward.calibration.thresholds import (
+    DIRECTION_CHOICES,
+    _Level,
+    choose_predictors,
+    classify,
+    finish_specs,
+    magnitude_spec,
+)
+from sgreward.calibration.thresholds import FLOOR_SHARE as FLOOR_SHARE
 from sgreward.config import SGRConfig, paper_config
-from sgreward.core.generator import RewardGenerator
-from sgreward.core.sensor import DIRECTIONS, SensorSpec
+from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.log import warming_up
 
@@ -86,13 +96,6 @@ __all__ = [
 
 #: The indicators a calibration sets, in the order of the rates it reports.
 INDICATORS = ("magnitude", "predictability", "no_input")
-_LN2 = math.log(2.0)
-_K_OFF = 1e15  # SensorSpec's bound: E_T < 0.5 only after ~7e14 zero inputs in a row
-#: ``directions="auto"``: a sensor whose lowest normal reading holds at least this share of
-#: its inputs sits at the floor of its range, and keeps Eq. 1 upwards only.
-FLOOR_SHARE = 0.01
-#: What ``directions`` may be: a direction for every sensor, or "auto".
-DIRECTION_CHOICES = (*DIRECTIONS, "auto")
 
 
 @dataclass(frozen=True)
@@ -295,143 +298,91 @@ def fit_calibration(
         raise ConfigError("calibrate: name at least one sensor", field="sensors")
     blocks = _blocks(normal, len(named), inputs_per_action)
     data = np.concatenate(blocks)
-    kinds, tests = [], 0
-    chosen: list[tuple[str, str]] = []
-    for j, (name, given) in enumerate(named):
-        column = data[:, j]
-        if column.min() == column.max() and given is None:
-            raise ConfigError(
-                f"sensor {name!r} is constant ({float(column[0])!r}) in the normal data: give its "
-                "range as SensorSpec(name, min, max) (in a config: [[sensor]] min and max), "
-                "or leave it out",
-                field="sensors",
-            )
-        kind = "constant" if column.min() == column.max() else (
-            "silent" if np.mean(column == 0.0) >= 0.5 else "busy"
-        )  # fmt: skip
-        kinds.append(kind)
-        direction, reason = _direction(directions, name, given, templates, kind, column)
-        chosen.append((direction, reason))
-        tests += (3 if kind == "busy" else 2) + (direction == "both")
-    p = alpha / tests
-    specs: list[SensorSpec] = []
-    found: list[tuple[float, float, FloatArray]] = []
-    theta_tails: list[TailEstimate] = []
-    lowers: list[tuple[TailEstimate, FloatArray, float]] = []
-    for j, (name, given) in enumerate(named):
-        template = templates.get(name, base.sensors[0])
-        mag = _magnitude(blocks, j, p, name, template.beta)
-        level, theta_tail, delta_low, mu_max = mag.level, mag.upper, mag.delta_low, mag.maxima
-        theta = theta_tail.value
-        direction = chosen[j][0]
-        low = float(min(0.0, data[:, j].min()))
-        needed = 2.0 * theta - delta_low  # Eq. 1 upwards
-        if direction != "above":  # the mirrored crossing below theta_below
-            below = 3.0 * mag.delta_high - 2.0 * mag.lower.value
-            needed = below if direction == "below" else max(needed, below)
-        if given is not None:  # the given range, widened upwards if the rate needs it
-            lo, hi = given.min, max(given.max, needed)
-            level = float(min(max(level, lo), hi - 1e-12 * (hi - lo)))
-            theta = (hi + level) / 2.0
-        else:
-            hi = max(needed, theta + 1e-9 * max(abs(theta), 1.0))
-            lo = low if low < level else level - (hi - level)
-        lowers.append((mag.lower, mag.minima, (3.0 * level - hi) / 2.0))
-        n = 1.0 / (2.0 * math.log((1.0 - p) / p))
-        predictor = given.predictor if given is not None else template.predictor
-        specs.append(
-            SensorSpec(
-                name,
-                lo,
-                hi,
-                n=n,
-                delta0=level,
-                beta=template.beta,
-                s=1e30,
-                k=1e6,
-                gamma_t=template.gamma_t,
-                # max is Eq. 1's parameter here, not a bound: readings above it keep their
-                # size for Eq. 4 (a spike), unless the template refuses them
-                out_of_range="error" if template.out_of_range == "error" else "keep",
-                predictor=predictor,
-                direction=direction,  # type: ignore[arg-type]
-                topic=_source(given, templates.get(name), "topic"),
-                field=_source(given, templates.get(name), "field"),
-            )
-        )
-        found.append((level, theta, mu_max))
-        theta_tails.append(theta_tail)
+    kinds, chosen, tests = classify(named, data, directions, templates)
+    p = alpha / tests  # Bonferroni: each test's share of the rate
+    levels = [
+        magnitude_spec(blocks, data, j, item, templates, base, chosen[j][0], p)
+        for j, item in enumerate(named)
+    ]
+    specs = [lv.spec for lv in levels]
     err_max, zero_max = _errors_and_zeros(blocks, specs, base)
     error_tails = [
         tail_quantile(e, p, f"prediction error of {spec.name!r}")
         for spec, e in zip(specs, err_max, strict=True)
     ]
-    errors = [t.value for t in error_tails]
     replaced: list[float | None] = [None] * len(specs)
-    svr = [j for j, spec in enumerate(specs) if spec.predictor.kind == "svr"]
-    if choose_predictor and svr:
-        # the SVR sensors alone (each sensor's predictions are its own)
-        linear = [
-            dataclasses.replace(
-                specs[j], predictor=dataclasses.replace(specs[j].predictor, kind="linear")
-            )
-            for j in svr
-        ]
-        err_linear, _ = _errors_and_zeros([block[:, svr] for block in blocks], linear, base)
-        for j, spec_linear, err in zip(svr, linear, err_linear, strict=True):
-            linear_tail = tail_quantile(err, p, f"prediction error of {specs[j].name!r}")
-            if linear_tail.value < errors[j]:
-                replaced[j], errors[j] = errors[j], linear_tail.value
-                specs[j], err_max[j], error_tails[j] = spec_linear, err, linear_tail
-    final, calibrated = [], []
-    zero_tails: list[TailEstimate | None] = []
-    for j, spec in enumerate(specs):
-        level, theta, mu_max = found[j]
-        span = spec.max - spec.min
-        error = max(errors[j], 1e-6 * span)
-        if kinds[j] == "busy":
-            zero_tail = tail_quantile(zero_max[j], p, f"zero runs of {spec.name!r}")
-            zeros = max(zero_tail.value, float(zero_max[j].max())) + 1.0
-            k = zeros / _LN2
-            zero_tails.append(zero_tail)
-        else:
-            zeros, k = math.inf, _K_OFF
-            zero_tails.append(None)
-        s = min(error * error / _LN2, 1e30)
-        final.append(dataclasses.replace(spec, s=s, k=min(k, _K_OFF)))
-        calibrated.append((spec.name, kinds[j], level, theta, error, zeros))
+    if choose_predictor:
+        specs, err_max, error_tails, replaced = choose_predictors(
+            blocks, specs, err_max, error_tails, p, base
+        )
+    errors = [t.value for t in error_tails]
+    final, errors, zeros, zero_tails = finish_specs(specs, kinds, errors, zero_max, p)
     config = base.replace(sensors=tuple(final), source=None)
     lengths = [block.shape[0] for block in blocks]
     warmups = [warmup_actions(lengths, spec) for spec in config.sensors]
     warmup = max(warmups)
     measured, any_rate, warmup_alarms = _measure(blocks, config, warmup)
-    out = []
-    for j, (name, kind, level, theta, error, zeros) in enumerate(calibrated):
-        rate = (p, p, p if kind == "busy" else 0.0)
-        maxima = (found[j][2], err_max[j], zero_max[j])
-        tails = (theta_tails[j], error_tails[j], zero_tails[j])
-        out.append(
-            SensorCalibration(
-                name,
-                kind,
-                level,
-                theta,
-                error,
-                zeros,
-                rate,
-                measured[j],
-                maxima,
-                replaced[j],
-                tails,
-                warmups[j],
-                chosen[j][0],
-                None if chosen[j][0] == "above" else lowers[j][2],
-                None if chosen[j][0] == "above" else lowers[j][0],
-                lowers[j][1],
-                chosen[j][1],
-            )
+    out = tuple(
+        _sensor_result(
+            levels[j],
+            kinds[j],
+            chosen[j],
+            (errors[j], zeros[j]),
+            (p, measured[j], warmups[j]),
+            (err_max[j], zero_max[j]),
+            (error_tails[j], zero_tails[j]),
+            replaced[j],
         )
-    return Calibration(config, tuple(out), alpha, len(blocks), any_rate, warmup, warmup_alarms)
+        for j in range(len(final))
+    )
+    return Calibration(config, out, alpha, len(blocks), any_rate, warmup, warmup_alarms)
+
+
+def _sensor_result(
+    level: _Level,
+    kind: str,
+    chosen: tuple[str, str],
+    thresholds: tuple[float, float],
+    rates: tuple[float, tuple[float, float, float], int],
+    maxima: tuple[FloatArray, FloatArray],
+    tails: tuple[TailEstimate, TailEstimate | None],
+    replaced: float | None,
+) -> SensorCalibration:
+    """One sensor's :class:`SensorCalibration` from the steps of :func:`fit_calibration`.
+
+    Args:
+        level: Eq. 1's constants and the running mean's tails (Eqs. 1-3).
+        kind: busy, silent or constant.
+        chosen: Eq. 1's direction and why.
+        thresholds: The error (Eq. 4) and zero-count (Eq. 7) thresholds.
+        rates: The rate per test, the in-sample rates, the warm-up actions.
+        maxima: Per-action maxima of the prediction error and the zero count.
+        tails: How the error and zero-count thresholds were found.
+        replaced: The SVR's error threshold where the linear predictor replaced it.
+    """
+    direction, reason = chosen
+    p, measured, warmup = rates
+    error, zeros = thresholds
+    below = direction != "above"
+    return SensorCalibration(
+        level.spec.name,
+        kind,
+        level.level,
+        level.theta,
+        error,
+        zeros,
+        (p, p, p if kind == "busy" else 0.0),
+        measured,
+        (level.maxima, *maxima),
+        replaced,
+        (level.tail, *tails),
+        warmup,
+        direction,
+        level.crossing_below if below else None,
+        level.lower if below else None,
+        level.minima,
+        reason,
+    )
 
 
 def calibrate(
@@ -445,142 +396,3 @@ def calibrate(
     """The SGR config :func:`fit_calibration` sets from normal operation (same arguments)."""
     cal = fit_calibration(normal, sensors, false_alarm, inputs_per_action, base, choose_predictor)
     return cal.config
-
-
-def _source(given: SensorSpec | None, template: SensorSpec | None, key: str) -> str | None:
-    """A sensor's ``topic`` or ``field``: the given spec's, else its namesake's in ``base``."""
-    for spec in (given, template):
-        value = None if spec is None else getattr(spec, key)
-        if value is not None:
-            return str(value)
-    return None
-
-
-def _direction(
-    directions: str | None,
-    name: str,
-    given: SensorSpec | None,
-    templates: dict[str, SensorSpec],
-    kind: str,
-    column: FloatArray,
-) -> tuple[str, str]:
-    """Eq. 1's direction for a sensor, and why (for the report)."""
-    if directions is None:
-        own = given if given is not None and given.direction != "above" else templates.get(name)
-        return (own.direction if own is not None else "above"), "the sensor's own"
-    if directions != "auto":
-        return directions, "as asked"
-    if kind != "busy":
-        return "above", f"{kind}: its readings sit at the floor of its range"
-    share = float(np.mean(column == column.min()))
-    if share >= FLOOR_SHARE:
-        return "above", (
-            f"{share:.1%} of its readings sit at its lowest value, {float(column.min()):.6g} "
-            "(the floor of its range)"
-        )
-    return "both", "its normal readings have room below them"
-
-
-@dataclass(frozen=True)
-class _Magnitude:
-    level: float
-    upper: TailEstimate  # theta: the quantile of the per-action maxima of mu
-    lower: TailEstimate  # theta_below, as a tail of -minima (value: the threshold)
-    delta_low: float
-    delta_high: float
-    maxima: FloatArray
-    minima: FloatArray
-
-
-def _magnitude(blocks: list[FloatArray], j: int, p: float, name: str, beta: float) -> _Magnitude:
-    """Column ``j`` under Eqs. 1-3: the level, both tails of ``mu``, ``delta``'s range.
-
-    ``delta`` (Eq. 3) follows the running means from ``delta0 = m``; its lowest value
-    lowers Eq. 1's crossing ``(max + delta) / 2`` most, so ``max`` is set against it (and
-    its highest value raises the mirrored crossing ``(3 delta - max) / 2`` most).
-    """
-    maxima = np.empty(len(blocks))
-    minima = np.empty(len(blocks))
-    means = []
-    for k, block in enumerate(blocks):
-        x = block[:, j]
-        running = np.cumsum(x) / np.arange(1, x.shape[0] + 1)
-        maxima[k] = running.max()
-        minima[k] = running.min()
-        means.append(running)
-    mu = np.concatenate(means)
-    level = float(np.concatenate([b[:, j] for b in blocks]).mean())
-    # delta_t = delta_{t-1} + beta (mu_t - delta_{t-1}), from delta0 = m (a linear filter)
-    delta, _ = signal.lfilter([beta], [1.0, beta - 1.0], mu, zi=[(1.0 - beta) * level])
-    theta = tail_quantile(maxima, p, f"running mean of {name!r}")
-    flipped = tail_quantile(-minima, p, f"running mean of {name!r} (below)")
-    lower = dataclasses.replace(
-        flipped, value=-flipped.value, bound=-flipped.bound, largest=-flipped.largest,
-        fitted=None if flipped.fitted is None else -flipped.fitted,
-    )  # fmt: skip
-    return _Magnitude(
-        level,
-        theta,
-        lower,
-        float(min(delta.min(), level)),
-        float(max(delta.max(), level)),
-        maxima,
-        minima,
-    )
-
-
-def _errors_and_zeros(
-    blocks: list[FloatArray], specs: list[SensorSpec], base: SGRConfig
-) -> tuple[list[FloatArray], list[FloatArray]]:
-    """Per sensor and action: the largest prediction error and the largest zero count.
-
-    The predictor is fitted exactly as SGR fits it (the generator runs over the actions,
-    with traces); the zero counter is Eq. 8's ``d``, read back from ``E_T`` at ``k = 1e6``.
-    """
-    gen = RewardGenerator(specs, base.integration_method(), base.gamma_e)
-    n = len(specs)
-    err = [np.zeros(len(blocks)) for _ in range(n)]
-    zeros = [np.zeros(len(blocks)) for _ in range(n)]
-    for a, block in enumerate(blocks):
-        trace = gen.evaluate_action(block, trace=True).trace
-        assert trace is not None
-        inputs = gen.check_block(block)
-        known = ~np.isnan(trace.prediction)
-        d_err = np.abs(np.where(known, inputs - np.where(known, trace.prediction, 0.0), 0.0))
-        d_zero = -1e6 * np.log(np.maximum(trace.e_t, 1e-300))
-        for j in range(n):
-            err[j][a] = d_err[:, j].max()
-            zeros[j][a] = d_zero[:, j].max()
-    return err, zeros
-
-
-def _measure(
-    blocks: list[FloatArray], config: SGRConfig, warmup: int = 0
-) -> tuple[list[tuple[float, float, float]], float, int]:
-    """In sample: per sensor, the share of actions each indicator fired on; any sensor.
-
-    The share of any sensor leaves the first ``warmup`` actions out; the third value is
-    how many of those indicated danger.
-    """
-    gen = RewardGenerator.from_config(config)
-    n = len(config.sensors)
-    fired = np.zeros((n, 3))
-    any_active = warmup_alarms = 0
-    for a, block in enumerate(blocks):
-        result = gen.evaluate_action(block, trace=True)
-        trace = result.trace
-        assert trace is not None
-        fired[:, 0] += (trace.e_m < 0.5).any(axis=0)
-        fired[:, 1] += (trace.e_p < 0.5).any(axis=0)
-        fired[:, 2] += (trace.e_t < 0.5).any(axis=0)
-        if a < warmup:
-            warmup_alarms += bool(result.active.any())
-        else:
-            any_active += bool(result.active.any())
-    rates = fired / len(blocks)
-    counted = max(len(blocks) - warmup, 1)
-    return (
-        [tuple(float(v) for v in row) for row in rates],  # type: ignore[misc]
-        any_active / counted,
-        warmup_alarms,
-    )

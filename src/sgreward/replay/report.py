@@ -16,6 +16,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -188,39 +189,7 @@ def write_replay(
     try:
         _, f = files.new("actions.csv")
         with f:
-            writer = csv.writer(f, lineterminator="\n")
-            head = ["index", "first_line", "last_line", "n_inputs"]
-            if replay.action_column is not None:
-                head.append("action")
-            if replay.time_column is not None:
-                head += ["t_start", "t_end"]
-            head += ["reward", *(f"M_E_{n}" for n in names), *(f"active_{n}" for n in names)]
-            head += ["warming_up", "alarm"]
-            writer.writerow(head)
-            seen = 0
-            alarms = warming = warmup_danger = 0
-            origin: float | None = None  # a bag's plot: seconds from its first input
-            for rec in replay:
-                res = rec.result
-                row: list[object] = [rec.index, rec.first_line, rec.last_line, rec.n_inputs]
-                if replay.action_column is not None:
-                    row.append(rec.label)
-                if replay.time_column is not None:
-                    row += [rec.t_start, rec.t_end]
-                row.append(repr(float(res.reward)))
-                row += [repr(float(v)) for v in res.evaluations]
-                row += [int(bool(a)) for a in res.active]
-                row += [int(rec.warming), int(rec.alarm)]
-                writer.writerow(row)
-                alarms += rec.alarm
-                warming += rec.warming
-                warmup_danger += rec.warming and bool(res.active.any()) and not rec.alarm
-                if replay.relative_time and origin is None and rec.t_start is not None:
-                    origin = rec.t_start
-                x = float(rec.index if rec.t_start is None else rec.t_start - (origin or 0.0))
-                samples.add(x, np.concatenate(([res.reward], res.evaluations)))
-                bar.update(replay.rows - seen)
-                seen = replay.rows
+            counts = _write_actions(replay, csv.writer(f, lineterminator="\n"), samples, bar)
         bar.close()
         if replay.actions == 0:
             detail = f" ({replay.skipped} bad rows skipped)" if replay.skipped else ""
@@ -234,27 +203,15 @@ def write_replay(
                 f"{replay.rows} rows"
             )
             xlabel = "action" if replay.time_column is None else f"{replay.time_column} (start)"
-            if origin is not None:
-                xlabel = f"seconds from the first input (start of each action; t0 = {origin!r})"
+            if counts.origin is not None:
+                xlabel = (
+                    f"seconds from the first input (start of each action; t0 = {counts.origin!r})"
+                )
             _plot(tmp, samples, names, title, xlabel)
         _, f = files.new("config.toml")
         with f:
             f.write(dump_config(config))
-        summary: dict[str, Any] = {
-            "log": str(replay.path),
-            "rows": replay.rows,
-            "actions": replay.actions,
-            "skipped": replay.skipped,
-            "skipped_examples": replay.skipped_examples,
-            "alarms": alarms,
-            "warming_up_actions": warming,
-            "warmup_danger_not_counted": warmup_danger,
-            **replay.source_summary(),
-            "integration": _integration_name(replay.generator),
-            "sensors": list(names),
-            "seconds": round(seconds, 3),
-            "rows_per_second": round(replay.rows / seconds, 1) if seconds > 0 else None,
-        }
+        summary = _summary(replay, counts, seconds)
         _, f = files.new("summary.json")
         with f:
             json.dump(summary, f, indent=2)
@@ -266,3 +223,73 @@ def write_replay(
         files.discard()
         raise
     return summary
+
+
+@dataclass
+class _Counts:
+    """What :func:`_write_actions` counted: alarms, warm-up actions, and a bag's t0."""
+
+    alarms: int = 0
+    warming: int = 0
+    warmup_danger: int = 0  # warm-up actions indicating danger (never alarms)
+    origin: float | None = None  # a bag's plot: seconds from its first input
+
+
+def _write_actions(replay: LogReplay, writer: Any, samples: _Downsampler, bar: Any) -> _Counts:
+    """Run the replay, writing ``actions.csv``'s header and one row per action.
+
+    Each action's reward (``M*``, Eq. 17 or 14) and ``M_E`` (Eq. 12) also go to the plot's
+    samples, and the rows read to the progress bar.
+    """
+    names = replay.generator.sensor_names
+    head = ["index", "first_line", "last_line", "n_inputs"]
+    if replay.action_column is not None:
+        head.append("action")
+    if replay.time_column is not None:
+        head += ["t_start", "t_end"]
+    head += ["reward", *(f"M_E_{n}" for n in names), *(f"active_{n}" for n in names)]
+    head += ["warming_up", "alarm"]
+    writer.writerow(head)
+    seen = 0
+    counts = _Counts()
+    for rec in replay:
+        res = rec.result
+        row: list[object] = [rec.index, rec.first_line, rec.last_line, rec.n_inputs]
+        if replay.action_column is not None:
+            row.append(rec.label)
+        if replay.time_column is not None:
+            row += [rec.t_start, rec.t_end]
+        row.append(repr(float(res.reward)))
+        row += [repr(float(v)) for v in res.evaluations]
+        row += [int(bool(a)) for a in res.active]
+        row += [int(rec.warming), int(rec.alarm)]
+        writer.writerow(row)
+        counts.alarms += rec.alarm
+        counts.warming += rec.warming
+        counts.warmup_danger += rec.warming and bool(res.active.any()) and not rec.alarm
+        if replay.relative_time and counts.origin is None and rec.t_start is not None:
+            counts.origin = rec.t_start
+        x = float(rec.index if rec.t_start is None else rec.t_start - (counts.origin or 0.0))
+        samples.add(x, np.concatenate(([res.reward], res.evaluations)))
+        bar.update(replay.rows - seen)
+        seen = replay.rows
+    return counts
+
+
+def _summary(replay: LogReplay, counts: _Counts, seconds: float) -> dict[str, Any]:
+    """``summary.json``: rows, actions, skips, alarms, warm-up, what the source adds, speed."""
+    return {
+        "log": str(replay.path),
+        "rows": replay.rows,
+        "actions": replay.actions,
+        "skipped": replay.skipped,
+        "skipped_examples": replay.skipped_examples,
+        "alarms": counts.alarms,
+        "warming_up_actions": counts.warming,
+        "warmup_danger_not_counted": counts.warmup_danger,
+        **replay.source_summary(),
+        "integration": _integration_name(replay.generator),
+        "sensors": list(replay.generator.sensor_names),
+        "seconds": round(seconds, 3),
+        "rows_per_second": round(replay.rows / seconds, 1) if seconds > 0 else None,
+    }
