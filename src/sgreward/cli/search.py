@@ -5,11 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from sgreward.cli import bounded_int
-from sgreward.sweep import BACKENDS
+from sgreward.cli.sweep import add_backend_options
 from sgreward.sweep.search import load_search, run_search
 
 __all__ = ["add_search_parser", "search"]
@@ -35,15 +34,7 @@ def add_search_parser(sub: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("search_file", metavar="SEARCH.toml", help="the search file")
-    p.add_argument("--out", type=Path, required=True, help="results folder (resumable)")
-    p.add_argument("--backend", choices=BACKENDS, default="loky", help="as for sgreward sweep")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a running Dask scheduler")
-    p.add_argument(
-        "--jobs",
-        type=bounded_int(1, 1024, "worker processes"),
-        default=None,
-        help="workers (default: one per core)",
-    )
+    add_backend_options(p)
     p.add_argument(
         "--trials",
         type=bounded_int(1, 10_000, "Optuna trials"),

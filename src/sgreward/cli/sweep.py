@@ -13,7 +13,7 @@ from sgreward.errors import ConfigError
 from sgreward.sweep import BACKENDS, load_sweep, run_sweep, write_sweep
 from sgreward.sweep.run import check_scheduler
 
-__all__ = ["add_sweep_parser", "sweep"]
+__all__ = ["add_backend_options", "add_sweep_parser", "sweep"]
 
 DESCRIPTION = """\
 Run a sweep file (configs/sweeps/*.toml; layout in sgreward.sweep.spec): every cell
@@ -28,15 +28,8 @@ sweep gives a byte-identical results.csv on every backend and any number of work
 """
 
 
-def add_sweep_parser(sub: Any) -> None:
-    """Register ``sweep`` on an ``argparse`` sub-parser collection."""
-    p = sub.add_parser(
-        "sweep",
-        help="run a parameter sweep (cells x seeds) on this machine or a Dask cluster",
-        description=DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("sweep_file", metavar="SWEEP.toml", help="the sweep file")
+def add_backend_options(p: argparse.ArgumentParser) -> None:
+    """``--out``, ``--backend``, ``--scheduler`` and ``--jobs``, as sweep and search take them."""
     p.add_argument("--out", type=Path, required=True, help="results folder (resumable)")
     p.add_argument(
         "--backend",
@@ -52,6 +45,18 @@ def add_sweep_parser(sub: Any) -> None:
         default=None,
         help="workers (default: one per core)",
     )
+
+
+def add_sweep_parser(sub: Any) -> None:
+    """Register ``sweep`` on an ``argparse`` sub-parser collection."""
+    p = sub.add_parser(
+        "sweep",
+        help="run a parameter sweep (cells x seeds) on this machine or a Dask cluster",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("sweep_file", metavar="SWEEP.toml", help="the sweep file")
+    add_backend_options(p)
     p.add_argument(
         "--allow-changed",
         action="store_true",
