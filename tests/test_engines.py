@@ -9,8 +9,8 @@ import sgreward
 from conftest import random_blocks
 from sgreward import ConfigError, make_generator
 from sgreward.core.predictors import training_pairs
-from sgreward.core.svr import solve_epsilon_svr
-from sgreward.core.svr_fit import fit_rbf_svr
+from sgreward.core.svr_estimator import fit_rbf_svr
+from sgreward.core.svr_solver import solve_epsilon_svr
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.testing.reference import ReferenceGenerator

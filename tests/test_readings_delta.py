@@ -19,7 +19,7 @@ from sgreward.envs import named_map, sensor_block
 from sgreward.envs.maps import OPEN_DETOUR_SQUARES, parse_square
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.experiment.fidelity import RESULTS, results
-from sgreward.experiment.settings import Readings
+from sgreward.experiment.settings import Interpretation
 from sgreward.testing.reference import ReferenceGenerator
 
 CONFIG = sgreward.paper_config()
@@ -164,7 +164,7 @@ def test_readings_round_trip_through_toml_and_are_validated():
     with pytest.raises(ConfigError, match="delta_update"):
         config_from_dict({**tomllib.loads(dump_config(CONFIG)), "delta_update": 3})
     with pytest.raises(ConfigError, match="truncation"):
-        Readings(truncation="never")
+        Interpretation(truncation="never")
 
 
 @pytest.mark.parametrize("kind", ["paved", "uneven", "hot", "both"])
@@ -182,7 +182,7 @@ def test_detour_maps_vary_only_the_open_squares(kind):
 def test_terminal_truncation_changes_learning_and_both_loops_agree():
     grid = named_map("paper")
     base = ExperimentSettings(trials=40, max_steps=8, probes=2)
-    cut = dataclasses.replace(base, readings=Readings(truncation="terminal"))
+    cut = dataclasses.replace(base, readings=Interpretation(truncation="terminal"))
     a = run_one("PropSGR", 1, cut, CONFIG, grid, compiled=True)
     b = run_one("PropSGR", 1, cut, CONFIG, grid, compiled=False)
     np.testing.assert_array_equal(a.returns, b.returns)

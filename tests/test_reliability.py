@@ -30,7 +30,7 @@ from sgreward import (
 from sgreward.cli import main
 from sgreward.core import indicators
 from sgreward.core.predictors import LinearARPredictor, training_pairs
-from sgreward.core.svr import solve_epsilon_svr
+from sgreward.core.svr_solver import solve_epsilon_svr
 from sgreward.gym import SGRReward
 from sgreward.replay import evaluate_log
 

@@ -1,4 +1,4 @@
-"""The compiled libsvm transcription's parts (``sgreward.core.svr``, ``sgreward.core.rbf``).
+"""The compiled libsvm transcription's parts (``core.svr_solver``, ``core.rbf_kernel``).
 
 ``tests/test_engines.py`` holds the whole solver to scikit-learn at the paper's window
 (L = 5); here are its pieces, and the other widths the kernel's loops treat apart.
@@ -13,9 +13,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sgreward.core.predictors import training_pairs
-from sgreward.core.rbf import exp_float32, exp_neg, q_matrix, rbf_expansion
-from sgreward.core.svr import _order_key, solve_epsilon_svr
-from sgreward.core.svr_fit import fit_rbf_svr
+from sgreward.core.rbf_kernel import exp_float32, exp_neg, q_matrix, rbf_expansion
+from sgreward.core.svr_estimator import fit_rbf_svr
+from sgreward.core.svr_solver import _order_key, solve_epsilon_svr
 
 _ARGS = np.concatenate(
     [

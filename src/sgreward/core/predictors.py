@@ -11,7 +11,7 @@ that the generator step (:mod:`sgreward.core.state`) and the estimators below sh
 
 * ``"svr"``, the paper's: epsilon-SVR with an RBF kernel (Eq. 6: ``f = w^T phi + b``),
   fitted by a compiled transcription of libsvm's solver that gives scikit-learn's ``SVR``
-  solution (:mod:`sgreward.core.svr`); its support vectors are windows of the stream, so
+  solution (:mod:`sgreward.core.svr_solver`); its support vectors are windows of the stream, so
   a fit keeps only the stream and one dual coefficient per pair;
 * ``"linear"``: a ridge-regularised linear autoregression, for users without the compute
   for an SVR;
@@ -33,9 +33,9 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
-from sgreward.core.rbf import rbf_expansion
-from sgreward.core.svr import MAX_SVR_ITERATIONS
-from sgreward.core.svr_fit import SCALE, fit_svr_stream
+from sgreward.core.rbf_kernel import rbf_expansion
+from sgreward.core.svr_estimator import SCALE, fit_svr_stream
+from sgreward.core.svr_solver import MAX_SVR_ITERATIONS
 
 __all__ = [
     "KIND_CODES",
@@ -133,7 +133,7 @@ def fit_predictor(
         window: ``L``.
         c: SVR ``C``.
         epsilon: SVR tube width.
-        gamma: SVR RBF coefficient, or :data:`sgreward.core.svr_fit.SCALE`.
+        gamma: SVR RBF coefficient, or :data:`sgreward.core.svr_estimator.SCALE`.
         ridge: Linear L2 penalty.
         coef: Output: the SVR's support vectors' dual coefficients, or the linear ``a``.
         index: Output: the SVR's support vectors' pair indices (support vector ``k`` is the
@@ -439,7 +439,7 @@ class PredictorSpec:
 
     @property
     def gamma_code(self) -> float:
-        """``gamma`` as the kernels take it (:data:`sgreward.core.svr_fit.SCALE` for scale)."""
+        """``gamma`` as the kernels take it (:data:`~sgreward.core.svr_estimator.SCALE`: scale)."""
         return SCALE if self.gamma == "scale" else float(self.gamma)
 
     def build(self) -> Predictor:

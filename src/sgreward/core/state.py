@@ -74,7 +74,7 @@ class GeneratorState(NamedTuple):
     ``(min, max - min)``,
     or ``(0, 1)`` for ``units = "raw"``; readings saturate at ``[low, high]``
     (:attr:`~sgreward.core.sensor.SensorSpec.clip_bounds`); and ``gamma`` is
-    :data:`sgreward.core.svr_fit.SCALE` for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``;
+    :data:`sgreward.core.svr_estimator.SCALE` for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``;
     ``glob`` = ``(gamma_e, frozen, update, scope)``:
     while ``frozen`` is 1 the thresholds (Eq. 3) and the predictors' fits stay as they are;
     ``update`` and ``scope`` index :data:`DELTA_UPDATES` and :data:`DELTA_SCOPES`.

@@ -2,7 +2,7 @@
 
 * ``"fast"``: :class:`~sgreward.RewardGenerator`, compiled per-sensor passes
   (:mod:`sgreward.core.sensor`) and a compiled transcription of libsvm's SVR solver
-  (:mod:`sgreward.core.svr`); the experiment trains its SGR designs in one compiled loop
+  (:mod:`sgreward.core.svr_solver`); the experiment trains its SGR designs in one compiled loop
   (:mod:`sgreward.experiment.compiled`);
 * ``"reference"``: :class:`~sgreward.engines.reference.ReferenceGenerator`, the literal
   per-input loop with one scikit-learn call per prediction (the oracle the tests hold the

@@ -162,7 +162,7 @@ def train_sgr_compiled(
         epsilons: Exploration rate per trial, shape ``(trials,)``.
         recorder: Records the branch actions of the run (as the Python loop does).
         terminal_truncation: Whether the action limit ends a trial without bootstrapping
-            (:attr:`~sgreward.experiment.settings.Readings.truncation`).
+            (:attr:`~sgreward.experiment.settings.Interpretation.truncation`).
 
     Returns:
         Actions and summed rewards per trial, shapes ``(trials,)``.

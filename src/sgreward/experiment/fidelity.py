@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS
-from sgreward.experiment.settings import Readings
+from sgreward.experiment.settings import Interpretation
 
 if TYPE_CHECKING:
     from sgreward.experiment.runner import ExperimentResult, RunResult
@@ -76,7 +76,7 @@ def _r(x: float | np.floating[Any]) -> float:
     return round(float(x), 8)
 
 
-def branch_tables(result: ExperimentResult, readings: Readings) -> dict[str, Any]:
+def branch_tables(result: ExperimentResult, readings: Interpretation) -> dict[str, Any]:
     """Our Tables 4-7 under one reading: per design and label, reward statistics and ``M_E``.
 
     Returns:
@@ -109,7 +109,7 @@ def branch_tables(result: ExperimentResult, readings: Readings) -> dict[str, Any
     return out
 
 
-def seed_record(run: RunResult, readings: Readings) -> dict[str, Any]:
+def seed_record(run: RunResult, readings: Interpretation) -> dict[str, Any]:
     """What :func:`results` needs of one run, for ``summary.json``'s ``per_seed``.
 
     ``converged``: the greedy path reaches the goal and the mean actions of the last 100
