@@ -126,12 +126,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread (e.g. called from a test runner's thread)
         previous = None
-    parser = build_parser()
+    parser: argparse.ArgumentParser | None = None
     try:
+        parser = build_parser()  # inside the try: Ctrl-C during start-up is handled too
         args = parser.parse_args(argv)
         status: int = args.func(args)
     except SGRError as exc:
-        text = _as_typed(str(exc), _options(parser, _command(argv)))
+        options = set() if parser is None else _options(parser, _command(argv))
+        text = _as_typed(str(exc), options)
         print(f"{name}: error: {text}", file=sys.stderr)
         return 2
     except OSError as exc:  # e.g. the disk filled up while results were being written
