@@ -62,6 +62,8 @@ _HEAD = (
     "start",
 )
 _MAX_TRIALS = 10_000
+#: Refused (pruned) samples allowed per screened trial before a search gives up.
+_MAX_REFUSED_PER_TRIAL = 20
 #: The objective of a candidate whose tables could not be measured (a branch never probed).
 _NO_SCORE = 1e6
 
@@ -315,6 +317,12 @@ def run_search(
         # seeded by the trials finished so far: a trial cut short by a stop is rerun with its
         # own values (enqueued above), and the next one is drawn as without the stop
         count = len(study.get_trials(deepcopy=False, states=(done, refused)))
+        pruned = len(study.get_trials(deepcopy=False, states=(refused,)))
+        if pruned > _MAX_REFUSED_PER_TRIAL * spec.trials:  # a space of mostly refused cells
+            raise ConfigError(
+                f"{spec.source or 'search'}: {pruned} sampled combinations were refused by "
+                "the config; narrow [space] to combinations it accepts"
+            )
         study.sampler = optuna.samplers.TPESampler(
             seed=spec.sampler_seed + count, n_startup_trials=10
         )
