@@ -104,7 +104,11 @@ def test_calibrate_takes_a_time_column_as_time_as_evaluate_does(tmp_path, capsys
     out = tmp_path / "cal.toml"
     args = ["calibrate", str(log), "--inputs-per-action", "20", "--out", str(out)]
     assert main([*args, "--range", "vibration=0:10"]) == 0
-    assert "column 'time' taken as time" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "column 'time' taken as time" in err
+    phases = [line for line in err.splitlines() if "1 sensors, 200 actions:" in line]
+    assert len(phases) >= 3  # one line per finished phase of the calibration
+    assert phases[-1].endswith("false-alarm rates measured on the log")
     text = out.read_text()
     assert 'name = "vibration"' in text
     assert 'name = "time"' not in text

@@ -61,7 +61,8 @@ What SGR cannot see, whatever the constants: a sensor stuck at a normal non-zero
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -247,6 +248,18 @@ def _spec_for(item: str | SensorSpec) -> tuple[str, SensorSpec | None]:
     raise ConfigError(f"calibrate: a sensor must be a name or a SensorSpec, got {item!r}")
 
 
+def _phases(progress: Callable[[str], None] | None, n: int, actions: int) -> Callable[[str], None]:
+    """A reporter of finished phases: ``[elapsed] calibrate (N sensors, M actions): phase``."""
+    start = time.perf_counter()
+
+    def say(phase: str) -> None:
+        if progress is not None:
+            elapsed = time.perf_counter() - start
+            progress(f"[{elapsed:6.1f} s] {n} sensors, {actions} actions: {phase}")
+
+    return say
+
+
 def fit_calibration(
     normal: FloatArray | Iterable[FloatArray],
     sensors: Sequence[str | SensorSpec],
@@ -255,6 +268,7 @@ def fit_calibration(
     base: SGRConfig | None = None,
     choose_predictor: bool = True,
     directions: str | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> Calibration:
     """Calibrate every sensor from normal operation; see the module docstring.
 
@@ -278,6 +292,8 @@ def fit_calibration(
         directions: Eq. 1's direction for every sensor (``"above"``, ``"below"``,
             ``"both"``), or ``"auto"`` (see the module docstring); ``None``: each sensor's
             own (a given SensorSpec's, else ``base``'s sensor of that name, else "above").
+        progress: Called with one line as each phase finishes (the command line prints
+            them: a long log takes minutes).
 
     Raises:
         ConfigError: On too little data for the rate, a constant sensor without a given
@@ -298,6 +314,7 @@ def fit_calibration(
         raise ConfigError("calibrate: name at least one sensor", field="sensors")
     blocks = _blocks(normal, len(named), inputs_per_action)
     data = np.concatenate(blocks)
+    say = _phases(progress, len(named), len(blocks))
     kinds, chosen, tests = classify(named, data, directions, templates)
     p = alpha / tests  # Bonferroni: each test's share of the rate
     levels = [
@@ -305,7 +322,9 @@ def fit_calibration(
         for j, item in enumerate(named)
     ]
     specs = [lv.spec for lv in levels]
+    say("magnitude thresholds (Eq. 1)")
     err_max, zero_max = _errors_and_zeros(blocks, specs, base)
+    say("prediction errors and zero runs over the log (Eqs. 4, 8)")
     error_tails = [
         tail_quantile(e, p, f"prediction error of {spec.name!r}")
         for spec, e in zip(specs, err_max, strict=True)
@@ -315,6 +334,7 @@ def fit_calibration(
         specs, err_max, error_tails, replaced = choose_predictors(
             blocks, specs, err_max, error_tails, p, base
         )
+        say("the predictor of each SVR sensor chosen (SVR or linear AR)")
     errors = [t.value for t in error_tails]
     final, errors, zeros, zero_tails = finish_specs(specs, kinds, errors, zero_max, p)
     config = base.replace(sensors=tuple(final), source=None)
@@ -322,6 +342,7 @@ def fit_calibration(
     warmups = [warmup_actions(lengths, spec) for spec in config.sensors]
     warmup = max(warmups)
     measured, any_rate, warmup_alarms = _measure(blocks, config, warmup)
+    say("false-alarm rates measured on the log")
     out = tuple(
         _sensor_result(
             levels[j],

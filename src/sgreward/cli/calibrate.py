@@ -202,6 +202,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
             base=base,
             choose_predictor=not args.keep_svr,
             directions=args.directions,
+            progress=lambda line: print(f"sgreward calibrate: {line}", file=sys.stderr),
         )
         write_calibration(cal, out, plot=not args.no_plot, report=args.report)
     if reader.skipped:
