@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from sgreward import _toml
-from sgreward._validation import check_integer, check_number, config_error
+from sgreward._validation import check_choice, check_integer, check_number, config_error
 from sgreward.engines import ENGINES
 from sgreward.errors import ConfigError
 from sgreward.registry import EXPERIMENT_TABLE, READINGS, reading_choices
@@ -41,13 +41,6 @@ METHODS: tuple[str, ...] = ("Manual1", "Manual2", "PrevSGR", "PropSGR")
 
 #: The branch actions of Tables 4-7: (square entered, move), as the paper labels them.
 PAPER_BRANCHES: tuple[str, ...] = ("((3,b),up)", "((5,b),down)", "((3,f),up)", "((5,f),down)")
-
-
-def _choice(owner: str, field: str, value: object, allowed: tuple[str, ...]) -> None:
-    if not isinstance(value, str) or value not in allowed:
-        raise config_error(
-            owner, field, f"{field} must be one of {', '.join(allowed)}, got {value!r}"
-        )
 
 
 @dataclass(frozen=True)
@@ -87,7 +80,7 @@ class Interpretation:
         for name in _READING_FIELDS:
             choices = reading_choices(name)
             if choices is not None:
-                _choice("Readings", name, getattr(self, name), choices)
+                check_choice("Readings", name, getattr(self, name), choices)
         if not isinstance(self.map, str) or not self.map.strip():
             raise config_error(
                 "Readings", "map", f"map must be a map name or file, got {self.map!r}"

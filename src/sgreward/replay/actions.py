@@ -23,9 +23,27 @@ from sgreward._types import FloatArray
 from sgreward.core.generator import ActionEvaluation
 from sgreward.core.sensor import SensorSpec
 from sgreward.engines import SGRGenerator
-from sgreward.errors import SensorInputError
+from sgreward.errors import ConfigError, SensorInputError
 
-__all__ = ["ActionRecord", "warming_up"]
+__all__ = ["ActionRecord", "check_inputs_per_action", "warming_up"]
+
+
+def check_inputs_per_action(owner: str, inputs_per_action: object) -> None:
+    """Refuse an ``inputs_per_action`` that is given but not an integer >= 1.
+
+    Raises:
+        ConfigError: ``"<owner>: inputs_per_action must be an integer >= 1, got ..."``.
+    """
+    if inputs_per_action is not None and (
+        isinstance(inputs_per_action, bool)
+        or not isinstance(inputs_per_action, int)
+        or inputs_per_action < 1
+    ):
+        raise ConfigError(
+            f"{owner}: inputs_per_action must be an integer >= 1, got {inputs_per_action!r}",
+            field="inputs_per_action",
+        )
+
 
 #: Rows of one action held in memory before the replay switches to the streaming API.
 CHUNK_ROWS = 10_000

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sgreward.errors import ConfigError
-from sgreward.replay.actions import _Row
+from sgreward.replay.actions import _Row, check_inputs_per_action
 from sgreward.replay.bag_schema import BagSensor, _number, _read
 
 #: Default seconds of stamps held to merge topics in stamp order.
@@ -222,15 +222,7 @@ def check_cuts(
             "(seconds) or action_topic (a topic of action labels)",
             field="inputs_per_action",
         )
-    if inputs_per_action is not None and (
-        isinstance(inputs_per_action, bool)
-        or not isinstance(inputs_per_action, int)
-        or inputs_per_action < 1
-    ):
-        raise ConfigError(
-            f"evaluate_bag: inputs_per_action must be an integer >= 1, got {inputs_per_action!r}",
-            field="inputs_per_action",
-        )
+    check_inputs_per_action("evaluate_bag", inputs_per_action)
     if action_duration is not None and not (
         isinstance(action_duration, int | float)
         and math.isfinite(action_duration)

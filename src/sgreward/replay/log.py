@@ -48,7 +48,7 @@ from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.actions import CHUNK_ROWS as CHUNK_ROWS
 from sgreward.replay.actions import MAX_SKIPPED_EXAMPLES as MAX_SKIPPED_EXAMPLES
-from sgreward.replay.actions import ActionRecord, _ActionReplay, warming_up
+from sgreward.replay.actions import ActionRecord, _ActionReplay, check_inputs_per_action, warming_up
 from sgreward.replay.actions import _Action as _Action
 from sgreward.replay.actions import _BadRow as _BadRow
 from sgreward.replay.actions import _Row as _Row
@@ -106,16 +106,7 @@ class LogReplay(_ActionReplay):
                 "per action) or action_column (a column whose value changes between actions)",
                 field="inputs_per_action",
             )
-        if inputs_per_action is not None and (
-            isinstance(inputs_per_action, bool)
-            or not isinstance(inputs_per_action, int)
-            or inputs_per_action < 1
-        ):
-            raise ConfigError(
-                f"evaluate_log: inputs_per_action must be an integer >= 1, "
-                f"got {inputs_per_action!r}",
-                field="inputs_per_action",
-            )
+        check_inputs_per_action("evaluate_log", inputs_per_action)
         if not isinstance(chunk_rows, int) or chunk_rows < 1:
             raise ConfigError(f"evaluate_log: chunk_rows must be >= 1, got {chunk_rows!r}")
         self.path = Path(log_name(path))
