@@ -109,6 +109,16 @@ def branch_tables(result: ExperimentResult, readings: Interpretation) -> dict[st
     return out
 
 
+#: The designs each result is tested on.
+_NEEDS: dict[str, tuple[str, ...]] = {
+    **{key: (design,) for key, (design, _, _) in _RANKINGS.items()},
+    "R5": ("Manual1", "Manual2", "PrevSGR", "PropSGR"),
+    "R6": ("Manual1", "Manual2", "PropSGR"),
+    "R7": ("Manual1", "Manual2", "PropSGR"),
+    "R8": ("PrevSGR",),
+}
+
+
 def seed_record(run: RunResult, readings: Interpretation) -> dict[str, Any]:
     """What :func:`results` needs of one run, for ``summary.json``'s ``per_seed``.
 
@@ -144,12 +154,7 @@ def _later(a: int | None, b: int | None) -> bool:
 def _seed_holds(key: str, seed: str, methods: dict[str, Any]) -> bool | None:
     """Whether result ``key`` holds in one seed (None: a design it needs was not run)."""
     rec = {m: v["per_seed"].get(seed) for m, v in methods.items() if "per_seed" in v}
-    need = {
-        "R5": ("Manual1", "Manual2", "PrevSGR", "PropSGR"),
-        "R6": ("Manual1", "Manual2", "PropSGR"),
-        "R7": ("Manual1", "Manual2", "PropSGR"),
-        "R8": ("PrevSGR",),
-    }.get(key, (_RANKINGS.get(key, ("",))[0],))
+    need = _NEEDS[key]
     if any(rec.get(m) is None for m in need):
         return None
     if key in _RANKINGS:
