@@ -64,13 +64,10 @@ paper-calibrated: $(VENV)/.installed  ## calibrate the paper's sensors from pave
 		--report $(OUT)/paved
 	$(BIN)/sgreward reproduce --config configs/paper-calibrated.toml --out $(OUT)/calibrated
 
-ant-config: $(VENV)/.installed-test  ## rebuild configs/ant.toml: log normal walking, calibrate
-	$(BIN)/python examples/ant_walk_log.py --out $(OUT)/ant/walk.csv
-	$(BIN)/sgreward calibrate $(OUT)/ant/walk.csv --action-column action \
-		--config configs/ant-base.toml --range torso_touch=0:20 --out configs/ant.toml \
-		--report $(OUT)/ant
+ant-config: $(VENV)/.installed-test  ## rebuild configs/ant.toml: PPO on Ant-v5's reward, log its walking, calibrate (~15 min)
+	$(BIN)/python examples/ant_sgr.py --stage config --seeds 1 --out $(OUT)/ant --config-out configs/ant.toml
 
-demo-ant: $(VENV)/.installed-test  ## PPO on the self-rewarding MuJoCo Ant, 3 rewards x 3 seeds (~30 min)
+demo-ant: $(VENV)/.installed-test  ## PPO on the self-rewarding MuJoCo Ant, 3 rewards x 3 seeds x 300k steps (~45 min)
 	$(BIN)/python examples/ant_sgr.py --out $(OUT)/ant
 
 clean:  ## remove the virtual environment and caches (numba's compiled kernels included)

@@ -1,46 +1,51 @@
 """A physics robot that rewards itself: PPO on the SensorAnt with and without SGR.
 
-Three rewards, each trained with Stable-Baselines3 PPO over several seeds:
+Three rewards, each trained with Stable-Baselines3 PPO (default hyperparameters, one core
+per run) over several seeds at the same budget:
 
-* ``ant``: Ant-v5's own reward: forward speed - control cost - contact cost + a
+* ``ant-v5``: Ant-v5's own reward: forward speed - control cost - contact cost + a
   ``healthy_reward`` of 1 per step, the episode ending when the torso leaves
   ``0.2 <= z <= 1``;
-* ``sgr``: Ant-v5's reward without its hand-written ``healthy_reward``, termination and
-  ``contact_cost`` (forward speed - control cost), plus SGR's ``M*`` from the Ant's own
-  sensors (Eq. 31 with ``r_EX`` the stripped reward), with ``configs/ant.toml``
-  (calibrated from a log of normal walking, ``make ant-config``);
-* ``bare``: the same stripped reward without SGR (what SGR has to add to).
+* ``forward+sgr``: Ant-v5's reward without its hand-written ``healthy_reward``,
+  termination and ``contact_cost`` (forward speed - control cost), plus SGR's ``M*`` from
+  the Ant's own sensors (Eq. 31 with ``r_EX`` the stripped reward);
+* ``forward``: the same stripped reward without SGR (what SGR has to add to).
 
-Every episode's return (of the reward trained on), mean forward speed and the share of
-its steps on which the torso touches the ground (a fall or flip: Ant-v5 counts a flipped
-Ant at z = 0.27 as healthy) go to ``curves.csv``; ``ant_sgr.png`` plots them against
-training steps (mean and range over seeds), ``summary.json`` holds the last 20% of
-training per reward and seed, and ``episode.gif`` shows the last SGR policy if MuJoCo can
-render offscreen (EGL or OSMesa). SB3's own logs, with SGR's ``sgr/M_E/<sensor>`` and
-``sgr/active/<sensor>`` per rollout (:class:`sgreward.sb3.SGRLoggerCallback`), go to
-``logs/<reward>-<seed>/progress.csv``; each SGR run's policy and generator state are
-saved under ``models/``.
+SGR's config is calibrated from a working robot: the ``ant-v5`` policy of seed 0, trained
+first, walks stochastically (as in training) on Ant-v5's env for ``--log-actions``
+healthy actions (``walk.csv``); ``sgreward calibrate`` with ``configs/ant-base.toml``
+writes ``ant.toml`` (``--stage config --config-out configs/ant.toml`` is ``make
+ant-config``). Then the two other rewards train, and every final policy is evaluated on
+``--eval-episodes`` episodes of the stripped env (no termination, 1000 steps; see
+``ant_probe.py``). ``ant-demo.json`` holds per reward ``speed_mps``, ``fall_share``,
+``flips``, ``length``, ``seeds``, ``steps`` (means over seeds, and per seed), SGR's
+danger rates and the held-out danger table; ``ant_sgr.png`` the learning curves and SGR's
+per-sensor ``M_E`` and active share during training (SB3's logs,
+:class:`sgreward.sb3.SGRLoggerCallback`, in ``logs/<reward>-<seed>/progress.csv``).
+Finished runs are kept under ``runs/`` and ``models/`` and not retrained on a rerun.
 
-Run ``make demo-ant`` (3 seeds x 200k steps, about 30 min on 2 cores) or e.g.
+Run ``make demo-ant`` (3 seeds x 300k steps, about 40 min on 2 cores) or e.g.
 ``python examples/ant_sgr.py --timesteps 20000 --seeds 1`` for a quick look.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
+import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from ant_probe import STRIPPED, danger_table, evaluate, log_walk
 
-REWARDS = ("ant", "sgr", "bare")
+REWARDS = ("ant-v5", "forward+sgr", "forward")
 ROOT = Path(__file__).resolve().parent.parent
-STRIPPED = {"healthy_reward": 0.0, "terminate_when_unhealthy": False, "contact_cost_weight": 0.0}
 
 
 class EpisodeStats(gym.Wrapper[Any, Any, Any, Any]):
@@ -69,15 +74,15 @@ class EpisodeStats(gym.Wrapper[Any, Any, Any, Any]):
 
 
 def make_env(reward: str, config: Path, seed: int) -> gym.Env[Any, Any]:
-    import sgreward.envs  # noqa: F401  (registers sgreward/SensorAnt-v0)
+    import sgreward  # noqa: F401  (registers sgreward/SensorAnt-v0)
     from sgreward import RewardGenerator, load_config
     from sgreward.gym import SGRReward
 
     env: gym.Env[Any, Any] = gym.make(
-        "sgreward/SensorAnt-v0", **({} if reward == "ant" else STRIPPED)
+        "sgreward/SensorAnt-v0", **({} if reward == "ant-v5" else STRIPPED)
     )
     env = EpisodeStats(env)
-    if reward == "sgr":
+    if reward == "forward+sgr":
         env = SGRReward(env, RewardGenerator.from_config(load_config(config)))
     env = gym.wrappers.RecordEpisodeStatistics(env)
     env.reset(seed=seed)
@@ -86,7 +91,13 @@ def make_env(reward: str, config: Path, seed: int) -> gym.Env[Any, Any]:
 
 
 def train(reward: str, seed: int, timesteps: int, config: Path, out: Path) -> list[dict[str, Any]]:
-    """One PPO run; returns one row per finished episode."""
+    """One PPO run (or the saved one); returns one row per finished training episode."""
+    tag = f"{reward}-{seed}"
+    saved = out / "runs" / f"{tag}.json"
+    if saved.exists() and (out / "models" / f"{tag}.zip").exists():
+        kept: dict[str, Any] = json.loads(saved.read_text())
+        if kept["timesteps"] == timesteps:
+            return list(kept["rows"])
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -114,23 +125,74 @@ def train(reward: str, seed: int, timesteps: int, config: Path, out: Path) -> li
 
     env = make_env(reward, config, seed)
     model = PPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
-    model.set_logger(configure(str(out / "logs" / f"{reward}-{seed}"), ["csv"]))
+    model.set_logger(configure(str(out / "logs" / tag), ["csv"]))
     callbacks: list[BaseCallback] = [Episodes()]
-    if reward == "sgr":
+    if reward == "forward+sgr":
         callbacks.append(SGRLoggerCallback())
     start = time.perf_counter()
     model.learn(timesteps, callback=CallbackList(callbacks))
     seconds = time.perf_counter() - start
-    for row in rows:
-        row["steps_per_s"] = round(timesteps / seconds, 1)
     (out / "models").mkdir(parents=True, exist_ok=True)
-    model.save(out / "models" / f"{reward}-{seed}")
-    if reward == "sgr":
-        sgr_env = env
-        while not hasattr(sgr_env, "generator"):
-            sgr_env = sgr_env.env  # type: ignore[attr-defined]
-        sgr_env.generator.save(out / "models" / f"{reward}-{seed}-generator.npz")
+    model.save(out / "models" / tag)
+    saved.parent.mkdir(parents=True, exist_ok=True)
+    record = {"timesteps": timesteps, "steps_per_s": round(timesteps / seconds, 1), "rows": rows}
+    saved.write_text(json.dumps(record))
     return rows
+
+
+def train_all(runs: list[tuple[str, int]], args: argparse.Namespace, config: Path) -> list[Any]:
+    from joblib import Parallel, delayed
+    from tqdm import tqdm
+
+    rows: list[dict[str, Any]] = []
+    jobs = Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
+        delayed(train)(r, s, args.timesteps, config, args.out) for r, s in runs
+    )
+    start = time.perf_counter()
+    bar = tqdm(jobs, total=len(runs), desc="PPO runs", unit="run", disable=not sys.stderr.isatty())
+    for done, run_rows in enumerate(bar, 1):
+        rows.extend(run_rows)
+        if not sys.stderr.isatty():
+            print(
+                f"PPO runs: {done}/{len(runs)} in {time.perf_counter() - start:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+    return rows
+
+
+def calibrate(args: argparse.Namespace) -> tuple[Path, dict[str, int]]:
+    """Log the seed-0 ``ant-v5`` walker, calibrate; returns the config and the log's counts."""
+    from stable_baselines3 import PPO
+
+    walker = PPO.load(args.out / "models" / "ant-v5-0", device="cpu")
+    counts = log_walk(walker, args.out / "walk.csv", args.log_actions, seed=1_000)
+    config = args.out / "ant.toml"
+    command = [
+        sys.executable,
+        "-m",
+        "sgreward",
+        "calibrate",
+        str(args.out / "walk.csv"),
+        "--action-column",
+        "action",
+        "--config",
+        str(ROOT / "configs" / "ant-base.toml"),
+        "--range",
+        "torso_touch=0:20",
+        "--out",
+        str(config),
+        "--false-alarm",
+        str(args.false_alarm),
+        "--report",
+        str(args.out / "calibration"),
+        "--no-plot",
+    ]
+    subprocess.run(command, check=True)
+    if args.config_out is not None:
+        shutil.copyfile(config, args.config_out)
+        print(f"wrote {args.config_out} (calibrated from {counts})", file=sys.stderr)
+    return config, counts
 
 
 def _band(rows: list[dict[str, Any]], key: str, edges: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -153,70 +215,85 @@ def _band(rows: list[dict[str, Any]], key: str, edges: np.ndarray) -> tuple[np.n
             return np.nanmean(per_seed, 0), np.nanmin(per_seed, 0), np.nanmax(per_seed, 0)
 
 
-def plot(rows: list[dict[str, Any]], timesteps: int, path: Path) -> None:
+def sgr_logs(out: Path, seeds: list[int]) -> dict[str, Any]:
+    """Per sensor, SGR's ``M_E`` and active share per rollout of ``forward+sgr`` (SB3 logs)."""
+    import csv
+
+    per_seed = []
+    for seed in seeds:
+        path = out / "logs" / f"forward+sgr-{seed}" / "progress.csv"
+        if path.exists():
+            with open(path) as fh:
+                per_seed.append(list(csv.DictReader(fh)))
+    if not per_seed:
+        return {}
+    n = min(len(rows) for rows in per_seed)
+    keys = [k for k in per_seed[0][0] if k.startswith(("sgr/M_E/", "sgr/active/"))]
+    mean = {
+        k: [float(np.mean([float(rows[i][k]) for rows in per_seed])) for i in range(n)]
+        for k in keys
+    }
+    mean["time/total_timesteps"] = [float(per_seed[0][i]["time/total_timesteps"]) for i in range(n)]
+    return mean
+
+
+def plot(rows: list[dict[str, Any]], logs: dict[str, Any], timesteps: int, path: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     edges = np.linspace(0, timesteps, 21)
     mid = (edges[1:] + edges[:-1]) / 2
-    fig = Figure(figsize=(13, 3.8))
+    fig = Figure(figsize=(14, 7.5))
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, 3)
-    keys = (("return", "episode return (own reward)"), ("forward_speed", "forward speed, m/s"),
-            ("torso_contact", "share of steps with torso on the ground"))  # fmt: skip
+    axes = fig.subplots(2, 2).ravel()
+    keys = (
+        ("forward_speed", "forward speed, m/s"),
+        ("torso_contact", "share of steps with the torso on the floor"),
+    )
     for reward in REWARDS:
         mine = [r for r in rows if r["reward"] == reward]
         if not mine:
             continue
-        for ax, (key, label) in zip(axes, keys, strict=True):
+        for ax, (key, label) in zip(axes[:2], keys, strict=True):
             mean, lo, hi = _band(mine, key, edges)
             (line,) = ax.plot(mid, mean, label=reward)
             ax.fill_between(mid, lo, hi, color=line.get_color(), alpha=0.2)
             ax.set_ylabel(label)
+    if logs:
+        steps = logs["time/total_timesteps"]
+        for ax, kind, label in (
+            (axes[2], "M_E", "M_E (Eq. 12), mean per rollout"),
+            (axes[3], "active", "active share (danger indicated)"),
+        ):
+            for key, values in logs.items():
+                if key.startswith(f"sgr/{kind}/"):
+                    ax.plot(steps, values, label=key.rsplit("/", 1)[1])
+            ax.set_ylabel(label)
+            ax.set_title(f"forward+sgr: each sensor's {kind} during training", fontsize=10)
+        axes[3].legend(fontsize=7, ncol=2, loc="center left", bbox_to_anchor=(1.0, 0.5))
     for ax in axes:
         ax.set_xlabel("training steps")
         ax.grid(alpha=0.3)
-    axes[0].legend()
+    axes[0].legend(loc="upper left")
     n = len({r["seed"] for r in rows})
-    fig.suptitle(f"PPO on SensorAnt-v0: mean and range over {n} seeds")
+    fig.suptitle(f"PPO on SensorAnt-v0: training episodes, mean and range over {n} seeds")
     fig.tight_layout()
     fig.savefig(path, format="png", dpi=100)
 
 
-def summarize(rows: list[dict[str, Any]], timesteps: int) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for reward in REWARDS:
-        per_seed = {}
-        for seed in sorted({r["seed"] for r in rows if r["reward"] == reward}):
-            late = [r for r in rows if r["reward"] == reward and r["seed"] == seed
-                    and r["timestep"] > 0.8 * timesteps]  # fmt: skip
-            if late:
-                per_seed[seed] = {
-                    k: round(float(np.mean([r[k] for r in late])), 4)
-                    for k in ("return", "forward_speed", "torso_contact", "length")
-                }
-                per_seed[seed]["steps_per_s"] = late[0]["steps_per_s"]
-        if per_seed:
-            out[reward] = {
-                "per_seed": per_seed,
-                "mean": {
-                    k: round(float(np.mean([s[k] for s in per_seed.values()])), 4)
-                    for k in ("return", "forward_speed", "torso_contact", "length", "steps_per_s")
-                },
-            }
-    return out
-
-
-def record_gif(reward: str, seed: int, config: Path, out: Path, steps: int = 300) -> str:
+def record_gif(reward: str, seed: int, out: Path, steps: int = 300) -> str:
     """An episode of a saved policy as a GIF; returns what happened (for the log)."""
     try:
         from PIL import Image
         from stable_baselines3 import PPO
 
-        import sgreward.envs  # noqa: F401
-
-        env = gym.make("sgreward/SensorAnt-v0", render_mode="rgb_array", width=320, height=240,
-                       **({} if reward == "ant" else STRIPPED))  # fmt: skip
+        env = gym.make(
+            "sgreward/SensorAnt-v0",
+            render_mode="rgb_array",
+            width=320,
+            height=240,
+            **({} if reward == "ant-v5" else STRIPPED),
+        )
         model = PPO.load(out / "models" / f"{reward}-{seed}", device="cpu")
         obs, _ = env.reset(seed=seed)
         frames = []
@@ -236,46 +313,107 @@ def record_gif(reward: str, seed: int, config: Path, out: Path, steps: int = 300
         return f"no episode.gif: cannot render offscreen ({type(exc).__name__}: {exc})"
 
 
+def evaluate_all(args: argparse.Namespace, config: Path) -> dict[str, Any]:
+    """Every final policy on evaluation episodes; per reward the seeds' mean and each seed."""
+    from stable_baselines3 import PPO
+
+    out: dict[str, Any] = {}
+    for reward in REWARDS:
+        per_seed = {}
+        for seed in range(args.seeds):
+            model = PPO.load(args.out / "models" / f"{reward}-{seed}", device="cpu")
+            per_seed[seed] = evaluate(model, config, args.eval_episodes, args.eval_steps, 5_000)
+        runs = list(per_seed.values())
+        out[reward] = {
+            **{
+                k: float(np.mean([r[k] for r in runs]))
+                for k in ("speed_mps", "fall_share", "length")
+            },
+            "flips": int(sum(r["flips"] for r in runs)),
+            "seeds": args.seeds,
+            "steps": args.timesteps,
+            "eval_episodes_per_seed": args.eval_episodes,
+            "sgr_active": {
+                n: float(np.mean([r["sgr_active"][n] for r in runs])) for n in runs[0]["sgr_active"]
+            },
+            "per_seed": per_seed,
+        }
+    return out
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--timesteps", type=int, default=200_000, help="PPO steps per run")
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--timesteps", type=int, default=300_000, help="PPO steps per run")
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--rewards", nargs="+", default=list(REWARDS), choices=REWARDS)
     parser.add_argument("--jobs", type=int, default=2, help="runs in parallel (one core each)")
-    parser.add_argument("--config", type=Path, default=ROOT / "configs" / "ant.toml")
+    parser.add_argument(
+        "--stage",
+        choices=("config", "all"),
+        default="all",
+        help="config: train the walker and calibrate only (make ant-config)",
+    )
+    parser.add_argument(
+        "--log-actions",
+        type=int,
+        default=20_000,
+        help="healthy actions of the walker in the calibration log",
+    )
+    parser.add_argument(
+        "--false-alarm",
+        type=float,
+        default=1e-3,
+        help="sgreward calibrate's false-alarm rate per action",
+    )
+    parser.add_argument("--config-out", type=Path, help="also copy the calibrated config here")
+    parser.add_argument("--eval-episodes", type=int, default=5, help="per final policy")
+    parser.add_argument("--eval-steps", type=int, default=1000, help="actions per evaluation")
     parser.add_argument("--out", type=Path, default=Path("results/ant"))
     parser.add_argument("--no-gif", action="store_true")
     args = parser.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering, before MuJoCo loads
-    from joblib import Parallel, delayed
-    from tqdm import tqdm
+    import sgreward  # noqa: F401  (registers sgreward/SensorAnt-v0)
 
     args.out.mkdir(parents=True, exist_ok=True)
-    runs = [(r, s) for s in range(args.seeds) for r in args.rewards]
     start = time.perf_counter()
-    rows: list[dict[str, Any]] = []
-    jobs = Parallel(n_jobs=args.jobs, return_as="generator_unordered")(
-        delayed(train)(r, s, args.timesteps, args.config, args.out) for r, s in runs
+    seeds = list(range(args.seeds))
+    rows = train_all(
+        [("ant-v5", s) for s in (seeds if args.stage == "all" else [0])],
+        args,
+        ROOT / "configs" / "ant.toml",
     )
-    for run_rows in tqdm(jobs, total=len(runs), desc="PPO runs", unit="run"):
-        rows.extend(run_rows)
+    config, log_counts = calibrate(args)
+    if args.stage == "config":
+        return
+    rows += train_all([(r, s) for s in seeds for r in REWARDS[1:]], args, config)
     rows.sort(key=lambda r: (REWARDS.index(r["reward"]), r["seed"], r["timestep"]))
-    with open(args.out / "curves.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    summary = {
+    from stable_baselines3 import PPO
+
+    walker = PPO.load(args.out / "models" / "ant-v5-0", device="cpu")
+    policies = [PPO.load(args.out / "models" / f"{r}-0", device="cpu") for r in REWARDS]
+    demo = {
+        "rewards": evaluate_all(args, config),
+        "danger_table": danger_table(walker, policies, config, args.eval_steps, 9_000),
+        "calibration_log": log_counts,
         "args": {k: str(v) for k, v in vars(args).items()},
-        "wall_time_min": round((time.perf_counter() - start) / 60, 1),
-        "last_20_percent": summarize(rows, args.timesteps),
+        "steps_per_s": {
+            f"{r}-{s}": json.loads((args.out / "runs" / f"{r}-{s}.json").read_text())["steps_per_s"]
+            for r in REWARDS
+            for s in seeds
+        },
     }
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    plot(rows, args.timesteps, args.out / "ant_sgr.png")
-    print(json.dumps(summary["last_20_percent"], indent=1))
-    if not args.no_gif and "sgr" in args.rewards:
-        print(record_gif("sgr", 0, args.config, args.out))
-    minutes = summary["wall_time_min"]
-    print(f"wrote {args.out}/ (curves.csv, summary.json, ant_sgr.png) in {minutes} min")
+    demo["wall_time_min"] = round((time.perf_counter() - start) / 60, 1)
+    (args.out / "ant-demo.json").write_text(json.dumps(demo, indent=1) + "\n")
+    plot(rows, sgr_logs(args.out, seeds), args.timesteps, args.out / "ant_sgr.png")
+    for reward, r in demo["rewards"].items():
+        print(
+            f"{reward:12s} speed {r['speed_mps']:.3f} m/s  on the floor {r['fall_share']:.3f}"
+            f"  flips {r['flips']}  length {r['length']:.0f}"
+        )
+    if not args.no_gif:
+        print(record_gif("forward+sgr", 0, args.out))
+    print(f"wrote {args.out}/ (ant-demo.json, ant_sgr.png) in {demo['wall_time_min']} min")
 
 
 if __name__ == "__main__":

@@ -148,3 +148,47 @@ def test_ppo_smoke_with_sgr_and_the_logger_callback(tmp_path):
             continue
         np.testing.assert_array_equal(value, getattr(twin.state, key), err_msg=key)
     PPO.load(tmp_path / "ppo", device="cpu")
+
+
+@pytest.mark.slow
+def test_the_ant_demo_at_a_tiny_budget_writes_its_table(tmp_path):
+    """``make demo-ant`` end to end (walker, calibration from its log, the three rewards,
+    evaluation, the danger table, the figure), at a budget of one PPO rollout per run."""
+    pytest.importorskip("stable_baselines3")
+    import json
+    import subprocess
+    import sys
+
+    demo = ROOT / "examples" / "ant_sgr.py"
+    args = [
+        "--timesteps",
+        "2048",
+        "--seeds",
+        "1",
+        "--jobs",
+        "1",
+        "--log-actions",
+        "400",
+        "--false-alarm",
+        "0.1",
+        "--eval-episodes",
+        "1",
+        "--eval-steps",
+        "40",
+        "--no-gif",
+    ]
+    subprocess.run(
+        [sys.executable, str(demo), *args, "--out", str(tmp_path)], check=True, capture_output=True
+    )
+    demo_json = json.loads((tmp_path / "ant-demo.json").read_text())
+    assert set(demo_json["rewards"]) == {"forward+sgr", "forward", "ant-v5"}
+    for row in demo_json["rewards"].values():
+        assert {"speed_mps", "fall_share", "flips", "seeds", "steps"} <= set(row)
+        assert (row["steps"], row["seeds"], row["length"]) == (2048, 1, 40)
+        assert 0.0 <= row["fall_share"] <= 1.0
+        assert set(row["sgr_active"]) == set(SENSOR_NAMES)
+    table = demo_json["danger_table"]
+    assert set(table) == {"walking", "fallen", "flipped", "joint limit"}
+    assert table["flipped"]["actions"] > 0  # the upside-down starts
+    assert (tmp_path / "ant_sgr.png").stat().st_size > 10_000
+    assert (tmp_path / "ant.toml").exists()
