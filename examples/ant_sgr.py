@@ -341,6 +341,36 @@ def evaluate_all(args: argparse.Namespace, config: Path) -> dict[str, Any]:
     return out
 
 
+def markdown(demo: dict[str, Any]) -> str:
+    """The docs' two tables from ``ant-demo.json``: the rewards, and the danger table."""
+    lines = [
+        "| reward | forward speed, m/s (per seed) | torso on the floor, share of steps "
+        "(per seed) | flips | SGR active, share of steps (top sensors) |",
+        "|---|---|---|---|---|",
+    ]
+    for reward, r in demo["rewards"].items():
+        seeds = r["per_seed"].values()
+        speed = ", ".join(f"{s['speed_mps']:.2f}" for s in seeds)
+        floor = ", ".join(f"{s['fall_share']:.2f}" for s in seeds)
+        top = sorted(r["sgr_active"].items(), key=lambda kv: -kv[1])[:3]
+        active = ", ".join(f"{k} {v:.2f}" for k, v in top)
+        lines.append(
+            f"| {reward} | {r['speed_mps']:.3f} ({speed}) | {r['fall_share']:.3f} "
+            f"({floor}) | {r['flips']} | {active} |"
+        )
+    table = demo["danger_table"]
+    names = [k for k in next(iter(table.values())) if k not in ("actions", "mean_m_star")]
+    lines += [
+        "",
+        "| condition | actions | mean M* | " + " | ".join(names) + " |",
+        "|---|---|---|" + "---|" * len(names),
+    ]
+    for cond, row in table.items():
+        cells = " | ".join(f"{row[n]:.2f}" for n in names)
+        lines.append(f"| {cond} | {row['actions']} | {row['mean_m_star']:.3f} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
@@ -350,9 +380,10 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2, help="runs in parallel (one core each)")
     parser.add_argument(
         "--stage",
-        choices=("config", "all"),
+        choices=("config", "all", "tables"),
         default="all",
-        help="config: train the walker and calibrate only (make ant-config)",
+        help="config: train the walker and calibrate only (make ant-config); tables: ant-demo.md "
+        "again from --out's ant-demo.json",
     )
     parser.add_argument(
         "--log-actions",
@@ -376,6 +407,10 @@ def main() -> None:
     import sgreward  # noqa: F401  (registers sgreward/SensorAnt-v0)
 
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.stage == "tables":  # ant-demo.md again from ant-demo.json
+        demo_json = json.loads((args.out / "ant-demo.json").read_text())
+        (args.out / "ant-demo.md").write_text(markdown(demo_json))
+        return
     start = time.perf_counter()
     seeds = list(range(args.seeds))
     rows = train_all(
@@ -405,6 +440,7 @@ def main() -> None:
     }
     demo["wall_time_min"] = round((time.perf_counter() - start) / 60, 1)
     (args.out / "ant-demo.json").write_text(json.dumps(demo, indent=1) + "\n")
+    (args.out / "ant-demo.md").write_text(markdown(demo))
     plot(rows, sgr_logs(args.out, seeds), args.timesteps, args.out / "ant_sgr.png")
     for reward, r in demo["rewards"].items():
         print(

@@ -73,10 +73,29 @@ def test_without_capture_steps_as_ant_v5():
     assert "sensors" not in info
 
 
-def _mean_sgr_reward(flip: bool, seed: int = 0) -> tuple[float, dict[str, float]]:
+def _trot_config() -> Any:
+    """A config calibrated on the scripted walk (``configs/ant.toml`` is calibrated on a
+    PPO walker, whose gait differs: it rates the scripted walk's joint-limit hits)."""
+    from sgreward.calibration import calibrate
+    from sgreward.core.sensor import SensorSpec
+
+    env, gait = SensorAntEnv(terminate_when_unhealthy=False), TrotGait()
+    rng, blocks = np.random.default_rng(3), []
+    for seed in (10, 11):
+        env.reset(seed=seed)
+        for step in range(700):
+            u = np.clip(gait.action(env, step) + rng.normal(0, 0.1, 8), -1, 1)
+            blocks.append(env.step(u.astype(np.float32))[4]["sensors"])
+    names = [
+        SensorSpec("torso_touch", 0.0, 20.0) if n == "torso_touch" else n for n in SENSOR_NAMES
+    ]
+    return calibrate(blocks, names, base=load_config(ROOT / "configs" / "ant-base.toml"))
+
+
+def _mean_sgr_reward(config: Any, flip: bool, seed: int = 0) -> tuple[float, dict[str, float]]:
     env = SGRReward(
         gym.make(sgreward.envs.ANT_ENV_ID, terminate_when_unhealthy=False),
-        RewardGenerator.from_config(load_config(ANT_CONFIG)),
+        RewardGenerator.from_config(config),
         mode="replace",
     )
     env.reset(seed=seed)
@@ -95,11 +114,22 @@ def _mean_sgr_reward(flip: bool, seed: int = 0) -> tuple[float, dict[str, float]
 
 
 def test_a_flipped_ant_rewards_itself_less_than_a_walking_one():
-    walking, _ = _mean_sgr_reward(flip=False)
-    flipped, evaluations = _mean_sgr_reward(flip=True)
-    assert walking > -0.05  # the calibrated config barely fires on normal walking
+    config = _trot_config()
+    walking, _ = _mean_sgr_reward(config, flip=False)
+    flipped, evaluations = _mean_sgr_reward(config, flip=True)
+    assert walking > -0.05  # calibrated on this walk: it barely fires on it
     assert flipped < walking - 0.2
     assert evaluations["torso_touch"] < 0.5  # the torso's touch sensor says why
+
+
+def test_the_shipped_config_rates_a_flip_below_the_scripted_walk():
+    """``configs/ant.toml`` (calibrated on the PPO walker) already rates the scripted walk
+    dangerous (its joint-limit hits); a flip lower still, through the torso's touch."""
+    config = load_config(ANT_CONFIG)
+    walking, _ = _mean_sgr_reward(config, flip=False)
+    flipped, evaluations = _mean_sgr_reward(config, flip=True)
+    assert flipped < walking - 0.2
+    assert evaluations["torso_touch"] < 0.5
 
 
 def test_walking_gait_walks():
