@@ -105,7 +105,7 @@ def test_stream_kernel_equals_the_window_path():
     out = np.full(45, np.nan)
     predict_stream(
         KIND_CODES["svr"], stream, 5, 0.0, 10.0, pred.support_, pred.coef_, pred.index_,
-        pred.coef_.shape[0], pred.intercept_, pred.gamma_, out, 5,
+        pred.coef_.shape[0], pred.intercept_, pred.gamma_, out, 5, True,
     )  # fmt: skip
     generic = 0.0 + 10.0 * pred.predict((sliding_windows(stream, 5) - 0.0) / 10.0)
     np.testing.assert_array_equal(out[5:41], generic)

@@ -9,6 +9,7 @@ compiling in the middle of its own work. ``python -m sgreward._warmup`` runs it.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -22,6 +23,7 @@ def warm_up() -> float:
     from sgreward.config import paper_config
     from sgreward.core.generator import RewardGenerator
     from sgreward.core.indicators import combine, magnitude, no_input, predictability
+    from sgreward.core.predictors import LinearARPredictor, SVRPredictor, sliding_windows
     from sgreward.envs.path_grid import PathGridEnv
     from sgreward.experiment.compiled import train_sgr_compiled
 
@@ -37,6 +39,14 @@ def warm_up() -> float:
         env.reset(seed=0)
         agent = QLearningAgent(env.grid.n_rows * env.grid.n_cols, 4, np.random.default_rng(0))
         train_sgr_compiled(env, gen, agent, np.array([0.5]))
+    # the linear predictor (the Ant's config) and the estimators, each kind on its own
+    linear = [replace(s, predictor=replace(s.predictor, kind="linear")) for s in config.sensors]
+    gen = RewardGenerator.from_config(config.replace(sensors=type(config.sensors)(linear)))
+    for _ in range(7):
+        gen.evaluate_action(block)
+    stream = block[:, 0].copy()
+    for predictor in (SVRPredictor(window=3), LinearARPredictor(window=3)):
+        predictor.fit(stream).predict(sliding_windows(stream, 3))
     magnitude(1.0, 0.5, 10.0, 0.08)
     predictability(1.0, 20.0)
     no_input(1.0, 250.0)

@@ -60,6 +60,7 @@ from sgreward.core.state import (
     empty_trace,
     new_state,
     observe_block,
+    switches,
     with_capacity,
 )
 from sgreward.errors import ActionStateError, ConfigError
@@ -131,6 +132,7 @@ class RewardGenerator:
         self.sensor_names = tuple(names)
         self._rules = ReadingRules.from_specs(specs)
         self._state = self._new_state()
+        self._switches = switches(self._state)  # what the kernels compile (the kinds in use)
         self._in_action = False
         self._clipped: IntArray = np.zeros(len(specs), dtype=np.int64)
         self._traces: list[FloatArray] | None = None
@@ -191,10 +193,10 @@ class RewardGenerator:
         self._state = with_capacity(self._state, block.shape[0])
         rows = np.ascontiguousarray(block.T)
         if self._traces is None:
-            observe_block(self._state, rows, empty_trace(self.n_sensors))
+            observe_block(self._state, rows, empty_trace(self.n_sensors), self._switches[0])
             return
         trace = np.empty((self.n_sensors, len(TRACE_FIELDS), block.shape[0]))
-        observe_block(self._state, rows, trace)
+        observe_block(self._state, rows, trace, self._switches[0])
         self._traces.append(trace)
 
     def _result(self) -> ActionEvaluation:
@@ -224,7 +226,7 @@ class RewardGenerator:
         """
         if self._in_action:
             raise ActionStateError("begin_action() called twice; call end_action() first")
-        begin_action(self._state)
+        begin_action(self._state, *self._switches)
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces = [] if trace else None
         self._in_action = True
@@ -300,7 +302,7 @@ class RewardGenerator:
                 "evaluate_action() called inside a streaming action; call end_action() first"
             )
         data, clipped = self._rules.check(block, single=False)
-        begin_action(self._state)
+        begin_action(self._state, *self._switches)
         self._traces = [] if trace else None
         self._step(data)
         self._clipped = clipped

@@ -24,6 +24,7 @@ state in attributes with a trailing underscore).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal, Protocol, runtime_checkable
 
@@ -43,12 +44,14 @@ __all__ = [
     "MAX_SVR_ITERATIONS",
     "PREDICTORS",
     "UNITS",
+    "KindSwitches",
     "LastValuePredictor",
     "LinearARPredictor",
     "Predictor",
     "PredictorSpec",
     "SVRPredictor",
     "fit_predictor",
+    "kind_switches",
     "predict_stream",
     "sliding_windows",
     "training_pairs",
@@ -62,6 +65,19 @@ UNITS: tuple[str, ...] = ("range", "raw")
 #: The kinds' codes in the compiled kernels.
 KIND_CODES: dict[str, int] = {"svr": 0, "linear": 1, "last": 2}
 _SVR, _LINEAR, _LAST = 0, 1, 2
+
+#: The compile switches ``(svr, linear)`` of the kernels: ``None`` leaves that kind's code
+#: out of the compiled kernel (numba prunes a branch on a ``None`` argument before typing
+#: it), ``True`` compiles it in; a first call compiles only what it needs.
+KindSwitches = tuple[bool | None, bool | None]
+
+
+def kind_switches(kinds: Iterable[int]) -> KindSwitches:
+    """The :data:`KindSwitches` for predictors of these :data:`KIND_CODES`."""
+    codes = set(kinds)
+    return (True if _SVR in codes else None, True if _LINEAR in codes else None)
+
+
 #: Largest ``history``: the SVR solver holds a ``2 history x 2 history`` float32 matrix
 #: (64 MB at 2000).
 MAX_HISTORY = 2000
@@ -97,8 +113,9 @@ def _linear_fit(
     """Ridge normal equations on centred pairs; ``coef[:L]`` gets ``a``; returns ``b``."""
     n_pairs = scaled.shape[0] - window
     x = np.empty((n_pairs, window))
-    for r in range(n_pairs):
-        x[r] = scaled[r : r + window]
+    for r in range(n_pairs):  # element by element: a slice copy compiles a shape check
+        for col in range(window):
+            x[r, col] = scaled[r + col]
     y = scaled[window:]
     x_mean = np.empty(window)
     for col in range(window):
@@ -124,6 +141,8 @@ def fit_predictor(
     ridge: float,
     coef: NDArray[np.float64],
     index: NDArray[np.int64],
+    svr: bool | None,
+    linear: bool | None,
 ) -> tuple[float, float, int]:
     """Fit a predictor on the (window, next) pairs of ``scaled`` (Eqs. 5-6).
 
@@ -138,15 +157,19 @@ def fit_predictor(
         coef: Output: the SVR's support vectors' dual coefficients, or the linear ``a``.
         index: Output: the SVR's support vectors' pair indices (support vector ``k`` is the
             window ``scaled[index[k] : index[k] + L]``).
+        svr: :data:`KindSwitches`: ``None`` compiles no SVR (``kind`` must not be it).
+        linear: Likewise for the linear predictor.
 
     Returns:
         ``(intercept, gamma, n_terms)``: ``gamma`` as used (0 for the other kinds) and the
         number of entries of ``coef`` in use (support vectors, or ``L``).
     """
-    if kind == _SVR:
-        return fit_svr_stream(scaled, window, c, epsilon, gamma, coef, index)
-    if kind == _LINEAR:
-        return _linear_fit(scaled, window, ridge, coef), 0.0, window
+    if svr is not None:  # noqa: SIM102  (numba prunes this branch only when nested)
+        if kind == _SVR:
+            return fit_svr_stream(scaled, window, c, epsilon, gamma, coef, index)
+    if linear is not None:  # noqa: SIM102
+        if kind == _LINEAR:
+            return _linear_fit(scaled, window, ridge, coef), 0.0, window
     return 0.0, 0.0, 0
 
 
@@ -165,6 +188,7 @@ def predict_stream(
     gamma: float,
     out: NDArray[np.float64],
     first: int,
+    svr: bool | None,
 ) -> None:
     """Eq. 6 for every window of a raw stream, in raw units.
 
@@ -187,6 +211,7 @@ def predict_stream(
         gamma: The SVR's RBF coefficient.
         out: Predictions, written from index ``first``.
         first: Index in ``out`` of window 0.
+        svr: ``None`` compiles no SVR (:data:`KindSwitches`; ``kind`` must not be it).
     """
     n_windows = stream.shape[0] - window + 1
     if n_windows <= 0:
@@ -211,12 +236,13 @@ def predict_stream(
     for t in range(stream.shape[0]):
         scaled[t] = (stream[t] - lo) / span
     values = np.empty(m)
-    if kind == _SVR:  # sum_q alpha_q exp(-gamma |w - sv_q|^2), in sample order
-        svt = np.empty((window, n_terms))  # the support vectors by column
-        for q in range(n_terms):
-            for col in range(window):
-                svt[col, q] = support[index[q] + col]
-        rbf_expansion(scaled, distinct[:m], window, svt, coef, gamma, values)
+    if svr is not None:  # noqa: SIM102  (numba prunes this branch only when nested)
+        if kind == _SVR:  # sum_q alpha_q exp(-gamma |w - sv_q|^2), in sample order
+            svt = np.empty((window, n_terms))  # the support vectors by column
+            for q in range(n_terms):
+                for col in range(window):
+                    svt[col, q] = support[index[q] + col]
+            rbf_expansion(scaled, distinct[:m], window, svt, coef, gamma, values)
     for k in range(m):
         i = distinct[k]
         if kind == _LAST:
@@ -243,6 +269,7 @@ def _predict_windows(
     n_terms: int,
     intercept: float,
     gamma: float,
+    svr: bool | None,
 ) -> NDArray[np.float64]:
     """:func:`predict_stream` on each row of ``windows`` ``(n, L)``, a stream of one window."""
     out = np.empty(windows.shape[0])
@@ -250,7 +277,7 @@ def _predict_windows(
         row = np.ascontiguousarray(windows[r])
         predict_stream(
             kind, row, windows.shape[1], 0.0, 1.0, support, coef, index, n_terms, intercept,
-            gamma, out, r,
+            gamma, out, r, svr,
         )  # fmt: skip
     return out
 
@@ -305,8 +332,9 @@ class _KernelPredictor:
         coef, index = np.zeros(size), np.zeros(size, dtype=np.int64)
         gamma = SCALE if self.gamma == "scale" else float(self.gamma)
         self.intercept_, self.gamma_, n_terms = fit_predictor(
-            self._kind, x, self.window, self.c, self.epsilon, gamma, self.ridge, coef, index
-        )
+            self._kind, x, self.window, self.c, self.epsilon, gamma, self.ridge, coef, index,
+            *kind_switches([self._kind]),
+        )  # fmt: skip
         self.support_ = x
         self.coef_, self.index_ = coef[:n_terms].copy(), index[:n_terms].copy()
         return self
@@ -320,7 +348,8 @@ class _KernelPredictor:
         else:
             coef, index, support = self.coef_, self.index_, self.support_
             b, g = self.intercept_, self.gamma_
-        return _predict_windows(self._kind, w, support, coef, index, coef.shape[0], b, g)
+        svr = kind_switches([self._kind])[0]
+        return _predict_windows(self._kind, w, support, coef, index, coef.shape[0], b, g, svr)
 
 
 class SVRPredictor(_KernelPredictor):

@@ -223,7 +223,8 @@ def rbf_expansion(
                 a1 += c * arg[r1 + q]
                 a2 += c * arg[r2 + q]
                 a3 += c * arg[r3 + q]
-            out[first + w : first + w + 4] = a0, a1, a2, a3
+            out[first + w], out[first + w + 1] = a0, a1  # no slice store: it compiles a check
+            out[first + w + 2], out[first + w + 3] = a2, a3
         for w in range(quads, size):
             r0, a0 = w * n_terms, 0.0
             for q in range(n_terms):

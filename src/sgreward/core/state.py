@@ -27,7 +27,13 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.indicators import NEUTRAL_EVALUATION
-from sgreward.core.predictors import KIND_CODES, fit_predictor, predict_stream
+from sgreward.core.predictors import (
+    KIND_CODES,
+    KindSwitches,
+    fit_predictor,
+    kind_switches,
+    predict_stream,
+)
 from sgreward.core.sensor import DIRECTIONS, TRACE_FIELDS, SensorSpec, sensor_pass
 
 __all__ = [
@@ -39,6 +45,7 @@ __all__ = [
     "begin_episode",
     "new_state",
     "observe_block",
+    "switches",
 ]
 
 #: Fits kept per sensor for reuse (deterministic streams repeat their histories).
@@ -184,6 +191,11 @@ def with_capacity(state: GeneratorState, n_inputs: int) -> GeneratorState:
     return state._replace(scratch=np.zeros((2, max(need, 2 * state.scratch.shape[1]))))
 
 
+def switches(state: GeneratorState) -> KindSwitches:
+    """The compile switches of the state's predictor kinds, for :func:`begin_action`."""
+    return kind_switches(state.ipar[:, _KIND].tolist())
+
+
 def empty_trace(n_sensors: int) -> FloatArray:
     """The ``trace`` argument of :func:`observe_block` when no trace is wanted."""
     return np.empty((n_sensors, len(TRACE_FIELDS), 0))
@@ -234,11 +246,13 @@ def begin_episode(st: GeneratorState) -> None:
 
 
 @jit
-def begin_action(st: GeneratorState) -> None:
+def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> None:
     """Start an action: refit the predictors on the last ``H`` inputs, ``M_E <- 0.5``.
 
     While the state is frozen (``glob[1]``) the predictors keep their fits. For the
     per-action readings of Eq. 3 the threshold learns the last action's mean first.
+    ``svr`` and ``linear`` are the state's
+    :data:`~sgreward.core.predictors.KindSwitches` (:func:`switches`).
     """
     for i in range(st.par.shape[0]):
         _threshold_at_action_start(st, i)
@@ -261,7 +275,7 @@ def begin_action(st: GeneratorState) -> None:
             st.cache_len[i, slot] = n
             b, g, terms = fit_predictor(
                 kind, scaled, window, st.par[i, _C], st.par[i, _EPS], st.par[i, _GAMMA],
-                st.par[i, _RIDGE], st.cache_coef[i, slot], st.cache_index[i, slot],
+                st.par[i, _RIDGE], st.cache_coef[i, slot], st.cache_index[i, slot], svr, linear,
             )  # fmt: skip
             st.cache_terms[i, slot] = terms
             st.cache_b[i, slot, 0] = b
@@ -278,7 +292,9 @@ def _input_beta(st: GeneratorState, i: int) -> float:
 
 
 @jit
-def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArray) -> None:
+def observe_block(
+    st: GeneratorState, rows: NDArray[np.float64], trace: FloatArray, svr: bool | None
+) -> None:
     """Eqs. 1-12 over a block of inputs of the open action, and the histories extended.
 
     Args:
@@ -289,6 +305,7 @@ def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArr
             place.
         trace: Per-input traces, shape ``(n_sensors, 9, n_inputs)``, or
             ``(n_sensors, 9, 0)`` for none.
+        svr: The state's SVR switch (:func:`switches`).
     """
     n_in = rows.shape[1]
     prediction = st.scratch[0, :n_in]
@@ -306,13 +323,15 @@ def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArr
             first = window - past  # the first input with a full window before it
             if first < n_in:
                 stream = st.scratch[1, : past + n_in - 1]
-                stream[:past] = st.hist[i, n - past : n]
-                stream[past:] = x[:-1]
+                for t in range(past):  # element by element: slice copies compile checks
+                    stream[t] = st.hist[i, n - past + t]
+                for t in range(n_in - 1):
+                    stream[past + t] = x[t]
                 terms = st.cache_terms[i, slot] if slot >= 0 else 0
                 predict_stream(
                     kind, stream, window, lo, span, st.cache_scaled[i, slot],
                     st.cache_coef[i, slot], st.cache_index[i, slot], terms,
-                    st.cache_b[i, slot, 0], st.cache_b[i, slot, 1], prediction, first,
+                    st.cache_b[i, slot, 0], st.cache_b[i, slot, 1], prediction, first, svr,
                 )  # fmt: skip
         total, count, m_e, delta, d, active = sensor_pass(
             x, prediction, st.total[i], st.inputs[i], st.m_e[i], st.delta[i], st.d[i],
@@ -327,8 +346,11 @@ def observe_block(st: GeneratorState, rows: NDArray[np.float64], trace: FloatArr
         keep = min(history, n + n_in)
         old = keep - n_in  # inputs kept from the old history (may be <= 0)
         if old > 0:
-            st.hist[i, :old] = st.hist[i, n - old : n].copy()
-            st.hist[i, old:keep] = x
+            for t in range(old):  # forwards: the source lies at or after the target
+                st.hist[i, t] = st.hist[i, n - old + t]
+            for t in range(n_in):
+                st.hist[i, old + t] = x[t]
         else:
-            st.hist[i, :keep] = x[n_in - keep :]
+            for t in range(keep):
+                st.hist[i, t] = x[n_in - keep + t]
         st.hist_len[i] = keep

@@ -128,8 +128,9 @@ def fit_svr_stream(
     """
     n_pairs = scaled.shape[0] - window
     feats = np.empty((n_pairs, window))
-    for r in range(n_pairs):
-        feats[r] = scaled[r : r + window]
+    for r in range(n_pairs):  # element by element: a slice copy compiles a shape check
+        for col in range(window):
+            feats[r, col] = scaled[r + col]
     target = scaled[window:].copy()
     g = scale_gamma(feats) if gamma == SCALE else gamma
     dual, rho, _ = solve_epsilon_svr(feats, target, c, epsilon, g)

@@ -34,6 +34,7 @@ from sgreward.core.state import (
     begin_episode,
     empty_trace,
     observe_block,
+    switches,
 )
 from sgreward.envs.path_grid import SENSOR_NAMES, GridArrays, PathGridEnv, fill_sensor_rows
 from sgreward.experiment.probes import BranchRecorder
@@ -99,8 +100,14 @@ def _train(
     rows: NDArray[np.float64],
     trace: NDArray[np.float64],
     rec: RecorderArrays,
+    svr: bool | None,
+    linear: bool | None,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """The loop of ``run_one`` for an SGR design; ``q``, ``sgr`` and ``rec`` change in place."""
+    """The loop of ``run_one`` for an SGR design; ``q``, ``sgr`` and ``rec`` change in place.
+
+    ``svr`` and ``linear`` are the generator state's compile switches
+    (:func:`sgreward.core.state.switches`).
+    """
     trials = epsilons.shape[0]
     actions = np.zeros(trials, dtype=np.int64)
     returns = np.zeros(trials)
@@ -125,8 +132,8 @@ def _train(
             steps += 1
             terminated = nxt == loop.goal
             truncated = not terminated and steps >= loop.max_steps
-            begin_action(sgr)  # SGRReward: generator.evaluate_action, mode "add"
-            observe_block(sgr, rows, trace)
+            begin_action(sgr, svr, linear)  # SGRReward: generator.evaluate_action, mode "add"
+            observe_block(sgr, rows, trace, svr)
             r_env = loop.step_reward + (loop.goal_reward if terminated else 0.0)
             reward = r_env + integrate_row(loop.integration, params, sgr.m_e, sgr.active)
             end = terminated or (truncated and loop.terminal_truncation)
@@ -195,9 +202,8 @@ def train_sgr_compiled(
         chunk = eps[first : first + TRIALS_PER_CALL]
         rngs = (env.np_random, agent.rng)
         state = generator.state
-        parts.append(
-            _train(env.arrays, loop, agent.q, chunk, *rngs, state, params, rows, trace, rec)
-        )
+        args = (env.arrays, loop, agent.q, chunk, *rngs, state, params, rows, trace, rec)
+        parts.append(_train(*args, *switches(state)))
     actions = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, dtype=np.int64)
     returns = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
     return actions, returns
