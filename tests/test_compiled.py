@@ -129,3 +129,36 @@ def test_compiled_loop_clips_readings_beyond_a_sensors_range_as_the_wrapper_does
     b = run_one("PropSGR", 3, settings, config, GRIDS["default"], compiled=False)
     assert a.actions.tolist() == b.actions.tolist()
     np.testing.assert_array_equal(a.returns, b.returns)
+
+
+_KINDS_COMPILED = """
+from dataclasses import replace
+import numpy as np, sgreward
+from sgreward.core import predictors, svr_estimator
+cfg = sgreward.paper_config()
+if "{kind}" != "svr":
+    sensors = [replace(s, predictor=replace(s.predictor, kind="{kind}")) for s in cfg.sensors]
+    cfg = cfg.replace(sensors=type(cfg.sensors)(sensors))
+gen = sgreward.RewardGenerator.from_config(cfg)
+for k in range(4):
+    gen.evaluate_action(np.column_stack([2.0 + 0.1 * np.sin(np.arange(30) + k),
+                                         np.full(30, 20.0), np.zeros(30)]))
+print(len(svr_estimator.fit_svr_stream.signatures), len(predictors._linear_fit.signatures))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("kind", "expected"), [("svr", "1 0"), ("linear", "0 1")])
+def test_a_generator_compiles_only_the_predictor_kinds_it_uses(kind, expected, tmp_path):
+    """Issue 22's cold start: the paper's SVR config never compiles the linear fit, and a
+    linear config never the SVR solver (a fresh process on an empty numba cache)."""
+    import os
+    import subprocess
+    import sys
+
+    code = _KINDS_COMPILED.format(kind=kind)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+    )
+    assert out.stdout.split("\n")[-2] == expected
