@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from sgreward._progress import Progress
+from sgreward._progress import Progress, RunClock
 from sgreward.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,6 +29,40 @@ def test_progress_writes_one_line_per_unit_with_an_estimate_when_not_a_terminal(
     assert "run 1 of 3: PropSGR seed 0; about" in lines[0]
     assert lines[0].endswith("left")
     assert lines[2].endswith("; done")
+
+
+def test_run_clock_is_silent_at_first_then_writes_trials_done_and_an_estimate():
+    stream = io.StringIO()
+    quiet = RunClock("PropSGR seed 2", 500, stream=stream)  # 10 s before the first line
+    quiet(10)
+    assert stream.getvalue() == ""
+    clock = RunClock("PropSGR seed 2", 500, after=0.0, every=0.0, stream=stream)
+    clock(250)
+    (line,) = stream.getvalue().splitlines()
+    assert "PropSGR seed 2: trial 250 of 500; about" in line
+    assert line.endswith(" left")
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_run_reports_its_trials_to_its_clock_in_both_loops(compiled, monkeypatch):
+    from sgreward import paper_config
+    from sgreward.envs import default_map
+    from sgreward.experiment import ExperimentSettings, run_one
+    from sgreward.experiment import runner
+
+    seen: list[int] = []
+
+    class Clock:
+        def __init__(self, what: str, total: int) -> None:
+            assert (what, total) == ("PropSGR seed 1", 12)
+
+        def __call__(self, done: int) -> None:
+            seen.append(done)
+
+    monkeypatch.setattr(runner, "RunClock", Clock)
+    settings = ExperimentSettings(trials=12, probes=2)
+    run_one("PropSGR", 1, settings, paper_config(), default_map(), compiled, progress=True)
+    assert seen == ([10, 12] if compiled else list(range(1, 13)))  # per compiled call
 
 
 def test_progress_can_be_silenced():

@@ -3,6 +3,8 @@
 A log file, ``tee`` or CI show no tqdm bar, so there :class:`Progress` writes one line per
 finished unit (a run, a task, a sensor) to stderr with the elapsed time and an estimate of
 what remains: ``[  12.3 s] run 3 of 40: PropSGR seed 2, ideal path; about 2.5 min left``.
+Inside a unit that runs long (a run of many trials), :class:`RunClock` adds a line every
+few seconds once it has run for a while.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from typing import IO, Any
 
 from tqdm.auto import tqdm
 
-__all__ = ["Progress"]
+__all__ = ["Progress", "RunClock"]
 
 
 def _duration(seconds: float) -> str:
@@ -75,3 +77,48 @@ class Progress:
         """Close the bar (lines need no closing)."""
         if self.bar is not None:
             self.bar.close()
+
+
+class RunClock:
+    """Progress inside one long unit (the trials of a run), as lines on stderr.
+
+    Silent for the first ``after`` seconds (most units end sooner); then one line at most
+    every ``every`` seconds: ``[  20.0 s] PropSGR seed 2: trial 250 of 500; about 20 s left``.
+
+    Args:
+        what: The unit (``"PropSGR seed 2"``).
+        total: Its steps (trials).
+        step: What a step is.
+        after: Seconds before the first line.
+        every: Seconds between lines.
+        stream: Where lines go (default: stderr).
+    """
+
+    def __init__(
+        self,
+        what: str,
+        total: int,
+        step: str = "trial",
+        after: float = 10.0,
+        every: float = 10.0,
+        stream: IO[str] | None = None,
+    ):
+        self.what, self.total, self.step = what, total, step
+        self.after, self.every = after, every
+        self.stream = sys.stderr if stream is None else stream
+        self.start = self.last = time.perf_counter()
+
+    def __call__(self, done: int) -> None:
+        """``done`` steps of ``total`` are finished."""
+        now = time.perf_counter()
+        elapsed = now - self.start
+        if elapsed < self.after or now - self.last < self.every or done <= 0:
+            return
+        self.last = now
+        left = elapsed / done * (self.total - done)
+        print(
+            f"[{elapsed:7.1f} s] {self.what}: {self.step} {done} of {self.total}; "
+            f"about {_duration(left)} left",
+            file=self.stream,
+            flush=True,
+        )

@@ -19,6 +19,7 @@ final SGR state equal the Python loop's bit for bit (``tests/test_compiled.py``)
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple, TypeGuard
 
 import numpy as np
@@ -155,6 +156,7 @@ def train_sgr_compiled(
     epsilons: NDArray[np.float64],
     recorder: BranchRecorder | None = None,
     terminal_truncation: bool = False,
+    on_trials: Callable[[int], None] | None = None,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Train ``agent`` on ``env`` with SGR rewards ``r_EX + M*`` for ``len(epsilons)`` trials.
 
@@ -170,6 +172,8 @@ def train_sgr_compiled(
         recorder: Records the branch actions of the run (as the Python loop does).
         terminal_truncation: Whether the action limit ends a trial without bootstrapping
             (:attr:`~sgreward.experiment.settings.Interpretation.truncation`).
+        on_trials: Called with the number of finished trials after each compiled call
+            (progress).
 
     Returns:
         Actions and summed rewards per trial, shapes ``(trials,)``.
@@ -204,6 +208,8 @@ def train_sgr_compiled(
         state = generator.state
         args = (env.arrays, loop, agent.q, chunk, *rngs, state, params, rows, trace, rec)
         parts.append(_train(*args, *switches(state)))
+        if on_trials is not None:
+            on_trials(first + chunk.shape[0])
     actions = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, dtype=np.int64)
     returns = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
     return actions, returns

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sgreward._pool import map_unordered
-from sgreward._progress import Progress
+from sgreward._progress import Progress, RunClock
 from sgreward.agents.qlearning import QLearningAgent, epsilon_schedule
 from sgreward.config import SGRConfig
 from sgreward.engines import make_generator
@@ -147,11 +147,12 @@ def _train_python(
     settings: ExperimentSettings,
     n_cols: int,
     recorder: BranchRecorder,
+    on_trials: Callable[[int], None] | None = None,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Q-learning over ``settings.trials`` trials, one env step per action (any design).
 
     ``obs`` is the observation of the seeded reset that starts the first trial; the branch
-    actions are recorded into ``recorder``.
+    actions are recorded into ``recorder``; ``on_trials`` gets the finished trials' count.
     """
     actions = np.zeros(settings.trials, dtype=np.int64)
     returns = np.zeros(settings.trials)
@@ -176,6 +177,8 @@ def _train_python(
                 break
         actions[trial] = steps
         returns[trial] = total
+        if on_trials is not None:
+            on_trials(trial + 1)
     return actions, returns
 
 
@@ -186,6 +189,7 @@ def run_one(
     config: SGRConfig,
     grid: GridMap,
     compiled: bool = True,
+    progress: bool = False,
 ) -> RunResult:
     """Train one Q-learning agent with one reward design (Eqs. 18-19, Table 1) and measure.
 
@@ -201,7 +205,9 @@ def run_one(
         compiled: Train SGR designs of the fast engine in the compiled loop of
             :mod:`sgreward.experiment.compiled` (bit-identical, 4-6x faster); False runs
             the Python loop through the Gymnasium wrappers.
+        progress: A line on stderr every 10 s once the run has taken 10 s (trials done).
     """
+    clock = RunClock(f"{method} seed {seed}", settings.trials) if progress else None
     env_ss, agent_ss, design_ss, probe_ss = np.random.SeedSequence(seed).spawn(4)
     design_seed = int(design_ss.generate_state(1)[0])
     collision = settings.readings.collision
@@ -238,9 +244,12 @@ def run_one(
             epsilons,
             recorder,
             settings.readings.truncation == "terminal",
+            clock,
         )
     else:
-        actions, returns = _train_python(wrapped, obs, agent, settings, grid.n_cols, recorder)
+        actions, returns = _train_python(
+            wrapped, obs, agent, settings, grid.n_cols, recorder, clock
+        )
     path, reached = greedy_path(agent, grid, settings.max_steps)
     probe_rng = np.random.default_rng(probe_ss)
     probes = {}
@@ -281,8 +290,13 @@ def default_jobs() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def _task(args: tuple[str, int, ExperimentSettings, SGRConfig, GridMap]) -> RunResult:
-    return run_one(*args)
+#: One (method, seed) run of an experiment: settings, config, map and whether to show progress.
+_Task = tuple[str, int, ExperimentSettings, SGRConfig, GridMap, bool]
+
+
+def _task(args: _Task) -> RunResult:
+    method, seed, settings, config, grid, progress = args
+    return run_one(method, seed, settings, config, grid, progress=progress)
 
 
 def run_experiment(
@@ -307,7 +321,8 @@ def run_experiment(
     Returns:
         The runs, ordered by method (as in ``settings.methods``) then seed.
     """
-    tasks = [(m, s, settings, config, grid) for m in settings.methods for s in settings.seeds]
+    show = progress is not False
+    tasks = [(m, s, settings, config, grid, show) for m in settings.methods for s in settings.seeds]
     results: dict[tuple[str, int], RunResult] = {}
     bar = Progress(len(tasks), "run", "runs (method x seed)", progress)
     try:  # workers are stopped whatever ends the loop (sgreward._pool)
@@ -332,7 +347,7 @@ def _collect(
 
 
 def _interleave(
-    tasks: Sequence[tuple[str, int, ExperimentSettings, SGRConfig, GridMap]],
-) -> list[tuple[str, int, ExperimentSettings, SGRConfig, GridMap]]:
+    tasks: Sequence[_Task],
+) -> list[_Task]:
     """Start the slow SGR runs first so the pool does not end on a long tail."""
     return sorted(tasks, key=lambda t: t[0] not in ("PrevSGR", "PropSGR"))
