@@ -47,8 +47,7 @@ def test_run_clock_is_silent_at_first_then_writes_trials_done_and_an_estimate():
 def test_a_run_reports_its_trials_to_its_clock_in_both_loops(compiled, monkeypatch):
     from sgreward import paper_config
     from sgreward.envs import default_map
-    from sgreward.experiment import ExperimentSettings, run_one
-    from sgreward.experiment import runner
+    from sgreward.experiment import ExperimentSettings, run_one, runner
 
     seen: list[int] = []
 
