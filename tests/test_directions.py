@@ -14,45 +14,19 @@ from sgreward import ConfigError, PredictorSpec, SensorSpec
 from sgreward.calibration import fit_calibration
 from sgreward.cli import main
 from sgreward.core.indicators import magnitude
+from sgreward.testing.synthetic import SYNTHETIC_SENSORS, SyntheticRobot, inject
 
-# The synthetic robot of the calibration tests (sgreward.testing.synthetic), copied: four
-# sensors, uniform noise, an AR(1) temperature, a slow sine current and a bump switch.
-NAMES = ("vibration", "temperature", "current", "bump")
-
-
-class Robot:
-    def __init__(self, seed: int, n_inputs: int = 100):
-        self.rng = np.random.default_rng(seed)
-        self.n = n_inputs
-        self.temperature = 40.0
-        self.t = 0
-
-    def action(self) -> np.ndarray:
-        n, rng = self.n, self.rng
-        vibration = 2.0 + 0.5 * rng.uniform(-1.0, 1.0, n)
-        temperature = np.empty(n)
-        shocks = rng.normal(0.0, 0.5, n)
-        for j in range(n):
-            self.temperature = 40.0 + 0.9 * (self.temperature - 40.0) + shocks[j]
-            temperature[j] = self.temperature
-        t = self.t + np.arange(n)
-        current = 5.0 + np.sin(2 * np.pi * t / 400.0) + rng.normal(0.0, 0.05, n)
-        bump = (rng.random(n) < 0.002).astype(np.float64)
-        self.t += n
-        return np.column_stack([vibration, temperature, current, bump])
-
-    def actions(self, k: int) -> list[np.ndarray]:
-        return [self.action() for _ in range(k)]
+NAMES = SYNTHETIC_SENSORS
+SENSORS = SyntheticRobot.sensors()
 
 
-SENSORS: list[str | SensorSpec] = [*NAMES[:3], SensorSpec("bump", 0.0, 1.0)]
+def synthetic(seed: int) -> SyntheticRobot:
+    return SyntheticRobot(np.random.default_rng(seed))
 
 
 def drop(block: np.ndarray, column: int, spread: float) -> np.ndarray:
     """The mirror of the calibration tests' "level" anomaly: every input lowered by 2 spreads."""
-    out = block.copy()
-    out[:, column] -= 2.0 * spread
-    return out
+    return inject(block, "drop", column, spread, np.random.default_rng(0))
 
 
 def _linear_base() -> sgreward.SGRConfig:
@@ -65,7 +39,7 @@ def _linear_base() -> sgreward.SGRConfig:
 
 @pytest.fixture(scope="module")
 def calibrations() -> dict[str, sgreward.calibration.Calibration]:
-    normal = Robot(0).actions(4000)
+    normal = synthetic(0).actions(4000)
     return {
         d: fit_calibration(normal, SENSORS, false_alarm=1e-2, base=_linear_base(), directions=d)
         for d in ("above", "below", "auto")
@@ -109,7 +83,7 @@ def test_auto_looks_down_where_readings_have_room_below(calibrations):
 
 @pytest.mark.parametrize("direction", ["below", "auto"])
 def test_a_drop_is_caught_by_eq_1_only_when_it_looks_down(calibrations, direction):
-    robot = Robot(1)
+    robot = synthetic(1)
     warm = robot.actions(200)
     data = np.concatenate(warm)
     spread = data.max(axis=0) - data.min(axis=0)
@@ -132,7 +106,7 @@ def test_a_drop_is_caught_by_eq_1_only_when_it_looks_down(calibrations, directio
 
 
 def test_false_alarms_stay_within_the_rate(calibrations):
-    held = Robot(2).actions(4000)
+    held = synthetic(2).actions(4000)
     rates = {}
     for d, cal in calibrations.items():
         gen = sgreward.RewardGenerator.from_config(cal.config)
@@ -144,7 +118,7 @@ def test_false_alarms_stay_within_the_rate(calibrations):
 
 
 def test_cli_directions_auto_reports_the_choice(tmp_path: Path, capsys):
-    data = np.concatenate(Robot(3).actions(600))
+    data = np.concatenate(synthetic(3).actions(600))
     log = tmp_path / "normal.csv"
     log.write_text(
         ",".join(NAMES) + "\n" + "\n".join(",".join(repr(float(v)) for v in row) for row in data)

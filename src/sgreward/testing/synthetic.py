@@ -20,7 +20,7 @@ import numpy as np
 from sgreward._types import FloatArray
 from sgreward.core.sensor import SensorSpec
 
-__all__ = ["ANOMALIES", "SYNTHETIC_SENSORS", "SyntheticRobot", "inject"]
+__all__ = ["ANOMALIES", "BELOW_ANOMALIES", "SYNTHETIC_SENSORS", "SyntheticRobot", "inject"]
 
 SYNTHETIC_SENSORS: tuple[str, ...] = ("vibration", "temperature", "current", "bump")
 #: Anomaly kinds and the indicator (Eq.) each is for.
@@ -31,6 +31,8 @@ ANOMALIES: dict[str, str] = {
     "burst": "predictability (Eq. 4)",
     "silent": "time with no input (Eq. 7)",
 }
+#: Anomalies only Eq. 1 looking below catches (a sensor's ``direction``, beyond the paper).
+BELOW_ANOMALIES: dict[str, str] = {"drop": "magnitude (Eq. 1) looking below"}
 
 
 @dataclass
@@ -82,7 +84,8 @@ def inject(
         kind: One of :data:`ANOMALIES`: ``"level"`` (every input raised by ``2 spread``),
             ``"spike"`` (one input raised by ``2 spread``), ``"jump"`` (the second half
             lowered by ``2 spread``), ``"burst"`` (the deviations from the action's mean
-            multiplied by 10 over 20 inputs), ``"silent"`` (every input 0).
+            multiplied by 10 over 20 inputs), ``"silent"`` (every input 0); or of
+            :data:`BELOW_ANOMALIES`: ``"drop"`` (every input lowered by ``2 spread``).
         column: The sensor.
         spread: The sensor's normal spread (largest minus smallest normal input).
         rng: Where the spike falls.
@@ -102,6 +105,9 @@ def inject(
         x[start : start + 20] = part.mean() + 10.0 * (part - part.mean())
     elif kind == "silent":
         x[:] = 0.0
+    elif kind == "drop":
+        x -= 2.0 * spread
     else:
-        raise ValueError(f"unknown anomaly {kind!r}; choose from {list(ANOMALIES)}")
+        kinds = [*ANOMALIES, *BELOW_ANOMALIES]
+        raise ValueError(f"unknown anomaly {kind!r}; choose from {kinds}")
     return out
