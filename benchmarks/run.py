@@ -299,9 +299,19 @@ def _line(goal: str, figure: str, target: str, met: bool | None) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="skip goals 2, 4 and 5")
+    parser.add_argument(
+        "--cold", action="store_true", help="only the cold start (issue 22), on empty caches"
+    )
     parser.add_argument("--out", type=Path, default=Path("results/bench"))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.cold:
+        cold = cold_start()
+        (args.out / "cold.json").write_text(json.dumps(cold, indent=1) + "\n")
+        print(f"machine: {_cpu_name()}, {os.cpu_count()} cores; cold start (empty cache):")
+        for key, seconds in cold.items():
+            print(f"  {key}: {seconds:.1f} s")
+        return
     cfg = sgreward.paper_config()
     units = ",".join(sorted({s.predictor.units for s in cfg.sensors}))
     print(
