@@ -130,7 +130,7 @@ def _linear_fit(
     return float(y_mean - (x_mean * a).sum())
 
 
-@jit
+@jit(inline=True)
 def fit_predictor(
     kind: int,
     scaled: NDArray[np.float64],

@@ -99,7 +99,7 @@ def scale_gamma(x: NDArray[np.float64]) -> float:
     return float(1.0 / (x.shape[1] * var)) if var != 0.0 else 1.0
 
 
-@jit
+@jit(inline=True)
 def fit_svr_stream(
     scaled: NDArray[np.float64],
     window: int,
