@@ -132,7 +132,7 @@ def _gradient_maxima(
     return _from_key(up), _from_key(low)
 
 
-@jit(inline=True)
+@jit
 def _last_equal(values: NDArray[np.float64], n: int, value: float) -> int:
     """The last ``t < n`` with ``values[t] == value``, or -1 (a vectorizable maximum)."""
     last = -1
@@ -141,7 +141,7 @@ def _last_equal(values: NDArray[np.float64], n: int, value: float) -> int:
     return last
 
 
-@jit(inline=True)
+@jit
 def _masks(y: int, status: int) -> tuple[float, float]:
     """0 or -inf: whether a variable is in I_up (may increase) and in I_low (may decrease)."""
     up = status != _UPPER if y == 1 else status != _LOWER
@@ -149,13 +149,13 @@ def _masks(y: int, status: int) -> tuple[float, float]:
     return (0.0 if up else -math.inf), (0.0 if low else -math.inf)
 
 
-@jit(inline=True)
+@jit
 def _padded(size: int) -> int:
     """``size`` rounded up to a multiple of :data:`_LANES`."""
     return -(-size // _LANES) * _LANES
 
 
-@jit(inline=True)
+@jit
 def _unmask(
     y: NDArray[np.int8],
     status: NDArray[np.int8],
@@ -169,7 +169,7 @@ def _unmask(
         upm[t], lowm[t] = _masks(y[t], status[t])
 
 
-@jit(inline=True)
+@jit
 def _shrink_candidate(status: int, y: int, g: float, gmax1: float, gmax2: float) -> bool:
     """``Solver::be_shrunk`` for one variable."""
     if status == _UPPER:
