@@ -334,6 +334,23 @@ def run_experiment(
     return ExperimentResult(settings, config, grid, ordered)
 
 
+def _compile_once(settings: ExperimentSettings, config: SGRConfig) -> None:
+    """Compile the generator's kernels here, before the workers start.
+
+    On an empty numba cache every worker would otherwise compile the same kernels at once
+    (issue 22's cold start); on a filled cache this only loads them. A few short actions
+    of mid-range readings reach every kernel of an action, a predictor fit included.
+    """
+    if settings.engine != "fast" or not {"PrevSGR", "PropSGR"} & set(settings.methods):
+        return
+    generator = make_generator(config)
+    low = np.array([s.min for s in config.sensors])
+    span = np.array([s.max - s.min for s in config.sensors])
+    block = low + span * np.linspace(0.49, 0.51, 20)[:, None]
+    for _ in range(3):
+        generator.evaluate_action(block)
+
+
 def _collect(
     run: RunResult,
     results: dict[tuple[str, int], RunResult],
