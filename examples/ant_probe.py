@@ -112,16 +112,24 @@ def _sgr_env(config: Path, max_steps: int, **kwargs: Any) -> Any:
     return SGRReward(env, generator, reset_generator=True)  # the reward itself is not used
 
 
-def rollout(env: Any, policy: Any, seed: int, start_flipped: bool = False) -> list[dict[str, Any]]:
+#: Torso orientations to start from (quaternions w, x, y, z): on its back, on its side.
+STARTS = {
+    "flipped": (0.0, 1.0, 0.0, 0.0),
+    "side": (0.7071067811865476, 0.7071067811865476, 0.0, 0.0),
+}
+
+
+def rollout(env: Any, policy: Any, seed: int, start: str = "upright") -> list[dict[str, Any]]:
     """One episode; per action the physical state, x velocity and SGR's evaluation.
 
-    ``policy(obs)`` gives the action; SGR's generator restarts from the config each episode.
+    ``policy(obs)`` gives the action; SGR's generator restarts from the config each episode;
+    ``start`` is ``"upright"`` (the env's reset) or one of :data:`STARTS`.
     """
     obs, _ = env.reset(seed=seed)
-    if start_flipped:
+    if start != "upright":
         base = env.unwrapped
         qpos, qvel = base.data.qpos.copy(), base.data.qvel.copy()
-        qpos[2], qpos[3:7] = 0.4, (0.0, 1.0, 0.0, 0.0)  # 180 degrees about x
+        qpos[2], qpos[3:7] = 0.4, STARTS[start]
         base.set_state(qpos, qvel)
         obs = base._get_obs()
     steps, done = [], False
@@ -144,7 +152,9 @@ def episode_stats(steps: list[dict[str, Any]]) -> dict[str, float]:
     """Forward speed, floor share, flips (entries into upside down) and SGR's active shares."""
     up = np.array([s["up_z"] for s in steps])
     names = list(steps[0]["active"])
+    unhealthy = [i for i, s in enumerate(steps) if not 0.2 <= s["z"] <= 1.0]
     return {
+        "healthy_steps": unhealthy[0] if unhealthy else len(steps),
         "speed_mps": float(np.mean([s["x_velocity"] for s in steps])),
         "fall_share": float(np.mean([s["on_floor"] for s in steps])),
         "flips": int(np.sum((up[1:] < 0) & (up[:-1] >= 0)) + (up[0] < 0)),
@@ -163,7 +173,10 @@ def evaluate(model: Any, config: Path, episodes: int, steps: int, seed: int) -> 
     env.close()
     names = list(runs[0]["sgr_active"])
     return {
-        **{k: float(np.mean([r[k] for r in runs])) for k in ("speed_mps", "fall_share", "length")},
+        **{
+            k: float(np.mean([r[k] for r in runs]))
+            for k in ("speed_mps", "fall_share", "length", "healthy_steps")
+        },
         "flips": int(sum(r["flips"] for r in runs)),
         "episodes": episodes,
         "sgr_active": {n: float(np.mean([r["sgr_active"][n] for r in runs])) for n in names},
@@ -175,18 +188,21 @@ def danger_table(
 ) -> dict[str, Any]:
     """SGR's active share per sensor by physical condition, on held-out episodes.
 
-    Episodes: the walker acting stochastically on Ant-v5's env (seeds after the
+    Episodes: the walker acting stochastically on Ant-v5's env (10, seeds after the
     calibration log's), each policy in ``policies`` and uniform random controls on the
-    stripped env, and random controls from an upside-down start.
+    stripped env, and random controls from an upside-down start and from a start on the
+    side (the Ant falls onto its torso, or rolls over).
     """
     rng = np.random.default_rng(seed)
     walk_env = _sgr_env(config, steps)
     stripped = _sgr_env(config, steps, **STRIPPED)
     sample = lambda o: rng.uniform(-1, 1, 8).astype(np.float32)  # noqa: E731
-    rolls = [rollout(walk_env, lambda o: walker.predict(o)[0], seed + i) for i in range(3)]
+    walks = 10
+    rolls = [rollout(walk_env, lambda o: walker.predict(o)[0], seed + i) for i in range(walks)]
     rolls += [rollout(stripped, lambda o, p=p: p.predict(o)[0], seed + 10) for p in policies]
     rolls += [rollout(stripped, sample, seed + 20 + i) for i in range(2)]
-    rolls += [rollout(stripped, sample, seed + 30 + i, start_flipped=True) for i in range(2)]
+    rolls += [rollout(stripped, sample, seed + 30 + i, start="flipped") for i in range(2)]
+    rolls += [rollout(stripped, sample, seed + 40 + i, start="side") for i in range(2)]
     walk_env.close()
     stripped.close()
     counts: Counter[str] = Counter()
@@ -194,7 +210,7 @@ def danger_table(
     m_star: defaultdict[str, float] = defaultdict(float)
     for i, roll in enumerate(rolls):
         for s in roll:
-            cond = condition(s, walker=i < 3)
+            cond = condition(s, walker=i < walks)
             if cond is None:
                 continue
             counts[cond] += 1

@@ -165,9 +165,12 @@ def calibrate(args: argparse.Namespace) -> tuple[Path, dict[str, int]]:
     """Log the seed-0 ``ant-v5`` walker, calibrate; returns the config and the log's counts."""
     from stable_baselines3 import PPO
 
+    config, record = args.out / "ant.toml", args.out / "calibration-log.json"
+    if config.exists() and record.exists():  # the runs trained on it: keep it
+        return config, dict(json.loads(record.read_text()))
     walker = PPO.load(args.out / "models" / "ant-v5-0", device="cpu")
+    walker.set_random_seed(1_000)  # its action noise
     counts = log_walk(walker, args.out / "walk.csv", args.log_actions, seed=1_000)
-    config = args.out / "ant.toml"
     command = [
         sys.executable,
         "-m",
@@ -189,6 +192,7 @@ def calibrate(args: argparse.Namespace) -> tuple[Path, dict[str, int]]:
         "--no-plot",
     ]
     subprocess.run(command, check=True)
+    record.write_text(json.dumps(counts) + "\n")
     if args.config_out is not None:
         shutil.copyfile(config, args.config_out)
         print(f"wrote {args.config_out} (calibrated from {counts})", file=sys.stderr)
@@ -241,6 +245,8 @@ def plot(rows: list[dict[str, Any]], logs: dict[str, Any], timesteps: int, path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    from sgreward.envs.mujoco import SENSOR_NAMES
+
     edges = np.linspace(0, timesteps, 21)
     mid = (edges[1:] + edges[:-1]) / 2
     fig = Figure(figsize=(14, 7.5))
@@ -265,9 +271,9 @@ def plot(rows: list[dict[str, Any]], logs: dict[str, Any], timesteps: int, path:
             (axes[2], "M_E", "M_E (Eq. 12), mean per rollout"),
             (axes[3], "active", "active share (danger indicated)"),
         ):
-            for key, values in logs.items():
-                if key.startswith(f"sgr/{kind}/"):
-                    ax.plot(steps, values, label=key.rsplit("/", 1)[1])
+            for color, name in enumerate(SENSOR_NAMES):  # one colour per sensor, both panels
+                if f"sgr/{kind}/{name}" in logs:
+                    ax.plot(steps, logs[f"sgr/{kind}/{name}"], label=name, color=f"C{color}")
             ax.set_ylabel(label)
             ax.set_title(f"forward+sgr: each sensor's {kind} during training", fontsize=10)
         axes[3].legend(fontsize=7, ncol=2, loc="center left", bbox_to_anchor=(1.0, 0.5))
@@ -327,7 +333,7 @@ def evaluate_all(args: argparse.Namespace, config: Path) -> dict[str, Any]:
         out[reward] = {
             **{
                 k: float(np.mean([r[k] for r in runs]))
-                for k in ("speed_mps", "fall_share", "length")
+                for k in ("speed_mps", "fall_share", "length", "healthy_steps")
             },
             "flips": int(sum(r["flips"] for r in runs)),
             "seeds": args.seeds,
@@ -345,8 +351,9 @@ def markdown(demo: dict[str, Any]) -> str:
     """The docs' two tables from ``ant-demo.json``: the rewards, and the danger table."""
     lines = [
         "| reward | forward speed, m/s (per seed) | torso on the floor, share of steps "
-        "(per seed) | flips | SGR active, share of steps (top sensors) |",
-        "|---|---|---|---|---|",
+        "(per seed) | flips | steps before Ant-v5 would end it | SGR active, share of steps "
+        "(top sensors) |",
+        "|---|---|---|---|---|---|",
     ]
     for reward, r in demo["rewards"].items():
         seeds = r["per_seed"].values()
@@ -356,7 +363,7 @@ def markdown(demo: dict[str, Any]) -> str:
         active = ", ".join(f"{k} {v:.2f}" for k, v in top)
         lines.append(
             f"| {reward} | {r['speed_mps']:.3f} ({speed}) | {r['fall_share']:.3f} "
-            f"({floor}) | {r['flips']} | {active} |"
+            f"({floor}) | {r['flips']} | {r['healthy_steps']:.0f} | {active} |"
         )
     table = demo["danger_table"]
     names = [k for k in next(iter(table.values())) if k not in ("actions", "mean_m_star")]
@@ -383,7 +390,7 @@ def main() -> None:
         choices=("config", "all", "tables"),
         default="all",
         help="config: train the walker and calibrate only (make ant-config); tables: ant-demo.md "
-        "again from --out's ant-demo.json",
+        "and ant_sgr.png again from --out's saved runs",
     )
     parser.add_argument(
         "--log-actions",
@@ -407,9 +414,16 @@ def main() -> None:
     import sgreward  # noqa: F401  (registers sgreward/SensorAnt-v0)
 
     args.out.mkdir(parents=True, exist_ok=True)
-    if args.stage == "tables":  # ant-demo.md again from ant-demo.json
+    if args.stage == "tables":  # ant-demo.md and the figure again from the saved runs
         demo_json = json.loads((args.out / "ant-demo.json").read_text())
         (args.out / "ant-demo.md").write_text(markdown(demo_json))
+        saved = [json.loads(p.read_text()) for p in sorted((args.out / "runs").glob("*.json"))]
+        rows = sorted(
+            (r for run in saved for r in run["rows"]),
+            key=lambda r: (REWARDS.index(r["reward"]), r["seed"], r["timestep"]),
+        )
+        seeds = sorted({r["seed"] for r in rows})
+        plot(rows, sgr_logs(args.out, seeds), args.timesteps, args.out / "ant_sgr.png")
         return
     start = time.perf_counter()
     seeds = list(range(args.seeds))
@@ -438,7 +452,10 @@ def main() -> None:
             for s in seeds
         },
     }
-    demo["wall_time_min"] = round((time.perf_counter() - start) / 60, 1)
+    demo["wall_time_min"] = round((time.perf_counter() - start) / 60, 1)  # this invocation
+    demo["training_core_min"] = round(  # the PPO runs' own time, kept or trained now
+        sum(args.timesteps / rate / 60 for rate in demo["steps_per_s"].values()), 1
+    )
     (args.out / "ant-demo.json").write_text(json.dumps(demo, indent=1) + "\n")
     (args.out / "ant-demo.md").write_text(markdown(demo))
     plot(rows, sgr_logs(args.out, seeds), args.timesteps, args.out / "ant_sgr.png")

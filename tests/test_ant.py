@@ -222,3 +222,22 @@ def test_the_ant_demo_at_a_tiny_budget_writes_its_table(tmp_path):
     assert table["flipped"]["actions"] > 0  # the upside-down starts
     assert (tmp_path / "ant_sgr.png").stat().st_size > 10_000
     assert (tmp_path / "ant.toml").exists()
+
+
+def test_the_docs_ant_table_is_the_committed_run():
+    """docs/ant.md's result table shows docs/results/ant-demo.json (make demo-ant), rounded."""
+    import json
+    import re
+
+    demo = json.loads((ROOT / "docs" / "results" / "ant-demo.json").read_text())["rewards"]
+    page = (ROOT / "docs" / "ant.md").read_text()
+    for reward, row in demo.items():
+        line = re.search(rf"^\| \**{re.escape(reward)}\** \|(.*)$", page, re.M)
+        assert line is not None, reward
+        cells = [c.strip().strip("*") for c in line.group(1).split("|")]
+        assert cells[0].split()[0].strip("*") == f"{row['speed_mps']:.3f}"
+        assert cells[1].split()[0].strip("*") == f"{row['fall_share']:.3f}"
+        assert cells[2] == str(row["flips"])
+        assert cells[3] == f"{row['healthy_steps']:.0f}"
+        assert row["steps"] == 300_000
+        assert row["seeds"] == 3

@@ -88,8 +88,9 @@ def _announce_compiling() -> None:
     import sys
 
     print(
-        "sgreward: compiling the numba kernels for first use (once per install and "
-        "machine: about 30-70 s on 2 cores; later runs load them from numba's cache)",
+        "sgreward: compiling the numba kernels this call needs (once per install and "
+        "machine: about 15 s for a first action, 25 s for a first reproduction; later runs "
+        "load them from numba's cache; `sgreward compile` builds all of them)",
         file=sys.stderr,
         flush=True,
     )
