@@ -162,41 +162,33 @@ def train_all(runs: list[tuple[str, int]], args: argparse.Namespace, config: Pat
 
 
 def calibrate(args: argparse.Namespace) -> tuple[Path, dict[str, int]]:
-    """Log the seed-0 ``ant-v5`` walker, calibrate; returns the config and the log's counts."""
-    from stable_baselines3 import PPO
+    """Log the seed-0 ``ant-v5`` walker, calibrate; returns the config and the log's counts.
 
+    A config already calibrated under ``--out`` is kept (the runs there trained on it).
+    """
     config, record = args.out / "ant.toml", args.out / "calibration-log.json"
-    if config.exists() and record.exists():  # the runs trained on it: keep it
-        return config, dict(json.loads(record.read_text()))
-    walker = PPO.load(args.out / "models" / "ant-v5-0", device="cpu")
-    walker.set_random_seed(1_000)  # its action noise
-    counts = log_walk(walker, args.out / "walk.csv", args.log_actions, seed=1_000)
-    command = [
-        sys.executable,
-        "-m",
-        "sgreward",
-        "calibrate",
-        str(args.out / "walk.csv"),
-        "--action-column",
-        "action",
-        "--config",
-        str(ROOT / "configs" / "ant-base.toml"),
-        "--range",
-        "torso_touch=0:20",
-        "--out",
-        str(config),
-        "--false-alarm",
-        str(args.false_alarm),
-        "--report",
-        str(args.out / "calibration"),
-        "--no-plot",
-    ]
-    subprocess.run(command, check=True)
-    record.write_text(json.dumps(counts) + "\n")
+    if not (config.exists() and record.exists()):
+        record.write_text(json.dumps(_calibrate_from_walker(args, config)) + "\n")
+    counts = dict(json.loads(record.read_text()))
     if args.config_out is not None:
         shutil.copyfile(config, args.config_out)
         print(f"wrote {args.config_out} (calibrated from {counts})", file=sys.stderr)
     return config, counts
+
+
+def _calibrate_from_walker(args: argparse.Namespace, config: Path) -> dict[str, int]:
+    from stable_baselines3 import PPO
+
+    walker = PPO.load(args.out / "models" / "ant-v5-0", device="cpu")
+    walker.set_random_seed(1_000)  # its action noise
+    counts = log_walk(walker, args.out / "walk.csv", args.log_actions, seed=1_000)
+    command = [sys.executable, "-m", "sgreward", "calibrate", str(args.out / "walk.csv"),
+               "--action-column", "action", "--config", str(ROOT / "configs" / "ant-base.toml"),
+               "--range", "torso_touch=0:20", "--out", str(config),
+               "--false-alarm", str(args.false_alarm),
+               "--report", str(args.out / "calibration"), "--no-plot"]  # fmt: skip
+    subprocess.run(command, check=True)
+    return counts
 
 
 def _band(rows: list[dict[str, Any]], key: str, edges: np.ndarray) -> tuple[np.ndarray, ...]:
