@@ -251,7 +251,7 @@ def test_format_1_files_are_read_only_if_their_constants_agree(saved, tmp_path):
     meta["format"] = 1
     old = with_meta(parts, meta)
     old["state_par.npy"] = npy(gen.state.par)
-    old["state_ipar.npy"] = npy(gen.state.ipar)
+    old["state_ipar.npy"] = npy(np.ascontiguousarray(gen.state.ipar[:, :3]))  # before fit_on
     old["state_scratch.npy"] = b"never read"
     twin = RewardGenerator.load(write(tmp_path / "v1.npz", old))
     np.testing.assert_array_equal(twin.state.delta, gen.state.delta)

@@ -193,10 +193,10 @@ class RewardGenerator:
         self._state = with_capacity(self._state, block.shape[0])
         rows = np.ascontiguousarray(block.T)
         if self._traces is None:
-            observe_block(self._state, rows, empty_trace(self.n_sensors), self._switches[0])
+            observe_block(self._state, rows, empty_trace(self.n_sensors), *self._switches)
             return
         trace = np.empty((self.n_sensors, len(TRACE_FIELDS), block.shape[0]))
-        observe_block(self._state, rows, trace, self._switches[0])
+        observe_block(self._state, rows, trace, *self._switches)
         self._traces.append(trace)
 
     def _result(self) -> ActionEvaluation:

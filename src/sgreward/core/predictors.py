@@ -39,6 +39,7 @@ from sgreward.core.svr_estimator import SCALE, fit_svr_stream
 from sgreward.core.svr_solver import MAX_SVR_ITERATIONS
 
 __all__ = [
+    "FIT_ON",
     "KIND_CODES",
     "MAX_HISTORY",
     "MAX_SVR_ITERATIONS",
@@ -59,6 +60,10 @@ __all__ = [
 
 PredictorKind = Literal["svr", "linear", "last"]
 PREDICTORS: tuple[str, ...] = ("svr", "linear", "last")
+#: What a predictor is fitted on (a reading of the paper, see the docs): ``"history"``, the
+#: last ``H`` inputs, once at the start of every action; ``"action"``, the current action's
+#: own inputs ``t_1 .. t_{n-1}``, again before every input ``t_n`` (the text's wording).
+FIT_ON: tuple[str, ...] = ("history", "action")
 Units = Literal["range", "raw"]
 #: What a predictor's data are: ``(x - min) / (max - min)`` or the sensor's own values.
 UNITS: tuple[str, ...] = ("range", "raw")
@@ -420,6 +425,10 @@ class PredictorSpec:
         epsilon: SVR tube width, in the predictor's units.
         gamma: SVR RBF coefficient, or ``"scale"``.
         ridge: L2 penalty of the linear predictor.
+        fit_on: :data:`FIT_ON`: the last ``H`` inputs, refit at every action's start
+            (``"history"``), or the current action's inputs before each input
+            (``"action"``: no prediction for an action's first ``L + 1`` inputs; at most
+            the action's last ``H`` inputs).
         units: ``"range"``: the predictor sees ``(x - min) / (max - min)``, so its
             constants do not depend on the sensor's units; ``"raw"``: the sensor's own
             values, so ``epsilon`` is in sensor units (scikit-learn's defaults as they are).
@@ -436,6 +445,7 @@ class PredictorSpec:
     gamma: float | str = "scale"
     ridge: float = 1e-3
     units: Units = "range"
+    fit_on: str = "history"
 
     def __post_init__(self) -> None:
         owner = "PredictorSpec"
@@ -464,6 +474,10 @@ class PredictorSpec:
         if self.units not in UNITS:
             raise config_error(
                 owner, "units", f"units must be one of {', '.join(UNITS)}, got {self.units!r}"
+            )
+        if self.fit_on not in FIT_ON:
+            raise config_error(
+                owner, "fit_on", f"fit_on must be one of {', '.join(FIT_ON)}, got {self.fit_on!r}"
             )
 
     @property

@@ -295,6 +295,8 @@ class SavedFile:
         if self.format == 1:
             for field in DERIVED:
                 name, like = f"state_{field}{_SUFFIX}", getattr(template, field)
+                if field == "ipar":  # format 1 predates ipar's fit_on column (always history)
+                    like = np.ascontiguousarray(like[:, :3])
                 if not np.array_equal(self._read(name, like.dtype, like.shape), like):
                     raise self.error(name, "the saved constants disagree with the config's")
         try:

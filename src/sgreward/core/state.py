@@ -28,6 +28,7 @@ from sgreward._jit import jit
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.indicators import NEUTRAL_EVALUATION
 from sgreward.core.predictors import (
+    FIT_ON,
     KIND_CODES,
     KindSwitches,
     fit_predictor,
@@ -66,11 +67,12 @@ DELTA_SCOPES: tuple[str, ...] = ("run", "episode", "action")
 _LO, _SPAN, _MAX, _N, _BETA, _S, _K, _GAMMA_T, _C, _EPS, _GAMMA, _RIDGE, _LOW, _HIGH = range(14)
 _DELTA0 = 14
 _DIRECTION = 15  # Eq. 1's direction, an index of DIRECTIONS (beyond the paper)
-_WINDOW, _HISTORY, _KIND = range(3)
+_WINDOW, _HISTORY, _KIND, _FIT_ON = range(4)
 _GAMMA_E, _FROZEN, _UPDATE, _SCOPE = range(4)
 KIND_LAST = KIND_CODES["last"]
 _UPDATE_INPUT, _UPDATE_ACTION, _UPDATE_ACTION_INPUTS = range(3)
 _SCOPE_RUN, _SCOPE_EPISODE, _SCOPE_ACTION = range(3)
+_FIT_ON_ACTION = 1
 
 
 class GeneratorState(NamedTuple):
@@ -81,7 +83,8 @@ class GeneratorState(NamedTuple):
     ``(min, max - min)``,
     or ``(0, 1)`` for ``units = "raw"``; readings saturate at ``[low, high]``
     (:attr:`~sgreward.core.sensor.SensorSpec.clip_bounds`); and ``gamma`` is
-    :data:`sgreward.core.svr_estimator.SCALE` for ``"scale"``; ``ipar[i]`` = ``(L, H, kind)``;
+    :data:`sgreward.core.svr_estimator.SCALE` for ``"scale"``; ``ipar[i]`` = ``(L, H, kind,
+    fit_on)`` (``fit_on`` an index of :data:`~sgreward.core.predictors.FIT_ON`);
     ``glob`` = ``(gamma_e, frozen, update, scope)``:
     while ``frozen`` is 1 the thresholds (Eq. 3) and the predictors' fits stay as they are;
     ``update`` and ``scope`` index :data:`DELTA_UPDATES` and :data:`DELTA_SCOPES`.
@@ -142,14 +145,14 @@ def new_state(
     n = len(specs)
     width = max(s.predictor.history for s in specs)
     par = np.empty((n, 16))
-    ipar = np.empty((n, 3), dtype=np.int64)
+    ipar = np.empty((n, 4), dtype=np.int64)
     for i, s in enumerate(specs):
         p = s.predictor
         lo, span = (s.min, s.span) if p.units == "range" else (0.0, 1.0)
         par[i, :_C] = (lo, span, s.max, s.n, s.beta, s.s, s.k, s.gamma_t)
         par[i, _C:_DIRECTION] = (p.c, p.epsilon, p.gamma_code, p.ridge, *s.clip_bounds, s.delta0)
         par[i, _DIRECTION] = DIRECTIONS.index(s.direction)
-        ipar[i] = (p.window, p.history, KIND_CODES[p.kind])
+        ipar[i] = (p.window, p.history, KIND_CODES[p.kind], FIT_ON.index(p.fit_on))
     k = CACHE_SLOTS
     return GeneratorState(
         par=par,
@@ -261,7 +264,8 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
         st.m_e[i] = NEUTRAL_EVALUATION  # Eq. 12 starts every action at 0.5
         st.active[i] = False
         window, kind, n = st.ipar[i, _WINDOW], st.ipar[i, _KIND], st.hist_len[i]
-        if kind == KIND_LAST or n <= window or st.glob[1] != 0.0:  # no fit (yet), or frozen
+        own = st.ipar[i, _FIT_ON] == _FIT_ON_ACTION  # fitted input by input (observe_block)
+        if kind == KIND_LAST or own or n <= window or st.glob[1] != 0.0:  # no fit, or frozen
             continue
         slot = _find_fit(st.cache_len[i], st.cache_hist[i], st.hist[i, :n])
         if slot < 0:  # a fit is deterministic: reuse one on the same history
@@ -292,8 +296,62 @@ def _input_beta(st: GeneratorState, i: int) -> float:
 
 
 @jit
+def _predict_from_the_action(
+    st: GeneratorState,
+    i: int,
+    x: NDArray[np.float64],
+    prediction: NDArray[np.float64],
+    svr: bool | None,
+    linear: bool | None,
+) -> None:
+    """Eq. 6 for each input of the block from a fit on the action's inputs before it.
+
+    The reading ``fit_on = "action"``: input ``t_n`` of the action is predicted from
+    ``t_{n-L} .. t_{n-1}`` by the predictor fitted on the (window, next) pairs of
+    ``t_1 .. t_{n-1}`` (at most the last ``H``); with ``n - 1 <= L`` there is no pair and
+    ``prediction[t]`` stays NaN. The action's inputs of earlier blocks are the last
+    ``inputs[i]`` of the history.
+    """
+    window, history, kind, n = (
+        st.ipar[i, _WINDOW],
+        st.ipar[i, _HISTORY],
+        st.ipar[i, _KIND],
+        st.hist_len[i],
+    )
+    lo, span = st.par[i, _LO], st.par[i, _SPAN]
+    before = min(st.inputs[i], n)
+    own = np.empty(before + x.shape[0])  # the action's inputs so far, raw
+    for t in range(before):
+        own[t] = st.hist[i, n - before + t]
+    for t in range(x.shape[0]):
+        own[before + t] = x[t]
+    scaled = np.empty(history)
+    coef, index = np.empty(history), np.empty(history, dtype=np.int64)
+    for t in range(x.shape[0]):
+        m = before + t  # inputs of the action before x[t]
+        if m <= window:
+            continue
+        first = max(0, m - history)
+        for k in range(first, m):
+            scaled[k - first] = (own[k] - lo) / span
+        fit = scaled[: m - first]
+        b, g, terms = fit_predictor(
+            kind, fit, window, st.par[i, _C], st.par[i, _EPS], st.par[i, _GAMMA],
+            st.par[i, _RIDGE], coef, index, svr, linear,
+        )  # fmt: skip
+        predict_stream(
+            kind, own[m - window : m], window, lo, span, fit, coef, index, terms, b, g,
+            prediction, t, svr,
+        )  # fmt: skip
+
+
+@jit
 def observe_block(
-    st: GeneratorState, rows: NDArray[np.float64], trace: FloatArray, svr: bool | None
+    st: GeneratorState,
+    rows: NDArray[np.float64],
+    trace: FloatArray,
+    svr: bool | None,
+    linear: bool | None,
 ) -> None:
     """Eqs. 1-12 over a block of inputs of the open action, and the histories extended.
 
@@ -306,6 +364,7 @@ def observe_block(
         trace: Per-input traces, shape ``(n_sensors, 9, n_inputs)``, or
             ``(n_sensors, 9, 0)`` for none.
         svr: The state's SVR switch (:func:`switches`).
+        linear: Its linear switch.
     """
     n_in = rows.shape[1]
     prediction = st.scratch[0, :n_in]
@@ -318,7 +377,9 @@ def observe_block(
         lo, span = st.par[i, _LO], st.par[i, _SPAN]
         prediction[:] = np.nan  # E_P = 1 where no prediction can be made
         slot = st.slot[i]
-        if kind == KIND_LAST or slot >= 0:
+        if kind != KIND_LAST and st.ipar[i, _FIT_ON] == _FIT_ON_ACTION:
+            _predict_from_the_action(st, i, x, prediction, svr, linear)
+        elif kind == KIND_LAST or slot >= 0:
             past = min(n, window)
             first = window - past  # the first input with a full window before it
             if first < n_in:

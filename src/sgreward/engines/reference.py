@@ -86,11 +86,28 @@ class _Sensor:
     d: float = 0.0
     history: list[float] = field(default_factory=list)
     model: object | None = None
+    own: list[float] = field(default_factory=list)  # the action's inputs (fit_on "action")
     # per action
     total: float = 0.0
     count: int = 0
     m_e: float = 0.5
     active: bool = False
+
+
+def _fit_svr(spec: SensorSpec, inputs: Sequence[float]) -> object | None:
+    """scikit-learn's SVR on the (window, next) pairs of ``inputs``; None without a pair."""
+    from sklearn.svm import SVR
+
+    p = spec.predictor
+    lo, span = _units(spec)
+    scaled = [(v - lo) / span for v in inputs]
+    xs = [scaled[j : j + p.window] for j in range(len(scaled) - p.window)]
+    ys = [scaled[j + p.window] for j in range(len(scaled) - p.window)]
+    if not ys:
+        return None
+    svr = SVR(kernel="rbf", C=p.c, epsilon=p.epsilon, gamma=p.gamma, max_iter=MAX_SVR_ITERATIONS)
+    model: object = svr.fit(xs, ys)
+    return model
 
 
 class ReferenceGenerator:
@@ -145,8 +162,6 @@ class ReferenceGenerator:
         Raises:
             ActionStateError: If an action is already open.
         """
-        from sklearn.svm import SVR
-
         if self._in_action:
             raise ActionStateError("begin_action() called twice; call end_action() first")
         for s in self.sensors:
@@ -157,20 +172,9 @@ class ReferenceGenerator:
                 s.delta = s.delta + rate * (min(s.total / s.count, s.spec.max) - s.delta)
             if self.delta_scope == "action":
                 s.delta = float(s.spec.delta0)
-            p = s.spec.predictor
-            lo, span = _units(s.spec)
-            scaled = [(v - lo) / span for v in s.history]
-            xs = [scaled[j : j + p.window] for j in range(len(scaled) - p.window)]
-            ys = [scaled[j + p.window] for j in range(len(scaled) - p.window)]
-            if ys:
-                s.model = SVR(
-                    kernel="rbf",
-                    C=p.c,
-                    epsilon=p.epsilon,
-                    gamma=p.gamma,
-                    max_iter=MAX_SVR_ITERATIONS,
-                ).fit(xs, ys)
-            s.total, s.count, s.m_e, s.active = 0.0, 0, 0.5, False
+            if s.spec.predictor.fit_on == "history":
+                s.model = _fit_svr(s.spec, s.history)
+            s.total, s.count, s.m_e, s.active, s.own = 0.0, 0, 0.5, False, []
         self._clipped = np.zeros(len(self.sensors), dtype=np.int64)
         self._in_action = True
 
@@ -204,9 +208,13 @@ class ReferenceGenerator:
             # Eqs. 4-6: predict from the L inputs before this one.
             e_p = 1.0
             window = spec.predictor.window
-            if s.model is not None and len(s.history) >= window:
+            past = s.history
+            if spec.predictor.fit_on == "action":  # refit on the action's inputs before x
+                past = s.own[-spec.predictor.history :]
+                s.model = _fit_svr(spec, past)
+            if s.model is not None and len(past) >= window:
                 lo, span = _units(spec)
-                feats = [(v - lo) / span for v in s.history[-window:]]
+                feats = [(v - lo) / span for v in past[-window:]]
                 pred = lo + span * float(s.model.predict([feats])[0])  # type: ignore[attr-defined]
                 e_p = math.exp(-((x - pred) ** 2) / spec.s)
             # Eqs. 7-8.
@@ -223,6 +231,7 @@ class ReferenceGenerator:
             s.m_e = s.m_e + self.gamma_e * (e - s.m_e)
             s.history.append(x)
             del s.history[: -spec.predictor.history]
+            s.own.append(x)
 
     def end_action(self) -> ActionEvaluation:
         """The action's ``M*``, ``M_E`` and active mask (Eqs. 13-17).

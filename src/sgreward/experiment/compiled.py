@@ -134,7 +134,7 @@ def _train(
             terminated = nxt == loop.goal
             truncated = not terminated and steps >= loop.max_steps
             begin_action(sgr, svr, linear)  # SGRReward: generator.evaluate_action, mode "add"
-            observe_block(sgr, rows, trace, svr)
+            observe_block(sgr, rows, trace, svr, linear)
             r_env = loop.step_reward + (loop.goal_reward if terminated else 0.0)
             reward = r_env + integrate_row(loop.integration, params, sgr.m_e, sgr.active)
             end = terminated or (truncated and loop.terminal_truncation)
