@@ -3,7 +3,8 @@
 This is the oracle the tests compare the library against and the baseline the benchmarks
 measure. It shares no numerical code with :mod:`sgreward.core.sensor` or
 :mod:`sgreward.core.integration`: scalars and :mod:`math` only, scikit-learn's ``SVR`` refit at
-every action and called the obvious way (one ``predict`` per input). Only the config
+every action (before every input, for ``fit_on = "action"``) and called the obvious way (one
+``predict`` per input). Only the config
 objects (:class:`~sgreward.core.sensor.SensorSpec`) are shared, and the reconstruction choices
 documented in :mod:`sgreward.core.sensor` are followed.
 """
