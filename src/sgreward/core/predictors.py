@@ -428,7 +428,8 @@ class PredictorSpec:
         fit_on: :data:`FIT_ON`: the last ``H`` inputs, refit at every action's start
             (``"history"``), or the current action's inputs before each input
             (``"action"``: no prediction for an action's first ``L + 1`` inputs; at most
-            the action's last ``H`` inputs).
+            the action's last ``H`` inputs; no fit outlives its action, so freezing a
+            generator does not change it).
         units: ``"range"``: the predictor sees ``(x - min) / (max - min)``, so its
             constants do not depend on the sensor's units; ``"raw"``: the sensor's own
             values, so ``epsilon`` is in sensor units (scikit-learn's defaults as they are).
