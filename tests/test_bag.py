@@ -34,6 +34,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from sgreward.replay.bag import (  # noqa: E402
+    BagReading,
     BagSensor,
     evaluate_bag,
     inspect_bag,
@@ -195,6 +196,22 @@ def test_labels_on_a_topic_cut_actions_as_an_action_column_does(
     assert a[1:] == b[1:]
     assert a[0] == b[0]
     assert len(a) == 1 + 9  # ceil(300 / 37)
+
+
+def test_one_bag_reading_serves_both_readers_and_is_not_mixed_with_keywords(
+    tmp_path: Path, readings: np.ndarray
+) -> None:
+    bag = write_bag(tmp_path / "run", readings)
+    reading = BagReading(action_duration=1.0)
+    by_reading = list(read_bag_blocks(bag, STAMPED, reading=reading).blocks())
+    by_keywords = list(read_bag_blocks(bag, STAMPED, action_duration=1.0).blocks())
+    assert [b.shape for b, _, _ in by_reading] == [b.shape for b, _, _ in by_keywords]
+    replay = evaluate_bag(bag, _generator(), STAMPED, reading=reading)
+    assert len(list(replay)) == 6
+    with pytest.raises(ConfigError, match=r"give reading or \['skip_bad'\], not both"):
+        evaluate_bag(bag, _generator(), STAMPED, skip_bad=True, reading=reading)
+    with pytest.raises(ConfigError, match="exactly one of"):
+        BagReading(inputs_per_action=10, action_duration=1.0)
 
 
 def test_fixed_duration_actions(tmp_path: Path, readings: np.ndarray) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 from sgreward._io import STDIN, log_header, output_folder
 from sgreward.calibration.fit import fit_calibration
 from sgreward.calibration.report import capped_lines, write_calibration
-from sgreward.cli.evaluate import add_action_options, check_action_options
+from sgreward.cli.evaluate import add_action_options, bag_reading, check_action_options
 from sgreward.config import load_config, paper_config
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
@@ -179,16 +179,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     ]
     reader: LogReplay
     if bag:
-        reader = read_bag_blocks(
-            log,
-            [sources[n] for n in names],
-            inputs_per_action=args.inputs_per_action,
-            action_duration=args.action_duration,
-            action_topic=args.action_topic,
-            action_field=args.action_field,
-            skip_bad=args.skip_bad,
-            clock_topic=args.clock_topic,
-        )
+        reader = read_bag_blocks(log, [sources[n] for n in names], reading=bag_reading(args))
     else:
         reader = read_blocks(
             log, tuple(names), args.inputs_per_action, args.action_column, args.skip_bad

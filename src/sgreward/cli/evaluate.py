@@ -16,7 +16,7 @@ from sgreward.config import SGRConfig, load_config
 from sgreward.engines import ENGINES, make_generator
 from sgreward.errors import ConfigError
 from sgreward.registry import integration_names
-from sgreward.replay.bag import REORDER_WINDOW, bag_sensors, evaluate_bag, is_bag
+from sgreward.replay.bag import REORDER_WINDOW, BagReading, bag_sensors, evaluate_bag, is_bag
 from sgreward.replay.log import LogReplay, evaluate_log
 from sgreward.replay.report import write_replay
 
@@ -129,6 +129,14 @@ def check_action_options(args: argparse.Namespace, bag: bool) -> None:
                 raise ConfigError(f"{flag} is for a ROS 2 bag (a folder or an .mcap file)")
 
 
+def bag_reading(args: argparse.Namespace) -> BagReading:
+    """How the bag is cut into actions, from :func:`add_action_options`' options."""
+    return BagReading(
+        args.inputs_per_action, args.action_duration, args.action_topic, args.action_field,
+        args.skip_bad, args.clock_topic, args.reorder_window,
+    )  # fmt: skip
+
+
 def run_evaluate(args: argparse.Namespace) -> int:
     """``sgreward evaluate``: returns 0; raises :class:`~sgreward.SGRError` on bad input."""
     log = Path(args.log)  # "-" is standard input (sgreward._io.open_log)
@@ -142,18 +150,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     with output_folder(out):  # checked before reading; removed if the run fails and it is empty
         replay: LogReplay
         if bag:
-            replay = evaluate_bag(
-                log,
-                generator,
-                bag_sensors(config),
-                inputs_per_action=args.inputs_per_action,
-                action_duration=args.action_duration,
-                action_topic=args.action_topic,
-                action_field=args.action_field,
-                skip_bad=args.skip_bad,
-                clock_topic=args.clock_topic,
-                reorder_window=args.reorder_window,
-            )
+            replay = evaluate_bag(log, generator, bag_sensors(config), reading=bag_reading(args))
         else:
             replay = evaluate_log(
                 log,

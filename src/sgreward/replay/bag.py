@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Generator, Sequence
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +84,7 @@ from sgreward.replay.bag_stream import (
 from sgreward.replay.log import LogReplay
 
 __all__ = [
+    "BagReading",
     "BagSensor",
     "TopicInfo",
     "bag_sensors",
@@ -93,6 +95,41 @@ __all__ = [
     "parse_field",
     "read_bag_blocks",
 ]
+
+
+@dataclass(frozen=True)
+class BagReading:
+    """How a bag's messages become actions, validated on construction.
+
+    Attributes:
+        inputs_per_action: Inputs per action; or
+        action_duration: seconds per action; or
+        action_topic: a topic of action labels (its ``action_field``). Exactly one of the three.
+        action_field: The label's field in the action topic's messages.
+        skip_bad: Skip bad messages (counted) instead of raising.
+        clock_topic: The topic whose messages make inputs (default: the first sensor's).
+        reorder_window: Seconds of header stamps held to merge topics in stamp order.
+
+    Raises:
+        ConfigError: See :func:`~sgreward.replay.bag_stream.check_cuts`.
+    """
+
+    inputs_per_action: int | None = None
+    action_duration: float | None = None
+    action_topic: str | None = None
+    action_field: str = "data"
+    skip_bad: bool = False
+    clock_topic: str | None = None
+    reorder_window: float = REORDER_WINDOW
+
+    def __post_init__(self) -> None:
+        check_cuts(
+            self.inputs_per_action, self.action_duration, self.action_topic, self.reorder_window
+        )
+
+
+#: The keyword options of :func:`evaluate_bag` and :func:`read_bag_blocks`.
+_OPTIONS = tuple(f.name for f in fields(BagReading))
 
 #: Sensors per topic: ``(sensor index, field path)``.
 _PerTopic = dict[str, list[tuple[int, tuple[str | int, ...]]]]
@@ -111,16 +148,9 @@ class BagReplay(LogReplay):
         path: str | os.PathLike[str],
         generator: SGRGenerator,
         sensors: Sequence[BagSensor],
-        inputs_per_action: int | None = None,
-        action_duration: float | None = None,
-        action_topic: str | None = None,
-        action_field: str = "data",
-        skip_bad: bool = False,
-        clock_topic: str | None = None,
-        reorder_window: float = REORDER_WINDOW,
+        reading: BagReading,
         chunk_rows: int = CHUNK_ROWS,
     ):
-        check_cuts(inputs_per_action, action_duration, action_topic, reorder_window)
         names = tuple(generator.sensor_names)
         by_name = {s.name: s for s in sensors}
         missing = [n for n in names if n not in by_name]
@@ -131,16 +161,18 @@ class BagReplay(LogReplay):
         self.path = Path(path)
         self.generator = generator
         self.sensor_names = names
-        self.inputs_per_action = inputs_per_action
-        self.action_duration = None if action_duration is None else float(action_duration)
-        self.action_topic = action_topic
-        self.action_field = action_field
-        self.action_column = action_topic  # an "action" column of labels, as for a CSV
+        self.reading = reading
+        self.inputs_per_action = reading.inputs_per_action
+        duration = reading.action_duration
+        self.action_duration = None if duration is None else float(duration)
+        self.action_topic = reading.action_topic
+        self.action_field = reading.action_field
+        self.action_column = reading.action_topic  # a column of labels, as for a CSV
         self.time_column = "time"
-        self.skip_bad = bool(skip_bad)
+        self.skip_bad = bool(reading.skip_bad)
         self.chunk_rows = chunk_rows
-        self.clock_topic = clock_topic or self.bag_sensors[0].topic
-        self.reorder_window = float(reorder_window)
+        self.clock_topic = reading.clock_topic or self.bag_sensors[0].topic
+        self.reorder_window = float(reading.reorder_window)
         self.rows = 0
         self.skipped = 0
         self.skipped_examples: list[str] = []
@@ -325,6 +357,7 @@ def evaluate_bag(
     skip_bad: bool = False,
     clock_topic: str | None = None,
     reorder_window: float = REORDER_WINDOW,
+    reading: BagReading | None = None,
 ) -> BagReplay:
     """Stream a bag through a generator, one action at a time (see the module docstring).
 
@@ -339,22 +372,14 @@ def evaluate_bag(
         skip_bad: Skip bad messages (counted) instead of raising.
         clock_topic: The topic whose messages make inputs (default: the first sensor's).
         reorder_window: Seconds of header stamps held to merge topics in stamp order.
+        reading: All of the above in one :class:`BagReading` (then leave them out).
 
     Returns:
         A :class:`BagReplay` (an iterator of :class:`~sgreward.replay.log.ActionRecord`).
     """
-    return BagReplay(
-        path,
-        generator,
-        sensors,
-        inputs_per_action,
-        action_duration,
-        action_topic,
-        action_field,
-        skip_bad,
-        clock_topic,
-        reorder_window,
-    )
+    here = locals()  # the keyword options, named as BagReading's fields
+    options = {name: here[name] for name in _OPTIONS}
+    return BagReplay(path, generator, sensors, _reading(reading, options))
 
 
 def read_bag_blocks(
@@ -366,17 +391,22 @@ def read_bag_blocks(
     action_field: str = "data",
     skip_bad: bool = False,
     clock_topic: str | None = None,
+    reorder_window: float = REORDER_WINDOW,
+    reading: BagReading | None = None,
 ) -> BagReplay:
     """A bag's actions as raw blocks (``reader.blocks()``), read as :func:`evaluate_bag` reads."""
+    here = locals()  # the keyword options, named as BagReading's fields
+    options = {name: here[name] for name in _OPTIONS}
     names = _SensorNames(tuple(s.name for s in sensors))
-    return BagReplay(
-        path,
-        names,  # type: ignore[arg-type]
-        sensors,
-        inputs_per_action,
-        action_duration,
-        action_topic,
-        action_field,
-        skip_bad,
-        clock_topic,
-    )
+    return BagReplay(path, names, sensors, _reading(reading, options))  # type: ignore[arg-type]
+
+
+def _reading(reading: BagReading | None, options: dict[str, Any]) -> BagReading:
+    """``reading``, or one of the keyword ``options``; a reading and options at once: refused."""
+    if reading is None:
+        return BagReading(**options)
+    defaults = {f.name: f.default for f in fields(BagReading)}
+    given = sorted(k for k, v in options.items() if v != defaults[k])
+    if given:
+        raise ConfigError(f"evaluate_bag: give reading or {given}, not both", field=given[0])
+    return reading
