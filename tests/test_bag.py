@@ -450,6 +450,11 @@ def test_cli_from_a_bag_to_a_config_and_its_evaluation(
     summary = json.loads((result / "summary.json").read_text())
     assert summary["time"] == "header stamps"
     assert summary["sources"]["temperature"] == {"topic": "/imu", "field": "linear_acceleration.z"}
+    # calibrate reads --reorder-window as evaluate does (it ignored the option before)
+    argv = ["calibrate", str(bag), "--config", str(base), "--out", str(tmp_path / "y.toml"),
+            "--action-duration", "1", "--reorder-window", "-1"]  # fmt: skip
+    assert main(argv) == 2
+    assert "--reorder-window must be >= 0" in capsys.readouterr().err
 
 
 def test_a_label_topic_must_not_carry_sensors(tmp_path: Path, readings: np.ndarray) -> None:
