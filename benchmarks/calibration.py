@@ -16,7 +16,6 @@ Usage: ``python benchmarks/calibration.py [--rates 1e-2 1e-3] [--actions 100000]
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from pathlib import Path
@@ -33,12 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _base(predictor: str) -> sgreward.SGRConfig:
-    base = sgreward.paper_config()
-    sensors = tuple(
-        dataclasses.replace(s, predictor=dataclasses.replace(s.predictor, kind=predictor))
-        for s in base.sensors
-    )
-    return base.replace(sensors=sensors)
+    return sgreward.paper_config().with_predictor(kind=predictor)
 
 
 def _alarms(gen: RewardGenerator, blocks: list[np.ndarray], desc: str) -> int:

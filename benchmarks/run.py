@@ -49,11 +49,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def with_units(cfg: sgreward.SGRConfig, units: str) -> sgreward.SGRConfig:
-    sensors = tuple(
-        dataclasses.replace(s, predictor=dataclasses.replace(s.predictor, units=units))
-        for s in cfg.sensors
-    )
-    return cfg.replace(sensors=sensors)
+    return cfg.with_predictor(units=units)
 
 
 def paper_like_blocks(rng: np.random.Generator, n_actions: int, n_inputs: int = 100) -> list[Any]:

@@ -171,6 +171,11 @@ def evaluate(model: Any, config: Path, episodes: int, steps: int, seed: int) -> 
         for e in range(episodes)
     ]
     env.close()
+    return {**pooled(runs), "episodes": episodes}
+
+
+def pooled(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Means of the measures and SGR's active shares over ``runs``, the flips summed."""
     names = list(runs[0]["sgr_active"])
     return {
         **{
@@ -178,7 +183,6 @@ def evaluate(model: Any, config: Path, episodes: int, steps: int, seed: int) -> 
             for k in ("speed_mps", "fall_share", "length", "healthy_steps")
         },
         "flips": int(sum(r["flips"] for r in runs)),
-        "episodes": episodes,
         "sgr_active": {n: float(np.mean([r["sgr_active"][n] for r in runs])) for n in names},
     }
 

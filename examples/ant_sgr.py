@@ -42,7 +42,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from ant_probe import STRIPPED, danger_table, evaluate, log_walk
+from ant_probe import STRIPPED, danger_table, evaluate, log_walk, pooled
 
 REWARDS = ("ant-v5", "forward+sgr", "forward")
 ROOT = Path(__file__).resolve().parent.parent
@@ -321,19 +321,11 @@ def evaluate_all(args: argparse.Namespace, config: Path) -> dict[str, Any]:
         for seed in range(args.seeds):
             model = PPO.load(args.out / "models" / f"{reward}-{seed}", device="cpu")
             per_seed[seed] = evaluate(model, config, args.eval_episodes, args.eval_steps, 5_000)
-        runs = list(per_seed.values())
         out[reward] = {
-            **{
-                k: float(np.mean([r[k] for r in runs]))
-                for k in ("speed_mps", "fall_share", "length", "healthy_steps")
-            },
-            "flips": int(sum(r["flips"] for r in runs)),
+            **pooled(list(per_seed.values())),
             "seeds": args.seeds,
             "steps": args.timesteps,
             "eval_episodes_per_seed": args.eval_episodes,
-            "sgr_active": {
-                n: float(np.mean([r["sgr_active"][n] for r in runs])) for n in runs[0]["sgr_active"]
-            },
             "per_seed": per_seed,
         }
     return out

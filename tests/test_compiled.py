@@ -132,13 +132,10 @@ def test_compiled_loop_clips_readings_beyond_a_sensors_range_as_the_wrapper_does
 
 
 _KINDS_COMPILED = """
-from dataclasses import replace
 import numpy as np, sgreward
 from sgreward.core import predictors, svr_solver
 cfg = sgreward.paper_config()
-if "{kind}" != "svr":
-    sensors = [replace(s, predictor=replace(s.predictor, kind="{kind}")) for s in cfg.sensors]
-    cfg = cfg.replace(sensors=type(cfg.sensors)(sensors))
+cfg = cfg.with_predictor(kind="{kind}")
 gen = sgreward.RewardGenerator.from_config(cfg)
 for k in range(4):
     gen.evaluate_action(np.column_stack([2.0 + 0.1 * np.sin(np.arange(30) + k),

@@ -53,12 +53,7 @@ def test_the_default_fits_on_the_history_across_actions():
 
 
 def test_both_engines_and_both_apis_agree_on_the_paper_sensors():
-    cfg = sgreward.paper_config()
-    sensors = [
-        dataclasses.replace(s, predictor=dataclasses.replace(s.predictor, fit_on="action"))
-        for s in cfg.sensors
-    ]
-    cfg = cfg.replace(sensors=type(cfg.sensors)(sensors))
+    cfg = sgreward.paper_config().with_predictor(fit_on="action")
     fast, ref, stream = (
         make_generator(cfg),
         make_generator(cfg, engine="reference"),

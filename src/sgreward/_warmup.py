@@ -9,7 +9,6 @@ compiling in the middle of its own work. ``python -m sgreward._warmup`` runs it.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -40,8 +39,7 @@ def warm_up() -> float:
         agent = QLearningAgent(env.grid.n_rows * env.grid.n_cols, 4, np.random.default_rng(0))
         train_sgr_compiled(env, gen, agent, np.array([0.5]))
     # the linear predictor (the Ant's config) and the estimators, each kind on its own
-    linear = [replace(s, predictor=replace(s.predictor, kind="linear")) for s in config.sensors]
-    gen = RewardGenerator.from_config(config.replace(sensors=type(config.sensors)(linear)))
+    gen = RewardGenerator.from_config(config.with_predictor(kind="linear"))
     for _ in range(7):
         gen.evaluate_action(block)
     stream = block[:, 0].copy()

@@ -184,6 +184,17 @@ class SGRConfig:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def with_predictor(self, **changes: Any) -> SGRConfig:
+        """A copy with fields of every sensor's predictor changed (validated again).
+
+        As a sweep's ``predictor.<field>`` does: ``config.with_predictor(kind="linear")``.
+        """
+        sensors = tuple(
+            dataclasses.replace(s, predictor=dataclasses.replace(s.predictor, **changes))
+            for s in self.sensors
+        )
+        return self.replace(sensors=sensors)
+
 
 def _table(data: object, name: str) -> Mapping[str, Any]:
     if not isinstance(data, Mapping):

@@ -199,6 +199,7 @@ def train_sgr_compiled(
         integration=int(kind),
     )
     rec = recorder.arrays
+    kinds = switches(generator.state)  # the compile switches: constant over the run
     parts = []
     # A few trials per compiled call: Ctrl-C and SIGTERM are handled between calls, so a
     # run stops within one chunk's time (compiled code cannot be interrupted).
@@ -207,7 +208,7 @@ def train_sgr_compiled(
         rngs = (env.np_random, agent.rng)
         state = generator.state
         args = (env.arrays, loop, agent.q, chunk, *rngs, state, params, rows, trace, rec)
-        parts.append(_train(*args, *switches(state)))
+        parts.append(_train(*args, *kinds))
         if on_trials is not None:
             on_trials(first + chunk.shape[0])
     actions = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, dtype=np.int64)
