@@ -9,6 +9,7 @@ before any test runs (:func:`pytest_sessionstart`), so no test's time includes c
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 from typing import Any
@@ -97,6 +98,17 @@ def random_blocks(
             vib[rng.integers(0, n_inputs) :] = 0.0
         blocks.append(np.column_stack([vib, temp, coll]))
     return blocks
+
+
+def linear_base() -> sgreward.SGRConfig:
+    """The paper's config with the cheap linear predictor (its default settings), for tests
+    of many actions."""
+    base = sgreward.paper_config()
+    sensors = tuple(
+        dataclasses.replace(s, predictor=sgreward.PredictorSpec(kind="linear"))
+        for s in base.sensors
+    )
+    return base.replace(sensors=sensors)
 
 
 @pytest.fixture

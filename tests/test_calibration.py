@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 import sgreward
-from sgreward import ConfigError, PredictorSpec, SensorInputError, SensorSpec
+from conftest import linear_base
+from sgreward import ConfigError, SensorInputError, SensorSpec
 from sgreward.calibration import fit_calibration
 from sgreward.calibration.tail import min_samples, upper_quantile
 from sgreward.cli import main
@@ -20,20 +20,11 @@ from sgreward.experiment.settings import Readings
 from sgreward.testing.synthetic import ANOMALIES, SYNTHETIC_SENSORS, SyntheticRobot, inject
 
 
-def _linear_base() -> sgreward.SGRConfig:
-    """The paper's config with the cheap linear predictor, for tests of many actions."""
-    base = sgreward.paper_config()
-    sensors = tuple(
-        dataclasses.replace(s, predictor=PredictorSpec(kind="linear")) for s in base.sensors
-    )
-    return base.replace(sensors=sensors)
-
-
 @pytest.fixture(scope="module")
 def calibrated() -> tuple[sgreward.calibration.Calibration, SyntheticRobot]:
     robot = SyntheticRobot(np.random.default_rng(0))
     cal = fit_calibration(
-        robot.actions(4000), robot.sensors(), false_alarm=1e-2, base=_linear_base()
+        robot.actions(4000), robot.sensors(), false_alarm=1e-2, base=linear_base()
     )
     return cal, robot
 
@@ -96,7 +87,7 @@ def test_calibrated_sensors_keep_readings_above_max_so_a_spike_keeps_its_size():
     """max is Eq. 1's crossing here, not a bound: a spike above it must reach Eq. 4 whole."""
     robot = SyntheticRobot(np.random.default_rng(8))
     cal = fit_calibration(
-        robot.actions(4000), robot.sensors(), false_alarm=1e-3, base=_linear_base()
+        robot.actions(4000), robot.sensors(), false_alarm=1e-3, base=linear_base()
     )
     assert [s.out_of_range for s in cal.config.sensors] == ["keep"] * 4
     gen = sgreward.RewardGenerator.from_config(cal.config)
@@ -124,13 +115,13 @@ def test_clear_errors():
     normal = robot.actions(300)
     constant = [np.column_stack([b[:, 0], np.full(100, 7.0)]) for b in normal]
     with pytest.raises(ConfigError, match=r"sensor 'flat' is constant \(7\.0\).*give its range"):
-        fit_calibration(constant, ["vib", "flat"], false_alarm=1e-2, base=_linear_base())
+        fit_calibration(constant, ["vib", "flat"], false_alarm=1e-2, base=linear_base())
     with pytest.raises(ConfigError, match="too little normal data"):
-        fit_calibration(normal[:40], robot.sensors(), false_alarm=1e-3, base=_linear_base())
+        fit_calibration(normal[:40], robot.sensors(), false_alarm=1e-3, base=linear_base())
     broken = [b.copy() for b in normal]
     broken[5][3, 1] = np.nan
     with pytest.raises(SensorInputError, match="normal action 5, input 3, column 1 is not finite"):
-        fit_calibration(broken, robot.sensors(), false_alarm=1e-2, base=_linear_base())
+        fit_calibration(broken, robot.sensors(), false_alarm=1e-2, base=linear_base())
     with pytest.raises(ConfigError, match=r"false_alarm must be <= 0\.5"):
         fit_calibration(normal, robot.sensors(), false_alarm=0.7)
     with pytest.raises(ConfigError, match="inputs_per_action"):
@@ -146,7 +137,7 @@ def test_cli_calibrate_writes_a_config_that_evaluate_reads(tmp_path, capsys):
     lines.insert(50, "49.5,oops,2,3,4")  # a bad row, skipped
     log.write_text("\n".join(lines) + "\n")
     base = tmp_path / "base.toml"
-    base.write_text(sgreward.dump_config(_linear_base()))
+    base.write_text(sgreward.dump_config(linear_base()))
     out = tmp_path / "cal" / "sensors.toml"
     status = main(
         ["calibrate", str(log), "--out", str(out), "--inputs-per-action", "100",

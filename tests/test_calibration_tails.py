@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -10,18 +9,10 @@ import numpy as np
 import pytest
 
 import sgreward
-from sgreward import PredictorSpec
+from conftest import linear_base
 from sgreward.calibration import fit_calibration
 from sgreward.calibration.tail import CAP_FACTOR, tail_quantile
 from sgreward.cli import main
-
-
-def _linear_base() -> sgreward.SGRConfig:
-    base = sgreward.paper_config()
-    sensors = tuple(
-        dataclasses.replace(s, predictor=PredictorSpec(kind="linear")) for s in base.sensors
-    )
-    return base.replace(sensors=sensors)
 
 
 def _heavy(n_actions: int, seed: int, a: float = 0.7) -> list[np.ndarray]:
@@ -36,7 +27,7 @@ def _heavy(n_actions: int, seed: int, a: float = 0.7) -> list[np.ndarray]:
 @pytest.fixture(scope="module")
 def heavy() -> sgreward.calibration.Calibration:
     return fit_calibration(
-        _heavy(2000, 0), ["vibration", "load"], false_alarm=1e-3, base=_linear_base()
+        _heavy(2000, 0), ["vibration", "load"], false_alarm=1e-3, base=linear_base()
     )
 
 
@@ -99,7 +90,7 @@ def test_cli_reports_the_cap_on_stderr_and_in_the_report_and_strict_fails(tmp_pa
     lines = ["vibration,load", *(f"{float(a)!r},{float(b)!r}" for a, b in data)]
     log.write_text("\n".join(lines) + "\n")
     base = tmp_path / "base.toml"
-    base.write_text(sgreward.dump_config(_linear_base()))
+    base.write_text(sgreward.dump_config(linear_base()))
     out = tmp_path / "cal" / "sensors.toml"
     argv = ["calibrate", str(log), "--out", str(out), "--inputs-per-action", "100",
             "--false-alarm", "1e-3", "--config", str(base), "--no-plot"]  # fmt: skip

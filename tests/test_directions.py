@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import sgreward
-from sgreward import ConfigError, PredictorSpec, SensorSpec
+from conftest import linear_base
+from sgreward import ConfigError, SensorSpec
 from sgreward.calibration import fit_calibration
 from sgreward.cli import main
 from sgreward.core.indicators import magnitude
@@ -29,19 +30,11 @@ def drop(block: np.ndarray, column: int, spread: float) -> np.ndarray:
     return inject(block, "drop", column, spread, np.random.default_rng(0))
 
 
-def _linear_base() -> sgreward.SGRConfig:
-    base = sgreward.paper_config()
-    sensors = tuple(
-        dataclasses.replace(s, predictor=PredictorSpec(kind="linear")) for s in base.sensors
-    )
-    return base.replace(sensors=sensors)
-
-
 @pytest.fixture(scope="module")
 def calibrations() -> dict[str, sgreward.calibration.Calibration]:
     normal = synthetic(0).actions(4000)
     return {
-        d: fit_calibration(normal, SENSORS, false_alarm=1e-2, base=_linear_base(), directions=d)
+        d: fit_calibration(normal, SENSORS, false_alarm=1e-2, base=linear_base(), directions=d)
         for d in ("above", "below", "auto")
     }
 
@@ -124,7 +117,7 @@ def test_cli_directions_auto_reports_the_choice(tmp_path: Path, capsys):
         ",".join(NAMES) + "\n" + "\n".join(",".join(repr(float(v)) for v in row) for row in data)
     )
     base = tmp_path / "base.toml"
-    base.write_text(sgreward.dump_config(_linear_base()))
+    base.write_text(sgreward.dump_config(linear_base()))
     out = tmp_path / "cal" / "sensors.toml"
     argv = ["calibrate", str(log), "--out", str(out), "--inputs-per-action", "100",
             "--range", "bump=0:1", "--false-alarm", "1e-2", "--config", str(base),

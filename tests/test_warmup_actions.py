@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 from pathlib import Path
 
@@ -11,6 +10,7 @@ import numpy as np
 import pytest
 
 import sgreward
+from conftest import linear_base
 from sgreward import PredictorSpec, SensorSpec
 from sgreward.calibration import fit_calibration
 from sgreward.calibration.fit import warmup_actions
@@ -18,14 +18,6 @@ from sgreward.cli import main
 from sgreward.replay import evaluate_log
 from sgreward.replay.log import warming_up
 from sgreward.testing.synthetic import SYNTHETIC_SENSORS, SyntheticRobot
-
-
-def _linear_base() -> sgreward.SGRConfig:
-    base = sgreward.paper_config()
-    sensors = tuple(
-        dataclasses.replace(s, predictor=PredictorSpec(kind="linear")) for s in base.sensors
-    )
-    return base.replace(sensors=sensors)
 
 
 def _write(path: Path, data: np.ndarray, names: tuple[str, ...]) -> Path:
@@ -86,7 +78,7 @@ def test_a_calibrated_evaluate_run_never_alarms_on_its_first_actions(
     robot = SyntheticRobot(np.random.default_rng(1), n_inputs=inputs_per_action)
     n_actions = 300 * 100 // inputs_per_action
     cal = fit_calibration(
-        robot.actions(n_actions), robot.sensors(), false_alarm=1e-2, base=_linear_base()
+        robot.actions(n_actions), robot.sensors(), false_alarm=1e-2, base=linear_base()
     )
     assert cal.warmup == 100 // inputs_per_action  # the linear predictor's H = 100
     assert all(s.warmup == cal.warmup for s in cal.sensors)
@@ -102,7 +94,7 @@ def test_calibrate_writes_the_warm_up_it_measured(tmp_path: Path) -> None:
     robot = SyntheticRobot(np.random.default_rng(2), n_inputs=25)
     log = _write(tmp_path / "normal.csv", np.concatenate(robot.actions(800)), SYNTHETIC_SENSORS)
     base = tmp_path / "base.toml"
-    base.write_text(sgreward.dump_config(_linear_base()))
+    base.write_text(sgreward.dump_config(linear_base()))
     out = tmp_path / "cal" / "sensors.toml"
     argv = [
         "calibrate",
