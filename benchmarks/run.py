@@ -40,9 +40,9 @@ import numpy as np
 
 import sgreward
 from sgreward import PredictorSpec, RewardGenerator, SensorSpec
+from sgreward.engines.reference import ReferenceGenerator
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_one
-from sgreward.testing.reference import ReferenceGenerator
 
 UNITS = ("range", "raw")
 ROOT = Path(__file__).resolve().parent.parent

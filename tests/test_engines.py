@@ -11,9 +11,9 @@ from sgreward import ConfigError, make_generator
 from sgreward.core.predictors import training_pairs
 from sgreward.core.svr_estimator import fit_rbf_svr
 from sgreward.core.svr_solver import solve_epsilon_svr
+from sgreward.engines.reference import ReferenceGenerator
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_one
-from sgreward.testing.reference import ReferenceGenerator
 
 CONFIG = sgreward.paper_config()
 

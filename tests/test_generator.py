@@ -20,7 +20,7 @@ from sgreward import (
     SensorInputError,
     SensorSpec,
 )
-from sgreward.testing.reference import ReferenceGenerator
+from sgreward.engines.reference import ReferenceGenerator
 
 
 def run_streaming(gen: RewardGenerator, block: np.ndarray, trace: bool = False):
@@ -138,19 +138,19 @@ def test_copy_is_independent(paper_config):
     blocks = random_blocks(np.random.default_rng(5), 3)
     gen.evaluate_action(blocks[0])
     twin = gen.copy()
-    before = gen.state_dict()
+    before = gen.learned_state()
     probe = twin.evaluate_action(blocks[1])
-    assert_state_equal(before, gen.state_dict())  # probing the copy left the original alone
+    assert_state_equal(before, gen.learned_state())  # probing the copy left the original alone
     assert gen.evaluate_action(blocks[1]).reward == probe.reward  # and the copy was exact
 
 
 def test_reset_forgets(paper_config):
     gen = RewardGenerator.from_config(paper_config)
-    fresh = copy.deepcopy(gen).state_dict()
+    fresh = copy.deepcopy(gen).learned_state()
     for b in random_blocks(np.random.default_rng(1), 2):
         gen.evaluate_action(b)
     gen.reset()
-    assert_state_equal(fresh, gen.state_dict())
+    assert_state_equal(fresh, gen.learned_state())
 
 
 # ---------------------------------------------------------------- bad input
@@ -173,14 +173,14 @@ BAD_BLOCKS = [
 @pytest.mark.parametrize(("corrupt", "message"), BAD_BLOCKS)
 def test_bad_block_raises_and_leaves_state_untouched(paper_config, corrupt, message):
     gen = _warm(paper_config)
-    before = gen.state_dict()
+    before = gen.learned_state()
     block = random_blocks(np.random.default_rng(9), 1)[0]
     corrupt(block)
     with pytest.raises(SensorInputError, match=message) as info:
         gen.evaluate_action(block)
     assert info.value.sensor in gen.sensor_names
     assert info.value.index is not None
-    assert_state_equal(before, gen.state_dict())
+    assert_state_equal(before, gen.learned_state())
 
 
 @pytest.mark.parametrize(
@@ -200,10 +200,10 @@ def test_bad_block_raises_and_leaves_state_untouched(paper_config, corrupt, mess
 )
 def test_malformed_blocks(paper_config, block, message):
     gen = _warm(paper_config)
-    before = gen.state_dict()
+    before = gen.learned_state()
     with pytest.raises(SensorInputError, match=message):
         gen.evaluate_action(block)
-    assert_state_equal(before, gen.state_dict())
+    assert_state_equal(before, gen.learned_state())
 
 
 @pytest.mark.parametrize(

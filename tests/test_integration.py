@@ -11,8 +11,8 @@ from hypothesis import assume, find, given, settings
 from hypothesis import strategies as st
 
 from sgreward import LogarithmicIntegration, WeightedAverageIntegration
+from sgreward.engines.reference import reference_logarithmic, reference_weighted_average
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.testing.reference import reference_logarithmic, reference_weighted_average
 
 R_STEP = -0.05  # Table 1, Eq. 29 (no goal reward at the branch points)
 

@@ -15,12 +15,12 @@ import sgreward
 from sgreward import ConfigError, PredictorSpec, RewardGenerator, SensorSpec
 from sgreward.config import config_from_dict, dump_config
 from sgreward.core.indicators import magnitude
+from sgreward.engines.reference import ReferenceGenerator
 from sgreward.envs import named_map, sensor_block
 from sgreward.envs.maps import OPEN_DETOUR_SQUARES, parse_square
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.experiment.fidelity import RESULTS, results
 from sgreward.experiment.settings import Interpretation
-from sgreward.testing.reference import ReferenceGenerator
 
 CONFIG = sgreward.paper_config()
 HOT = SensorSpec(

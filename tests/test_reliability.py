@@ -85,10 +85,10 @@ def test_1_out_of_range_error_mode_refuses_with_the_sensor_and_index():
     gen = RewardGenerator([strict, *CONFIG.sensors[1:]])
     block = PAVED.copy()
     block[7, 0] = 11.0
-    before = gen.state_dict()
+    before = gen.learned_state()
     with pytest.raises(SensorInputError, match=r"sensor 'vibration' input 7 is 11.0, outside"):
         gen.evaluate_action(block)
-    assert gen.state_dict().keys() == before.keys()
+    assert gen.learned_state().keys() == before.keys()
     with pytest.raises(ConfigError, match="out_of_range must be one of clip, error, keep"):
         SensorSpec("v", 0.0, 1.0, out_of_range="wrap")  # type: ignore[arg-type]
 

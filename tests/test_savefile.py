@@ -82,7 +82,7 @@ def runs_safely(gen: RewardGenerator) -> None:
     assert math.isfinite(gen.end_action().reward)
     for key, value in gen.state._asdict().items():
         assert np.isfinite(value).all(), key
-    gen.state_dict()
+    gen.learned_state()
 
 
 @pytest.fixture(scope="module")

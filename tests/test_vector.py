@@ -216,12 +216,12 @@ def test_a_bad_block_leaves_every_sub_generator_unchanged():
     wrapped = SGRVectorReward(envs, lambda: RewardGenerator.from_config(paper_config()))
     wrapped.reset(seed=0)
     wrapped.step(np.array([1, 1, 1]))
-    before = [g.state_dict() for g in wrapped.generators]
+    before = [g.learned_state() for g in wrapped.generators]
     good = np.column_stack([np.full(100, 2.0), np.full(100, 20.0), np.zeros(100)])
     bad = good.copy()
     bad[7, 0] = np.nan
     with pytest.raises(SensorInputError, match="input 7"):
         wrapped._evaluate_batch([good, good, bad])
     for g, b in zip(wrapped.generators, before, strict=True):
-        assert_state_equal(b, g.state_dict())
+        assert_state_equal(b, g.learned_state())
     envs.close()

@@ -110,10 +110,10 @@ def test_missing_block_names_env_and_step() -> None:
     env.reset(seed=0)
     env.step(1)
     env.step(1)
-    before = env.generator.state_dict()
+    before = env.generator.learned_state()
     with pytest.raises(SensorInputError, match=r"PathGrid-v0 \(PathGridEnv\): step 3 of episode 1"):
         env.step(1)
-    assert repr(env.generator.state_dict().keys()) == repr(before.keys())
+    assert repr(env.generator.learned_state().keys()) == repr(before.keys())
 
 
 @pytest.mark.parametrize(
