@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from sgreward import ConfigError
+from sgreward.sweep import load_sweep
 from sgreward.sweep.search import load_search, run_search, search_from_dict
 
 pytest.importorskip("optuna")
@@ -53,6 +54,25 @@ def test_start_candidates_are_tried_first(tmp_path):
     first = min(study.trials, key=lambda t: t.number)
     assert first.params == {"delta_scope": "episode", "experiment.truncation": "terminal"}
     assert len(report["screened"]) == 3
+
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+@pytest.mark.parametrize(
+    "path", sorted((CONFIGS / "searches").glob("*.toml")), ids=lambda p: p.name
+)
+def test_every_shipped_search_file_is_valid(path):
+    spec = load_search(path)
+    assert spec.trials > 0
+    assert spec.space
+    for candidate in spec.start:
+        assert set(candidate) == set(spec.space)
+
+
+@pytest.mark.parametrize("path", sorted((CONFIGS / "sweeps").glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_sweep_file_is_valid(path):
+    assert load_sweep(path).cells
 
 
 def _toy(tmp_path: Path) -> Path:

@@ -50,10 +50,11 @@ class Interpretation:
     (Formerly ``Readings``, a name kept as a deprecated alias; not to be confused with the
     sensor readings a generator takes.)
 
-    The SGR-side readings live in the SGR config: ``gamma_e`` (Eq. 12) and the
-    predictor's ``units``. The README ("How we read the paper") scores each combination
-    against Tables 5-7; the defaults are those of the best-scoring combination, as in the
-    shipped ``configs/paper.toml``.
+    The SGR-side readings live in the SGR config: ``gamma_e`` (Eq. 12), Eq. 3's
+    ``delta_update`` and ``delta_scope``, the predictor's fields. The field defaults below
+    are the first reconstruction's (the NOTES.md map); the package's default readings are
+    the ``[experiment]`` table of the shipped ``configs/paper.toml``, which
+    :func:`experiment_config` returns with its SGR config (docs: "How we read the paper").
 
     Attributes:
         label: Where a tabulated action ``((r,c), move)`` starts: ``"entered"``, the move
