@@ -16,7 +16,7 @@ from sgreward.cli import main
 from sgreward.envs import default_map, sensor_block
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.experiment.paper import PAPER_REWARDS
-from sgreward.experiment.settings import Readings
+from sgreward.experiment.settings import Interpretation
 from sgreward.testing.synthetic import ANOMALIES, SYNTHETIC_SENSORS, SyntheticRobot, inject
 
 
@@ -169,9 +169,12 @@ def test_calibrated_on_paved_driving_propsgr_ranks_the_branches_as_table_5():
     cal = fit_calibration(
         _paved_log(800, np.random.default_rng(5)), ["vibration", *ranges], false_alarm=1e-2
     )
-    settings = ExperimentSettings(trials=300, probes=5, methods=("PropSGR",), seeds=(0,))
+    first = Interpretation(probe="final_state", map="paper", truncation="bootstrap")
+    settings = ExperimentSettings(
+        trials=300, probes=5, methods=("PropSGR",), seeds=(0,), readings=first
+    )
     run = run_one("PropSGR", 0, settings, cal.config, default_map())
-    probes = run.branch_probes(Readings())
+    probes = run.branch_probes(first)
     ours = {label: float(np.median(p.rewards)) for label, p in probes.items()}
     paper = PAPER_REWARDS["PropSGR"]
     assert (ours["((5,b),down)"] > ours["((3,b),up)"]) == (

@@ -33,8 +33,9 @@ def _trained(method, grid, settings, compiled):
     recorder = BranchRecorder(grid, PAPER_BRANCHES, 5, 3)
     if compiled:
         eps = np.array([epsilon_schedule(t) for t in range(settings.trials)])
+        terminal = settings.readings.truncation == "terminal"
         actions, returns = train_sgr_compiled(
-            wrapped.unwrapped, wrapped.generator, agent, eps, recorder
+            wrapped.unwrapped, wrapped.generator, agent, eps, recorder, terminal
         )
     else:
         actions, returns = _train_python(wrapped, obs, agent, settings, grid.n_cols, recorder)

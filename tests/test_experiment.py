@@ -16,9 +16,11 @@ from sgreward.experiment import ExperimentSettings, run_experiment, run_one
 from sgreward.experiment.paper import PAPER_REWARDS, manual2_noise_free
 from sgreward.experiment.probes import branch_transition
 from sgreward.experiment.report import write_reproduction
-from sgreward.experiment.settings import PAPER_BRANCHES, Readings
+from sgreward.experiment.settings import PAPER_BRANCHES, Interpretation
 
 GRID = default_map()
+#: Probes from copies of the final state (fresh sensor noise), whatever the default reading.
+FRESH = Interpretation(probe="final_state")
 CONFIG = sgreward.paper_config()
 #: The other table-consistent reconstruction of Fig. 2: danger only at the branch squares.
 BRANCH_ONLY = named_map("branch-only")
@@ -35,7 +37,7 @@ def test_manual1_branch_rewards_equal_table4_exactly():
     run = run_one("Manual1", 0, ExperimentSettings(trials=5, probes=3), CONFIG, GRID)
     for label, paper in PAPER_REWARDS["Manual1"].items():
         np.testing.assert_allclose(
-            run.branch_probes(Readings())[label].rewards, paper, rtol=0, atol=1e-12
+            run.branch_probes(FRESH)[label].rewards, paper, rtol=0, atol=1e-12
         )
 
 
@@ -48,7 +50,7 @@ def test_manual2_means_are_near_the_noise_free_values():
         "((5,f),down)": (True, True),
     }
     for label, (uneven, hot) in terrain.items():
-        mean = run.branch_probes(Readings())[label].rewards.mean()
+        mean = run.branch_probes(FRESH)[label].rewards.mean()
         assert abs(mean - manual2_noise_free(uneven, hot)) < 0.02, label
         # ... and the paper's Manual2 column lies within the same band.
         assert abs(PAPER_REWARDS["Manual2"][label] - manual2_noise_free(uneven, hot)) < 0.02
@@ -57,7 +59,7 @@ def test_manual2_means_are_near_the_noise_free_values():
 def test_propsgr_rewards_follow_eq16_from_its_own_evaluations():
     run = run_one("PropSGR", 0, ExperimentSettings(trials=8, probes=4), CONFIG, GRID)
     integ = LogarithmicIntegration(rho=CONFIG.logarithmic.rho)
-    for probe in run.branch_probes(Readings()).values():
+    for probe in run.branch_probes(FRESH).values():
         assert probe.evaluations is not None
         assert probe.active is not None
         expected = -0.05 + integ(probe.evaluations, probe.active)

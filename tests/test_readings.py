@@ -16,7 +16,7 @@ from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.experiment.fidelity import fidelity
 from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS
 from sgreward.experiment.probes import branch_transition, probe_key
-from sgreward.experiment.settings import PAPER_BRANCHES, Readings
+from sgreward.experiment.settings import PAPER_BRANCHES, Interpretation
 
 PAPER = named_map("paper")
 MINIMAL = named_map("minimal")
@@ -55,7 +55,7 @@ def test_the_collision_reading_reaches_the_block_and_is_validated():
     assert whole[:, 2].tolist() == [1.0] * 100
     assert half[:, 2].tolist() == [0.0] * 50 + [1.0] * 50
     with pytest.raises(ConfigError, match="collision"):
-        Readings(collision="forever")
+        Interpretation(collision="forever")
 
 
 def test_label_readings_name_the_entered_or_the_starting_square():
@@ -194,7 +194,7 @@ def test_readings_change_the_run_only_where_they_should():
     base = ExperimentSettings(trials=15, probes=2, seeds=(0,), methods=("PropSGR",))
     runs = {}
     for collision in ("second_half", "whole"):
-        settings = dataclasses.replace(base, readings=Readings(collision=collision))
+        settings = dataclasses.replace(base, readings=Interpretation(collision=collision))
         runs[collision] = run_one("PropSGR", 0, settings, CONFIG, PAPER)
     # the agent's walk is the same until its first wall bump; the rewards then differ
     assert runs["whole"].returns.tolist() != runs["second_half"].returns.tolist()

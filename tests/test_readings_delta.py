@@ -181,7 +181,9 @@ def test_detour_maps_vary_only_the_open_squares(kind):
 
 def test_terminal_truncation_changes_learning_and_both_loops_agree():
     grid = named_map("paper")
-    base = ExperimentSettings(trials=40, max_steps=8, probes=2)
+    base = ExperimentSettings(
+        trials=40, max_steps=8, probes=2, readings=Interpretation(truncation="bootstrap")
+    )
     cut = dataclasses.replace(base, readings=Interpretation(truncation="terminal"))
     a = run_one("PropSGR", 1, cut, CONFIG, grid, compiled=True)
     b = run_one("PropSGR", 1, cut, CONFIG, grid, compiled=False)

@@ -100,6 +100,12 @@ def test_experiment_config_parses_the_file_once(tmp_path, monkeypatch):
     assert readings.map == "x"
 
 
+def test_the_default_readings_are_the_shipped_paper_toml_ones():
+    _, shipped = experiment_config()
+    assert Interpretation() == shipped
+    assert readings_from_dict(None) == shipped  # a config without an [experiment] table
+
+
 def test_readings_old_name_is_a_deprecated_alias():
     with pytest.warns(DeprecationWarning, match="Interpretation"):
         old = exp_settings.Readings  # type: ignore[attr-defined]

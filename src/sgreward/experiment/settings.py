@@ -51,10 +51,9 @@ class Interpretation:
     sensor readings a generator takes.)
 
     The SGR-side readings live in the SGR config: ``gamma_e`` (Eq. 12), Eq. 3's
-    ``delta_update`` and ``delta_scope``, the predictor's fields. The field defaults below
-    are the first reconstruction's (the NOTES.md map); the package's default readings are
-    the ``[experiment]`` table of the shipped ``configs/paper.toml``, which
-    :func:`experiment_config` returns with its SGR config (docs: "How we read the paper").
+    ``delta_update`` and ``delta_scope``, the predictor's fields. The field defaults are the
+    package's default readings, those of the shipped ``configs/paper.toml`` (a test keeps
+    them equal; docs: "How we read the paper").
 
     Attributes:
         label: Where a tabulated action ``((r,c), move)`` starts: ``"entered"``, the move
@@ -73,9 +72,9 @@ class Interpretation:
 
     label: str = "start"
     collision: str = "second_half"
-    probe: str = "final_state"
-    map: str = "paper"
-    truncation: str = "bootstrap"
+    probe: str = "last_trials"
+    map: str = "detours-paved"
+    truncation: str = "terminal"
 
     def __post_init__(self) -> None:
         for name in _READING_FIELDS:
