@@ -76,6 +76,18 @@ def test_manual_designs_learn_the_ideal_path(method):
         assert abs(run.actions[-100:].mean() - ideal) <= 0.1 * ideal
 
 
+@pytest.mark.parametrize(("jobs", "compiles"), [(1, 0), (2, 1)])
+def test_with_workers_the_parent_compiles_the_kernels_once_first(monkeypatch, jobs, compiles):
+    from sgreward.experiment import runner
+
+    calls = []
+    real = runner._compile_once
+    monkeypatch.setattr(runner, "_compile_once", lambda *a: calls.append(a) or real(*a))
+    settings = ExperimentSettings(trials=2, probes=1, seeds=(0,), methods=("PropSGR",))
+    run_experiment(settings, CONFIG, GRID, jobs=jobs, progress=False)
+    assert len(calls) == compiles
+
+
 def test_same_seed_same_bytes_and_jobs_do_not_matter(tmp_path):
     settings = ExperimentSettings(trials=12, probes=2, seeds=(3, 4))
     one = run_experiment(settings, CONFIG, GRID, jobs=1, progress=False)

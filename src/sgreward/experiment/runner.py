@@ -324,6 +324,8 @@ def run_experiment(
     show = progress is not False
     tasks = [(m, s, settings, config, grid, show) for m in settings.methods for s in settings.seeds]
     results: dict[tuple[str, int], RunResult] = {}
+    if jobs > 1:
+        _compile_once(settings, config)
     bar = Progress(len(tasks), "run", "runs (method x seed)", progress)
     try:  # workers are stopped whatever ends the loop (sgreward._pool)
         for run in map_unordered(_task, tasks if jobs <= 1 else _interleave(tasks), jobs):
