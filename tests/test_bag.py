@@ -210,6 +210,8 @@ def test_one_bag_reading_serves_both_readers_and_is_not_mixed_with_keywords(
     assert len(list(replay)) == 6
     with pytest.raises(ConfigError, match=r"give reading or \['skip_bad'\], not both"):
         evaluate_bag(bag, _generator(), STAMPED, skip_bad=True, reading=reading)
+    with pytest.raises(ConfigError, match=r"read_bag_blocks: give reading or \['skip_bad'\]"):
+        read_bag_blocks(bag, STAMPED, skip_bad=True, reading=reading)
     with pytest.raises(ConfigError, match="exactly one of"):
         BagReading(inputs_per_action=10, action_duration=1.0)
 

@@ -379,7 +379,7 @@ def evaluate_bag(
     """
     here = locals()  # the keyword options, named as BagReading's fields
     options = {name: here[name] for name in _OPTIONS}
-    return BagReplay(path, generator, sensors, _reading(reading, options))
+    return BagReplay(path, generator, sensors, _reading(reading, options, "evaluate_bag"))
 
 
 def read_bag_blocks(
@@ -398,15 +398,16 @@ def read_bag_blocks(
     here = locals()  # the keyword options, named as BagReading's fields
     options = {name: here[name] for name in _OPTIONS}
     names = _SensorNames(tuple(s.name for s in sensors))
-    return BagReplay(path, names, sensors, _reading(reading, options))  # type: ignore[arg-type]
+    reading = _reading(reading, options, "read_bag_blocks")
+    return BagReplay(path, names, sensors, reading)  # type: ignore[arg-type]
 
 
-def _reading(reading: BagReading | None, options: dict[str, Any]) -> BagReading:
+def _reading(reading: BagReading | None, options: dict[str, Any], caller: str) -> BagReading:
     """``reading``, or one of the keyword ``options``; a reading and options at once: refused."""
     if reading is None:
         return BagReading(**options)
     defaults = {f.name: f.default for f in fields(BagReading)}
     given = sorted(k for k, v in options.items() if v != defaults[k])
     if given:
-        raise ConfigError(f"evaluate_bag: give reading or {given}, not both", field=given[0])
+        raise ConfigError(f"{caller}: give reading or {given}, not both", field=given[0])
     return reading
