@@ -15,6 +15,7 @@ import pytest
 from sgreward.cli import main
 from sgreward.errors import ConfigError
 from sgreward.sweep import load_sweep, run_sweep, sweep_from_dict, write_sweep
+from sgreward.sweep.report import cell_summaries
 from sgreward.sweep.run import _task_for
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -130,6 +131,24 @@ def test_one_worker_and_two_agree_and_a_rerun_runs_nothing(tmp_path, capsys):
     assert (one.ran, one.total) == (4, 4)
     again = run_sweep(spec, tmp_path / "one", jobs=2, progress=False)
     assert (again.ran, again.total) == (0, 4)
+
+
+def test_sweep_md_counts_the_eight_results_per_cell(tmp_path):
+    spec = load_sweep(_write(tmp_path, trials=30))
+    result = run_sweep(spec, tmp_path / "out", jobs=1, progress=False)
+    write_sweep(result, tmp_path / "out", plots=False)
+    md = (tmp_path / "out" / "sweep.md").read_text()
+    assert "| R1-R8 | results held |" in md
+    assert "all converge" not in md  # the claims of earlier versions are gone from it
+    for entry in cell_summaries(result):
+        found = entry["fidelity"]["results"]
+        # only PropSGR and Manual2 ran: R1 and R2 are counted, the others need a design
+        assert [r["holds"] is None for r in found.values()] == [False] * 2 + [True] * 6
+        r1, r2 = found["R1"]["seeds_holding"], found["R2"]["seeds_holding"]
+        held = sum(bool(r["holds"]) for r in found.values())
+        row = f"| {r1} {r2} n/a n/a n/a n/a n/a n/a | {held} |"
+        assert f"| {entry['cell'].label} |" in md
+        assert row in md.split(entry["cell"].label)[1]
 
 
 def test_a_changed_sweep_file_is_refused_unless_allowed(tmp_path):

@@ -7,7 +7,8 @@ medians and the two rankings of Table 5) and that seed's fidelity to the paper (
 design's ``reward_mae`` and ``evaluation_mae`` and the seed's ``score``;
 :mod:`sgreward.experiment.fidelity`). ``sweep.md`` gives per cell and design the mean and
 95% interval over seeds, and per cell the fidelity of all its seeds pooled (exactly what
-``sgreward reproduce`` reports for those seeds, claims of Figs. 3-4 included).
+``sgreward reproduce`` reports for those seeds, with the seeds in which each of the
+paper's eight results holds).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 from scipy import stats
 
 from sgreward._io import TempFiles
+from sgreward.experiment.fidelity import HOLDS
 from sgreward.experiment.report import RANKINGS, summarize
 from sgreward.sweep.run import SweepResult
 
@@ -122,18 +124,24 @@ def _markdown(result: SweepResult, rows: list[dict[str, Any]], cells: list[dict[
         "",
         "## Fidelity per cell",
         "",
-        "| cell | score | reward MAE Prev / Prop | M_E MAE Prev / Prop | all converge | manual "
-        "faster | PrevSGR deviates | PropSGR ideal |",
-        "|---|---|---|---|---|---|---|---|",
+        f"R1-R8: the seeds of {n} in which each of the paper's eight results holds "
+        "(`sgreward.experiment.fidelity.RESULTS`); a result holds in a cell where it holds "
+        f"in at least {math.ceil(HOLDS * n - 1e-9)} of them.",
+        "",
+        "| cell | score | reward MAE Prev / Prop | M_E MAE Prev / Prop | R1-R8 | results held |",
+        "|---|---|---|---|---|---|",
     ]
     for entry in cells:
         fid, cell = entry["fidelity"], entry["cell"]
-        rm, em, cl = fid["reward_mae"], fid["evaluation_mae"], fid["claims"]
+        rm, em = fid["reward_mae"], fid["evaluation_mae"]
+        counts = " ".join(
+            "n/a" if r["holds"] is None else str(r["seeds_holding"])
+            for r in fid["results"].values()
+        )
         lines.append(
             f"| {cell.label} | {_fmt(fid['score'])} | {_fmt(rm.get('PrevSGR'))} / "
             f"{_fmt(rm.get('PropSGR'))} | {_fmt(em.get('PrevSGR'))} / {_fmt(em.get('PropSGR'))} "
-            f"| {_fmt(cl['all_converge'])} | {_fmt(cl['manual_faster'])} | "
-            f"{_fmt(cl['prevsgr_deviates'])} | {_fmt(cl['propsgr_ideal'])} |"
+            f"| {counts} | {fid['results_held']} |"
         )
     scored = [e for e in cells if e["fidelity"]["score"] is not None]
     if scored:
