@@ -53,9 +53,10 @@ search: $(VENV)/.installed-test  ## the search of the readings on Optuna (about 
 bench: $(VENV)/.installed-test  ## benchmarks against the reference implementation
 	$(BIN)/python benchmarks/run.py
 
-sweeps: $(VENV)/.installed-test  ## the README's sensitivity and reconstruction studies (hours)
+sweeps: $(VENV)/.installed-test  ## the sensitivity, reconstruction and restarting-threshold studies (hours)
 	$(BIN)/sgreward sweep configs/sweeps/sensitivity.toml --out $(OUT)/sensitivity
 	$(BIN)/sgreward sweep configs/sweeps/reconstruction.toml --out $(OUT)/reconstruction
+	$(BIN)/sgreward sweep configs/sweeps/restarting-threshold.toml --out $(OUT)/restarting
 
 paper-calibrated: $(VENV)/.installed  ## calibrate the paper's sensors from paved driving; reproduce with it
 	$(BIN)/python examples/paved_log.py --out $(OUT)/paved/paved.csv
