@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import signal
@@ -139,12 +140,19 @@ def test_sweep_md_counts_the_eight_results_per_cell(tmp_path):
     write_sweep(result, tmp_path / "out", plots=False)
     md = (tmp_path / "out" / "sweep.md").read_text()
     assert "| R1-R8 | results held |" in md
+    with (tmp_path / "out" / "results.csv").open() as f:
+        rows = [r for r in csv.DictReader(f) if r["method"] == "PropSGR"]  # one per cell, seed
+    assert {r["R3"] for r in rows} == {""}  # needs PrevSGR
+    per_cell = {
+        c.label: sum(int(r["R1"]) for r in rows if r["label"] == c.label) for c in spec.cells
+    }
     assert "all converge" not in md  # the claims of earlier versions are gone from it
     for entry in cell_summaries(result):
         found = entry["fidelity"]["results"]
         # only PropSGR and Manual2 ran: R1 and R2 are counted, the others need a design
         assert [r["holds"] is None for r in found.values()] == [False] * 2 + [True] * 6
         r1, r2 = found["R1"]["seeds_holding"], found["R2"]["seeds_holding"]
+        assert per_cell[entry["cell"].label] == r1  # the pooled count is the seeds' sum
         held = sum(bool(r["holds"]) for r in found.values())
         row = f"| {r1} {r2} n/a n/a n/a n/a n/a n/a | {held} |"
         assert f"| {entry['cell'].label} |" in md

@@ -19,10 +19,11 @@ DESCRIPTION = """\
 Run a sweep file (configs/sweeps/*.toml; layout in sgreward.sweep.spec): every cell
 (a combination of the varied fields' values) at every seed, one task per (cell, seed),
 each training all the cell's reward designs. Writes into DIR: results.csv (one row per
-cell x seed x design: summary metrics and fidelity to the paper), sweep.md (per cell:
-means and 95% intervals, and the pooled fidelity score and claims), <field>.png per varied
-field, sweep.toml (a copy of the sweep file) and sweep.json (its digest and the task of
-every cell and seed). Each task's result is saved under DIR/tasks/ as soon as it is done:
+cell x seed x design: summary metrics, fidelity to the paper, which of the paper's eight
+results R1-R8 hold in that seed), sweep.md (per cell: means and 95% intervals, the pooled
+fidelity score and the seeds in which each result holds), <field>.png per varied field,
+sweep.toml (a copy of the sweep file) and sweep.json (its digest and the task of every
+cell and seed). Each task's result is saved under DIR/tasks/ as soon as it is done:
 rerunning the same command after an interruption runs only the missing tasks. The same
 sweep gives a byte-identical results.csv on every backend and any number of workers.
 """

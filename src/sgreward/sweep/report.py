@@ -4,11 +4,12 @@
 column per varied field, the seed and design, that seed's summary metrics (``ideal``,
 ``reached_goal``, ``final_actions_mean``, ``greedy_path_length``, the branch rewards'
 medians and the two rankings of Table 5) and that seed's fidelity to the paper (the
-design's ``reward_mae`` and ``evaluation_mae`` and the seed's ``score``;
-:mod:`sgreward.experiment.fidelity`). ``sweep.md`` gives per cell and design the mean and
-95% interval over seeds, and per cell the fidelity of all its seeds pooled (exactly what
-``sgreward reproduce`` reports for those seeds, with the seeds in which each of the
-paper's eight results holds).
+design's ``reward_mae`` and ``evaluation_mae``, the seed's ``score`` and, as 1 or 0, whether
+each of the eight results ``R1``-``R8`` holds in that seed, empty where a design it needs
+was not run; :mod:`sgreward.experiment.fidelity`). ``sweep.md`` gives per cell and design
+the mean and 95% interval over seeds, and per cell the fidelity of all its seeds pooled
+(exactly what ``sgreward reproduce`` reports for those seeds, with the seeds in which each
+of the paper's eight results holds).
 """
 
 from __future__ import annotations
@@ -69,6 +70,8 @@ def result_rows(result: SweepResult) -> list[dict[str, Any]]:
                 row["reward_mae"] = fid["reward_mae"].get(method)
                 row["evaluation_mae"] = fid["evaluation_mae"].get(method)
                 row["score"] = fid["score"]
+                for key, found in fid["results"].items():  # this seed: 1, 0, or None
+                    row[key] = None if found["holds"] is None else found["seeds_holding"]
                 rows.append(row)
     return rows
 
