@@ -20,6 +20,7 @@ import sgreward
 from sgreward._jit import KERNEL_MODULES
 
 PACKAGE = Path(sgreward.__file__).resolve().parent
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _modules() -> dict[str, Path]:
@@ -246,6 +247,38 @@ def test_public_api_is_generated_from_one_table_and_small():
         for alias in sub.names
     }
     assert typed == set(api)
+
+
+USER_CODE = """\
+import numpy as np
+
+import sgreward
+from sgreward import RewardGenerator, WeightedAverageIntegration, paper_config
+from sgreward.envs import PathGridEnv, named_map
+from sgreward.experiment import ExperimentSettings, run_experiment
+from sgreward.gym import SGRReward, SGRVectorReward
+from sgreward.replay import LogReplay, evaluate_log
+from sgreward.sweep import load_sweep, run_sweep
+
+gen: RewardGenerator = RewardGenerator(paper_config().sensors, WeightedAverageIntegration())
+reward: float = gen.evaluate_action(np.zeros((100, 3))).reward
+other: sgreward.SGRGenerator = sgreward.make_generator(sgreward.load_config("c.toml"))
+names = [PathGridEnv, named_map, ExperimentSettings, run_experiment, SGRReward]
+names += [SGRVectorReward, LogReplay, evaluate_log, load_sweep, run_sweep]
+"""
+
+
+def test_user_code_type_checks_against_the_public_api_under_mypy_strict(tmp_path):
+    """py.typed is a promise: the names a user imports are visible to mypy --strict (the
+    top-level ones are generated at run time, so they are re-exported as ``X as X``)."""
+    api = pytest.importorskip("mypy.api")
+    user = tmp_path / "user.py"
+    user.write_text(USER_CODE)
+    # the project's mypy settings and cache (`make typecheck` fills it first in `make test`)
+    config = str(ROOT / "pyproject.toml")
+    cache = str(ROOT / ".mypy_cache")
+    out, err, status = api.run(["--config-file", config, "--cache-dir", cache, str(user)])
+    assert status == 0, out + err
 
 
 def test_deprecated_top_level_names_still_work():

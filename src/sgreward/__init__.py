@@ -94,23 +94,31 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # the names as mypy and IDEs see them (a test checks them against _API)
-    from sgreward import envs
-    from sgreward.calibration.fit import calibrate, fit_calibration
-    from sgreward.config import SGRConfig, dump_config, load_config, paper_config
-    from sgreward.core.generator import ActionEvaluation, ActionTrace, RewardGenerator
-    from sgreward.core.integration import LogarithmicIntegration, WeightedAverageIntegration
-    from sgreward.core.predictors import (
-        LastValuePredictor,
-        LinearARPredictor,
-        PredictorSpec,
-        SVRPredictor,
+    # `X as X` re-exports explicitly: mypy cannot evaluate the generated __all__, and under
+    # --strict (no implicit re-export) user code would not see the names otherwise.
+    from sgreward import envs as envs
+    from sgreward.calibration.fit import calibrate as calibrate
+    from sgreward.calibration.fit import fit_calibration as fit_calibration
+    from sgreward.config import SGRConfig as SGRConfig
+    from sgreward.config import dump_config as dump_config
+    from sgreward.config import load_config as load_config
+    from sgreward.config import paper_config as paper_config
+    from sgreward.core.generator import ActionEvaluation as ActionEvaluation
+    from sgreward.core.generator import ActionTrace as ActionTrace
+    from sgreward.core.generator import RewardGenerator as RewardGenerator
+    from sgreward.core.integration import LogarithmicIntegration as LogarithmicIntegration
+    from sgreward.core.integration import (
+        WeightedAverageIntegration as WeightedAverageIntegration,
     )
-    from sgreward.core.sensor import SensorSpec
-    from sgreward.engines import SGRGenerator, make_generator
-    from sgreward.errors import (
-        ActionStateError,
-        ConfigError,
-        MapError,
-        SensorInputError,
-        SGRError,
-    )
+    from sgreward.core.predictors import LastValuePredictor as LastValuePredictor
+    from sgreward.core.predictors import LinearARPredictor as LinearARPredictor
+    from sgreward.core.predictors import PredictorSpec as PredictorSpec
+    from sgreward.core.predictors import SVRPredictor as SVRPredictor
+    from sgreward.core.sensor import SensorSpec as SensorSpec
+    from sgreward.engines import SGRGenerator as SGRGenerator
+    from sgreward.engines import make_generator as make_generator
+    from sgreward.errors import ActionStateError as ActionStateError
+    from sgreward.errors import ConfigError as ConfigError
+    from sgreward.errors import MapError as MapError
+    from sgreward.errors import SensorInputError as SensorInputError
+    from sgreward.errors import SGRError as SGRError
