@@ -91,6 +91,24 @@ def test_frozenlake_main_runs() -> None:
     assert re.search(r"^\s+20\s+\d+%\s+\d+%$", out, re.M)
 
 
+def test_r3_thresholds_main_prints_every_reading() -> None:
+    cmd = [
+        sys.executable,
+        str(EXAMPLES / "r3_thresholds.py"),
+        "--trials",
+        "2",
+        "--gamma-e",
+        "0.0267",
+    ]
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=300).stdout
+    assert "Eq. 15's sign change: M_E = 0.2231" in out
+    rows = [line for line in out.splitlines() if " R3 " in line]
+    assert [line.split()[:2] for line in rows] == [
+        list(r) for r in load_example("r3_thresholds").READINGS
+    ]
+    assert all(line.endswith(("R3 holds", "R3 fails")) for line in rows)
+
+
 def test_sb3_not_imported_by_sgreward() -> None:
     code = (
         "import sys, sgreward, sgreward.gym.reward, sgreward.gym.vector, sgreward.replay, "

@@ -4,10 +4,12 @@ trial limit as a terminal, and the eight results of section 4.4 on hand-made sum
 
 from __future__ import annotations
 
-import copy
 import dataclasses
+import importlib.util
 import itertools
 import math
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -310,31 +312,15 @@ def test_known_gap_a_converged_agents_temperature_threshold_flips_prevsgr():
     assert x(np.array([0.118, m_20]), np.array([True, True])) > one
 
 
-# PrevSGR's route under R3 (up at b, then up at f): four hot squares, as down at f would be.
-DEVIATION = ["4a", "4b", "3b", "2b", "2c", "2d", "3d", "4d", "4e"]
-DEVIATION += ["4f", "3f", "2f", "2g", "2h", "3h", "4h", "4i"]
-
-
-def _drive(gen: RewardGenerator, names: list[str], rng: np.random.Generator) -> None:
-    grid = named_map("detours-paved")
-    for a, b in itertools.pairwise(parse_square(n) for n in names):
-        gen.evaluate_action(sensor_block(grid, a, b, False, rng))
-
-
-def _branch(gen: RewardGenerator, via: str, to: str, rng: np.random.Generator) -> np.ndarray:
-    """Mean (M*, M_E vibration, M_E temperature) of the branch action (via -> to) taken at
-    a trial's third action, as on-policy (4a -> 4b -> via first), over 10 copies."""
-    out = []
-    for _ in range(10):
-        probe = copy.deepcopy(gen)
-        probe.begin_episode()
-        _drive(probe, ["4a", "4b", via], rng)
-        grid = named_map("detours-paved")
-        r = probe.evaluate_action(
-            sensor_block(grid, parse_square(via), parse_square(to), False, rng)
-        )
-        out.append((r.reward, *r.evaluations[:2]))
-    return np.mean(out, axis=0)
+def _r3_example() -> ModuleType:
+    """examples/r3_thresholds.py, which drives the generator along PrevSGR's route."""
+    path = Path(__file__).resolve().parents[1] / "examples" / "r3_thresholds.py"
+    spec = importlib.util.spec_from_file_location("r3_thresholds", path)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.mark.parametrize(
@@ -356,34 +342,25 @@ def test_known_gap_no_threshold_scope_gives_r3_with_the_papers_evaluations(updat
     that restarts every trial (or action) stays near delta0 at b, where the temperature
     evaluation falls below the vibration one: R3 fails. Measured with the shipped config and
     sensor model."""
-    rng = np.random.default_rng(0)
-    gen = RewardGenerator(
-        CONFIG.sensors,
-        integration=sgreward.WeightedAverageIntegration(),
-        gamma_e=gamma_e,
-        delta_update=update,
-        delta_scope=scope,
-    )
-    for _ in range(300 if scope == "run" else 0):  # 300 trials on the route
-        gen.begin_episode()
-        _drive(gen, DEVIATION, rng)
-    two = _branch(gen, "3b", "2b", rng)  # ((3,b),up): vibration and heat
-    one = _branch(gen, "5b", "6b", rng)  # ((5,b),down): vibration
+    example = _r3_example()
+    m = example.measure(update, scope, gamma_e, trials=300)
+    two, one = m["two"], m["one"]  # ((3,b),up), ((5,b),down): mean (M*, M_E vib, M_E temp)
     x = sgreward.WeightedAverageIntegration()
     sign_change = (math.pi / 2 - x.x3) / x.x2 / 2
+    assert pytest.approx(sign_change) == example.SIGN_CHANGE
     paper_two = x(np.array([0.115371, 0.196597]), np.array([True, True]))
     assert paper_two > x(np.array([0.087702, 0.5]), np.array([True, False]))  # the paper's R3
     assert two[1] == pytest.approx(one[1], abs=0.01)  # one threshold: equal vibration M_E
     if scope == "run":
-        assert gen.sensors[1].delta == pytest.approx(32.5, abs=0.5)  # the route's mean
+        assert m["thresholds"][1] == pytest.approx(32.5, abs=0.5)  # the route's mean
         assert two[2] > sign_change
         if gamma_e > 0.02:
             assert two[1] < sign_change  # weights of opposite signs
-            assert two[0] < one[0]  # R3 fails
+            assert not m["r3"]
         else:
             assert two[1] > sign_change  # both weights negative: an average again
-            assert two[0] > one[0]  # R3 holds ...
+            assert m["r3"]  # R3 holds ...
             assert one[1] > 2 * 0.087702  # ... with ((5,b),down)'s vibration 2.9 times the paper's
     else:  # near delta0 at b: heat is rated more dangerous than vibration
         assert two[2] < two[1]
-        assert two[0] < one[0]  # R3 fails
+        assert not m["r3"]
