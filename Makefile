@@ -29,7 +29,7 @@ lint: $(VENV)/.installed-test  ## ruff lint and format check
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/ruff format --check src tests benchmarks examples
 
-typecheck: $(VENV)/.installed-test  ## mypy --strict on the package
+typecheck: $(VENV)/.installed-test  ## mypy --strict on the package, its examples and benchmarks
 	$(BIN)/mypy
 
 pytest: $(VENV)/.installed-test  ## the test suite alone

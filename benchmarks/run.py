@@ -34,7 +34,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -44,7 +44,7 @@ from sgreward.engines.reference import ReferenceGenerator
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_one
 
-UNITS = ("range", "raw")
+UNITS: tuple[Literal["range", "raw"], ...] = ("range", "raw")
 ROOT = Path(__file__).resolve().parent.parent
 
 

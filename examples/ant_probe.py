@@ -26,7 +26,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-STRIPPED = {"healthy_reward": 0.0, "terminate_when_unhealthy": False, "contact_cost_weight": 0.0}
+STRIPPED: dict[str, Any] = {
+    "healthy_reward": 0.0,
+    "terminate_when_unhealthy": False,
+    "contact_cost_weight": 0.0,
+}
 LIMIT_MARGIN = 0.01  # rad: a hinge this close to an end of its range is "at its limit"
 CONDITIONS = ("walking", "fallen", "flipped", "joint limit")
 
@@ -148,7 +152,7 @@ def rollout(env: Any, policy: Any, seed: int, start: str = "upright") -> list[di
     return steps
 
 
-def episode_stats(steps: list[dict[str, Any]]) -> dict[str, float]:
+def episode_stats(steps: list[dict[str, Any]]) -> dict[str, Any]:
     """Forward speed, floor share, flips (entries into upside down) and SGR's active shares."""
     up = np.array([s["up_z"] for s in steps])
     names = list(steps[0]["active"])

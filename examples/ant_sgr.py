@@ -108,7 +108,7 @@ def train(reward: str, seed: int, timesteps: int, config: Path, out: Path) -> li
     torch.set_num_threads(1)
     rows: list[dict[str, Any]] = []
 
-    class Episodes(BaseCallback):  # type: ignore[misc]
+    class Episodes(BaseCallback):
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
                 if "episode" in info and "ant_episode" in info:
@@ -299,7 +299,7 @@ def record_gif(reward: str, seed: int, out: Path, steps: int = 300) -> str:
             action, _ = model.predict(obs, deterministic=True)
             obs, _, terminated, truncated, _ = env.step(action)
             if step % 2 == 0:
-                frames.append(Image.fromarray(env.render()))
+                frames.append(Image.fromarray(np.asarray(env.render())))
             if terminated or truncated:
                 break
         env.close()
@@ -425,7 +425,7 @@ def main() -> None:
 
     walker = PPO.load(args.out / "models" / "ant-v5-0", device="cpu")
     policies = [PPO.load(args.out / "models" / f"{r}-0", device="cpu") for r in REWARDS]
-    demo = {
+    demo: dict[str, Any] = {
         "rewards": evaluate_all(args, config),
         "danger_table": danger_table(walker, policies, config, args.eval_steps, 9_000),
         "calibration_log": log_counts,

@@ -16,13 +16,14 @@ from __future__ import annotations
 import argparse
 import csv
 from pathlib import Path
+from typing import cast
 
 import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
 import sgreward.envs  # noqa: F401  (registers sgreward/SensorAnt-v0)
-from sgreward.envs.mujoco import SENSOR_NAMES, TrotGait
+from sgreward.envs.mujoco import SENSOR_NAMES, SensorAntEnv, TrotGait
 
 
 def main() -> None:
@@ -44,7 +45,8 @@ def main() -> None:
             env.reset(seed=args.seed + episode)
             rows: list[list[object]] = []
             for step in range(args.steps):
-                u = gait.action(env.unwrapped, step) + rng.normal(0.0, args.noise, 8)
+                ant = cast(SensorAntEnv, env.unwrapped)
+                u = gait.action(ant, step) + rng.normal(0.0, args.noise, 8)
                 _, _, terminated, _, info = env.step(np.clip(u, -1, 1).astype(np.float32))
                 rows += [[action_id + step, *map(repr, r)] for r in info["sensors"].tolist()]
                 if terminated:

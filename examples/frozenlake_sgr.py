@@ -65,7 +65,8 @@ class DepthProbe:
 
     def __call__(self, obs: Any, info: dict[str, Any]) -> NDArray[np.float64]:
         level = self.depth[int(obs)]
-        return (level + self.noise * self.rng.uniform(-1.0, 1.0, INPUTS_PER_STEP))[:, None]
+        noisy = level + self.noise * self.rng.uniform(-1.0, 1.0, INPUTS_PER_STEP)
+        return np.asarray(noisy, dtype=np.float64)[:, None]
 
 
 def depth_generator() -> RewardGenerator:

@@ -43,7 +43,7 @@ def recorder() -> Any:
     """A callback that keeps every step's reward and ``info["sgr"]`` (single env)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    class SGRRecorder(BaseCallback):  # type: ignore[misc]
+    class SGRRecorder(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             self.rewards: list[float] = []
