@@ -271,14 +271,15 @@ names += [SGRVectorReward, LogReplay, evaluate_log, load_sweep, run_sweep]
 def test_user_code_type_checks_against_the_public_api_under_mypy_strict(tmp_path):
     """py.typed is a promise: the names a user imports are visible to mypy --strict (the
     top-level ones are generated at run time, so they are re-exported as ``X as X``)."""
-    api = pytest.importorskip("mypy.api")
+    pytest.importorskip("mypy")
     user = tmp_path / "user.py"
     user.write_text(USER_CODE)
-    # the project's mypy settings and cache (`make typecheck` fills it first in `make test`)
-    config = str(ROOT / "pyproject.toml")
-    cache = str(ROOT / ".mypy_cache")
-    out, err, status = api.run(["--config-file", config, "--cache-dir", cache, str(user)])
-    assert status == 0, out + err
+    # The project's mypy settings and cache (`make typecheck` fills it first in `make test`),
+    # in a subprocess: mypy raises the interpreter's recursion limit, which other tests need.
+    config, cache = str(ROOT / "pyproject.toml"), str(ROOT / ".mypy_cache")
+    cmd = [sys.executable, "-m", "mypy", "--config-file", config, "--cache-dir", cache, str(user)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def test_deprecated_top_level_names_still_work():

@@ -297,7 +297,7 @@ def config_toml(tmp_path: Path) -> Path:
             b"max = 1.0\n",
             "method must be one of",
         ),
-        (b"x = " + b"[" * 5000, "nested too deeply"),
+        (b"x = " + b"[" * 100_000, "nested too deeply"),  # past mypy's limit of 2**14 too
     ],
 )
 def test_7_bad_config_files_exit_2_with_a_message(tmp_path, capsys, content, message):
