@@ -15,6 +15,7 @@ import pytest
 
 from sgreward.cli import main
 from sgreward.errors import ConfigError
+from sgreward.experiment.fidelity import rank_key
 from sgreward.sweep import load_sweep, run_sweep, sweep_from_dict, write_sweep
 from sgreward.sweep.report import cell_summaries
 from sgreward.sweep.run import _task_for
@@ -157,6 +158,18 @@ def test_sweep_md_counts_the_eight_results_per_cell(tmp_path):
         row = f"| {r1} {r2} n/a n/a n/a n/a n/a n/a | {held} |"
         assert f"| {entry['cell'].label} |" in md
         assert row in md.split(entry["cell"].label)[1]
+    assert "default's rule" not in md  # no score without both SGR designs
+
+
+def test_sweep_md_names_the_first_cell_by_the_defaults_rule(tmp_path):
+    designs = '["Manual1", "Manual2", "PrevSGR", "PropSGR"]'
+    result = run_sweep(load_sweep(_write(tmp_path, 30, designs)), tmp_path / "o", progress=False)
+    write_sweep(result, tmp_path / "o", plots=False)
+    md = (tmp_path / "o" / "sweep.md").read_text()
+    fids = {e["cell"].label: e["fidelity"] for e in cell_summaries(result)}
+    first = min(fids, key=lambda c: rank_key(fids[c]["results_held"], fids[c]["score"]))
+    held = fids[first]["results_held"]
+    assert f"rule (the most results held, then the score): **{first}** ({held} of 8" in md
 
 
 def test_a_changed_sweep_file_is_refused_unless_allowed(tmp_path):

@@ -36,6 +36,7 @@ __all__ = [
     "claims",
     "fidelity",
     "first_at_most",
+    "rank_key",
     "results",
     "seed_record",
 ]
@@ -192,6 +193,15 @@ def results(methods: dict[str, Any], seeds: list[int]) -> dict[str, Any]:
         holds = None if len(known) < len(per_seed) else count >= HOLDS * len(seeds) - 1e-9
         out[key] = {"result": text, "seeds_holding": count, "seeds": len(seeds), "holds": holds}
     return out
+
+
+def rank_key(results_held: int, score: float) -> tuple[int, float]:
+    """The key that ranks readings for the default (sort ascending).
+
+    The most of the eight :data:`RESULTS` held first, ties by the lowest fidelity score
+    (docs/reproducing.md, "How we read the paper").
+    """
+    return (-int(results_held), float(score))
 
 
 def first_at_most(actions_mean: list[float], limit: float = FAST_ACTIONS) -> int | None:

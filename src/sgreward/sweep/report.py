@@ -24,7 +24,7 @@ import numpy as np
 from scipy import stats
 
 from sgreward._io import TempFiles
-from sgreward.experiment.fidelity import HOLDS
+from sgreward.experiment.fidelity import HOLDS, rank_key
 from sgreward.experiment.report import RANKINGS, summarize
 from sgreward.sweep.run import SweepResult
 
@@ -149,8 +149,17 @@ def _markdown(result: SweepResult, rows: list[dict[str, Any]], cells: list[dict[
     scored = [e for e in cells if e["fidelity"]["score"] is not None]
     if scored:
         best = min(scored, key=lambda e: e["fidelity"]["score"])
-        lines += ["", f"Closest to the paper: **{best['cell'].label}** "
-                  f"(score {best['fidelity']['score']:.4f})."]  # fmt: skip
+        first = min(scored, key=lambda e: rank_key(e["fidelity"]["results_held"],
+                                                   e["fidelity"]["score"]))  # fmt: skip
+        lines += [
+            "",
+            f"Closest to the paper: **{best['cell'].label}** "
+            f"(score {best['fidelity']['score']:.4f}).",
+            "",
+            f"First by the default's rule (the most results held, then the score): "
+            f"**{first['cell'].label}** ({first['fidelity']['results_held']} of 8, "
+            f"score {first['fidelity']['score']:.4f}).",
+        ]
     lines += [
         "",
         f"## Per design (seeds of {n} with the property; last-100 actions: mean and 95% "

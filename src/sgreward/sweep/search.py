@@ -44,7 +44,7 @@ from typing import Any
 from sgreward._io import write_atomic
 from sgreward.config import read_toml
 from sgreward.errors import ConfigError, SGRError
-from sgreward.experiment.fidelity import HOLDS, RESULTS
+from sgreward.experiment.fidelity import HOLDS, RESULTS, rank_key
 from sgreward.experiment.report import summarize
 from sgreward.sweep.run import run_sweep
 from sgreward.sweep.spec import sweep_from_dict
@@ -260,8 +260,8 @@ def _import_optuna() -> Any:
 
 
 def _rank_key(entry: Mapping[str, Any]) -> tuple[int, float]:
-    """Most results held first, then the lowest score."""
-    return (-int(entry["held"]), float(entry["score"]))
+    """Most results held first, then the lowest score (:func:`rank_key`)."""
+    return rank_key(entry["held"], entry["score"])
 
 
 def run_search(
