@@ -22,7 +22,7 @@ from sgreward.engines.reference import ReferenceGenerator
 from sgreward.envs import named_map, sensor_block
 from sgreward.envs.maps import OPEN_DETOUR_SQUARES, parse_square
 from sgreward.experiment import ExperimentSettings, run_one
-from sgreward.experiment.fidelity import RESULTS, rank_key, results
+from sgreward.experiment.fidelity import RESULTS, rank_key, results, seeds_needed
 from sgreward.experiment.settings import Interpretation
 
 CONFIG = sgreward.paper_config()
@@ -274,6 +274,10 @@ def test_readings_rank_by_results_held_then_by_score():
     readings = [(7, 0.1), (8, 0.3), (8, 0.2), (6, 0.01)]
     ranked = sorted(readings, key=lambda r: rank_key(*r))
     assert ranked == [(8, 0.2), (8, 0.3), (7, 0.1), (6, 0.01)]
+
+
+def test_a_result_holds_in_8_of_10_seeds_and_in_all_of_3():
+    assert [seeds_needed(n) for n in (1, 3, 5, 10, 20)] == [1, 3, 4, 8, 16]
 
 
 def test_never_converging_counts_as_latest():

@@ -18,6 +18,7 @@ The score (``summary.json``'s ``fidelity``) is computed from the run itself:
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -39,6 +40,7 @@ __all__ = [
     "rank_key",
     "results",
     "seed_record",
+    "seeds_needed",
 ]
 
 SGR_METHODS = ("PrevSGR", "PropSGR")
@@ -173,6 +175,11 @@ def _seed_holds(key: str, seed: str, methods: dict[str, Any]) -> bool | None:
     return bool(prev["converged"] and not prev["ideal"])
 
 
+def seeds_needed(seeds: int) -> int:
+    """The seeds of ``seeds`` in which a result must hold for it to hold (:data:`HOLDS`)."""
+    return math.ceil(HOLDS * seeds - 1e-9)
+
+
 def results(methods: dict[str, Any], seeds: list[int]) -> dict[str, Any]:
     """The eight results of :data:`RESULTS`, each counted over the seeds.
 
@@ -190,7 +197,7 @@ def results(methods: dict[str, Any], seeds: list[int]) -> dict[str, Any]:
         per_seed = [_seed_holds(key, str(seed), methods) for seed in seeds]
         known = [v for v in per_seed if v is not None]
         count = int(sum(known))
-        holds = None if len(known) < len(per_seed) else count >= HOLDS * len(seeds) - 1e-9
+        holds = None if len(known) < len(per_seed) else count >= seeds_needed(len(seeds))
         out[key] = {"result": text, "seeds_holding": count, "seeds": len(seeds), "holds": holds}
     return out
 

@@ -24,7 +24,7 @@ import numpy as np
 from scipy import stats
 
 from sgreward._io import TempFiles
-from sgreward.experiment.fidelity import HOLDS, rank_key
+from sgreward.experiment.fidelity import rank_key, seeds_needed
 from sgreward.experiment.report import RANKINGS, summarize
 from sgreward.sweep.run import SweepResult
 
@@ -129,7 +129,7 @@ def _markdown(result: SweepResult, rows: list[dict[str, Any]], cells: list[dict[
         "",
         f"R1-R8: the seeds of {n} in which each of the paper's eight results holds "
         "(`sgreward.experiment.fidelity.RESULTS`); a result holds in a cell where it holds "
-        f"in at least {math.ceil(HOLDS * n - 1e-9)} of them.",
+        f"in at least {seeds_needed(n)} of them.",
         "",
         "| cell | score | reward MAE Prev / Prop | M_E MAE Prev / Prop | R1-R8 | results held |",
         "|---|---|---|---|---|---|",

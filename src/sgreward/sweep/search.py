@@ -44,7 +44,7 @@ from typing import Any
 from sgreward._io import write_atomic
 from sgreward.config import read_toml
 from sgreward.errors import ConfigError, SGRError
-from sgreward.experiment.fidelity import HOLDS, RESULTS, rank_key
+from sgreward.experiment.fidelity import RESULTS, rank_key, seeds_needed
 from sgreward.experiment.report import summarize
 from sgreward.sweep.run import run_sweep
 from sgreward.sweep.spec import sweep_from_dict
@@ -220,13 +220,13 @@ def evaluate(
 
     Returns:
         ``{"score", "results" (per result: seeds holding, seeds, holds), "held",
-        "constraints"}``; the constraints are ``ceil(HOLDS * seeds) - holding`` per result.
+        "constraints"}``; the constraints are ``seeds_needed(seeds) - holding`` per result.
     """
     sweep = _cell_spec(spec, values, seeds)
     result = run_sweep(sweep, out / "runs", allow_changed=True, **backend)
     summary = summarize(result.experiment(sweep.cells[0]))
     fid = summary["fidelity"]
-    need = math.ceil(HOLDS * seeds - 1e-9)
+    need = seeds_needed(seeds)
     constraints = [float(need - r["seeds_holding"]) for r in fid["results"].values()]
     score = fid["score"]
     return {
