@@ -10,8 +10,11 @@ before any test runs (:func:`pytest_sessionstart`), so no test's time includes c
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import os
 import sys
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -98,6 +101,21 @@ def random_blocks(
             vib[rng.integers(0, n_inputs) :] = 0.0
         blocks.append(np.column_stack([vib, temp, coll]))
     return blocks
+
+
+#: The examples folder (scripts loaded as modules by :func:`load_example`).
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def load_example(name: str) -> ModuleType:
+    """``examples/<name>.py`` as a module (registered in ``sys.modules`` under ``name``)."""
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
 
 
 def linear_base() -> sgreward.SGRConfig:

@@ -22,26 +22,16 @@ from typing import Any
 import numpy as np
 import pytest
 
+from conftest import EXAMPLES, load_example
 from sgreward.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-EXAMPLES = ROOT / "examples"
 PAGES = [*sorted((ROOT / "docs").glob("*.md")), ROOT / "README.md"]
 FENCE = re.compile(r"^```(\w*)[^\n]*\n(.*?)^```[ \t]*$", re.S | re.M)
 NO_TEST = "<!-- no-test -->"
 RUN = "<!-- run -->"
 #: Optional dependencies: a page whose blocks import one is skipped where it is missing.
 OPTIONAL = ("stable_baselines3", "mujoco", "optuna", "dask")
-
-
-def load_example(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")

@@ -5,16 +5,14 @@ trial limit as a terminal, and the eight results of section 4.4 on hand-made sum
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import itertools
 import math
-from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
 
 import sgreward
+from conftest import load_example
 from sgreward import ConfigError, PredictorSpec, RewardGenerator, SensorSpec
 from sgreward.config import config_from_dict, dump_config
 from sgreward.core.indicators import magnitude
@@ -322,17 +320,6 @@ def test_known_gap_a_converged_agents_temperature_threshold_flips_prevsgr():
     assert x(np.array([0.118, m_20]), np.array([True, True])) > one
 
 
-def _r3_example() -> ModuleType:
-    """examples/r3_thresholds.py, which drives the generator along PrevSGR's route."""
-    path = Path(__file__).resolve().parents[1] / "examples" / "r3_thresholds.py"
-    spec = importlib.util.spec_from_file_location("r3_thresholds", path)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.parametrize(
     ("update", "scope", "gamma_e"),
     [
@@ -352,7 +339,7 @@ def test_known_gap_no_threshold_scope_gives_r3_with_the_papers_evaluations(updat
     that restarts every trial (or action) stays near delta0 at b, where the temperature
     evaluation falls below the vibration one: R3 fails. Measured with the shipped config and
     sensor model."""
-    example = _r3_example()
+    example = load_example("r3_thresholds")  # drives the generator along PrevSGR's route
     m = example.measure(update, scope, gamma_e, trials=300)
     two, one = m["two"], m["one"]  # ((3,b),up), ((5,b),down): mean (M*, M_E vib, M_E temp)
     x = sgreward.WeightedAverageIntegration()
