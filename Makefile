@@ -4,8 +4,13 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip --disable-pip-version-check -q
 OUT    ?= results
+# Every version of the test environment, as it passed (make lock refreshes it); empty: the
+# newest releases (make test-latest).
+LOCK   ?= requirements/test-lock.txt
+CONSTRAIN := $(if $(LOCK),-c $(LOCK))
+EXTRAS := test,sb3,mujoco,dask,optuna,docs,ros
 
-.PHONY: help install test test-fast lint typecheck pytest reproduce search bench sweeps paper-calibrated ant-config demo-ant clean
+.PHONY: help install test test-fast test-latest lock lint typecheck pytest reproduce search bench sweeps paper-calibrated ant-config demo-ant clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -13,21 +18,20 @@ help:  ## list the targets
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
-$(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(PIP) install -e .
+$(VENV)/.installed: pyproject.toml $(LOCK) | $(BIN)/python
+	$(PIP) install $(CONSTRAIN) -e .
 	$(BIN)/sgreward compile
 	touch $@
 
-$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(PIP) install torch==2.13.0
-	$(PIP) install -e '.[test,sb3,mujoco,dask,optuna,docs,ros]'
+$(VENV)/.installed-test: pyproject.toml $(LOCK) | $(BIN)/python
+	$(PIP) install $(CONSTRAIN) -e '.[$(EXTRAS)]'
 	touch $@
 
 install: $(VENV)/.installed  ## create .venv and install sgreward
 
 lint: $(VENV)/.installed-test  ## ruff lint and format check
-	$(BIN)/ruff check src tests benchmarks examples
-	$(BIN)/ruff format --check src tests benchmarks examples
+	$(BIN)/ruff check src tests benchmarks examples tools
+	$(BIN)/ruff format --check src tests benchmarks examples tools
 
 typecheck: $(VENV)/.installed-test  ## mypy --strict on the package, its examples and benchmarks
 	$(BIN)/mypy
@@ -39,6 +43,19 @@ test-fast: $(VENV)/.installed-test  ## the inner loop: pytest without the slow (
 	$(BIN)/python -m pytest -q -m "not slow"
 
 test: lint typecheck docs pytest  ## everything CI runs: ruff, mypy, the docs, pytest
+
+test-latest:  ## make test on the newest releases of everything (in .venv-latest): breakage seen early
+	rm -rf .venv-latest
+	grep '^torch==' $(LOCK) > .venv-latest.torch  # the CPU build: the newest torch is a CUDA one
+	$(MAKE) test VENV=.venv-latest LOCK=.venv-latest.torch
+
+lock:  ## refresh requirements/test-lock.txt from the newest releases, and show what changed
+	rm -rf .venv-lock
+	$(PYTHON) -m venv .venv-lock
+	grep '^torch==' $(LOCK) > .venv-lock.torch
+	.venv-lock/bin/python -m pip --disable-pip-version-check -q install -c .venv-lock.torch -e '.[$(EXTRAS)]'
+	.venv-lock/bin/python tools/write_lock.py .venv-lock requirements/test-lock.txt
+	rm -rf .venv-lock .venv-lock.torch
 
 .PHONY: docs
 docs: $(VENV)/.installed-test  ## the documentation site into site/ (mkdocs --strict: a broken link fails)
@@ -72,5 +89,5 @@ demo-ant: $(VENV)/.installed-test  ## PPO on the self-rewarding MuJoCo Ant, 3 re
 	$(BIN)/python examples/ant_sgr.py --out $(OUT)/ant
 
 clean:  ## remove the virtual environment and caches (numba's compiled kernels included)
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) .venv-latest .venv-lock .pytest_cache .mypy_cache .ruff_cache .hypothesis
 	find src -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -3,8 +3,8 @@
 The paper's path-learning grid (section 4) wrapped in :class:`sgreward.gym.reward.SGRReward`:
 the agent learns from ``r = r_EX + M*`` (Eq. 31), ``r_EX`` being the env's step and goal
 reward (Eq. 29) and ``M*`` what SGR makes of the vibration, temperature and collision
-sensors (Eqs. 1-17). Needs the optional extra: ``pip install torch==2.13.0`` (the CPU
-wheel) then ``pip install 'sgreward[sb3]'``. Stable-Baselines3 is imported inside the
+sensors (Eqs. 1-17). Needs the optional extra: ``pip install 'sgreward[sb3]'`` (on a
+CPU-only machine, torch's CPU wheel first). Stable-Baselines3 is imported inside the
 functions only, so ``import sgreward`` never needs it.
 
 Run ``python examples/sb3_pathgrid.py`` for a full run (DQN, 30,000 steps, a few minutes

@@ -352,7 +352,12 @@ def config_to_dict(config: SGRConfig) -> dict[str, Any]:
     """The config as the TOML document :func:`config_from_dict` reads back to an equal one."""
     doc: dict[str, Any] = {key: getattr(config, key) for key in _SCALARS}
     integration: dict[str, Any] = {"method": config.integration}
-    for method in (config.logarithmic, config.weighted_average, *config.extra_integrations):
+    methods: tuple[Any, ...] = (
+        config.logarithmic,
+        config.weighted_average,
+        *config.extra_integrations,
+    )
+    for method in methods:  # frozen dataclasses, each with its registry name
         integration[method.name] = dataclasses.asdict(method)
     doc["integration"] = integration
     doc["sensor"] = [

@@ -103,7 +103,8 @@ class ManualReward(gym.Wrapper[Any, Any, Any, Any]):
         seed: int | np.random.Generator | None = None,
         weights: ManualWeights = ManualWeights(),
     ):
-        if variant not in ("constant", "linear"):
+        given: object = variant  # callers without a type checker can pass anything
+        if given not in ("constant", "linear"):
             detail = f"variant must be 'constant' or 'linear', got {variant!r}"
             raise config_error("ManualReward", "variant", detail)
         super().__init__(env)
