@@ -12,7 +12,9 @@ An output folder in use by one run is refused to every other run at once
 (:func:`folder_lock`: ``fcntl.flock`` on ``DIR/.sgreward.lock``, which the kernel releases
 even when the holder is killed). Sensor logs are opened in one way for every reader
 (:func:`open_log`): regular files only, or ``-`` for standard input (at most
-:data:`MAX_STDIN_BYTES`), so that a device or a FIFO is refused instead of read forever.
+:data:`MAX_STDIN_BYTES`), so that a device or a FIFO is refused instead of read forever;
+other inputs (a bag's files) are checked the same way (:func:`check_regular`,
+:func:`read_regular`: regular files only, sizes checked before reading).
 """
 
 from __future__ import annotations
@@ -39,12 +41,14 @@ __all__ = [
     "MAX_STDIN_BYTES",
     "STDIN",
     "TempFiles",
+    "check_regular",
     "check_writable",
     "folder_lock",
     "log_header",
     "log_name",
     "open_log",
     "output_folder",
+    "read_regular",
     "remove_stale_temp_files",
     "write_atomic",
 ]
@@ -386,6 +390,49 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
+def _refuse_irregular(path: object, info: os.stat_result, hint: str, limit: int = -1) -> None:
+    """Refuse what is not a regular file (or is larger than ``limit`` bytes), naming it."""
+    if not stat.S_ISREG(info.st_mode):
+        raise SensorInputError(f"{path}: not a regular file ({_kind(info.st_mode)}); {hint}")
+    if 0 <= limit < info.st_size:
+        raise SensorInputError(f"{path}: {info.st_size} bytes, more than {limit}; {hint}")
+
+
+def check_regular(path: str | os.PathLike[str], hint: str, limit: int = -1) -> int:
+    """The size of ``path`` if it is a regular file (followed links), else refused unopened.
+
+    Raises:
+        SensorInputError: If it cannot be read, is not a regular file (a FIFO, a device,
+            a directory), or holds more than ``limit`` bytes (``limit >= 0``); ``hint``
+            says what to give instead.
+    """
+    try:
+        info = os.stat(path)
+    except OSError as exc:
+        raise SensorInputError(f"{path}: cannot read it: {exc.strerror}; {hint}") from None
+    _refuse_irregular(path, info, hint, limit)
+    return info.st_size
+
+
+def read_regular(path: str | os.PathLike[str], limit: int, hint: str) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes (a FIFO never blocks).
+
+    Raises:
+        SensorInputError: As :func:`check_regular`, checked on the opened file.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        raise SensorInputError(f"{path}: cannot read it: {exc.strerror}; {hint}") from None
+    with open(fd, "rb") as fh:
+        _refuse_irregular(path, os.fstat(fd), hint, limit)
+        data = fh.read(limit + 1)
+    if len(data) > limit:  # it grew since the check
+        raise SensorInputError(f"{path}: more than {limit} bytes; {hint}")
+    return data
+
+
 def open_log(path: str | os.PathLike[str], stdin_limit: int = MAX_STDIN_BYTES) -> IO[str]:
     """Open a CSV sensor log for reading (UTF-8, a BOM skipped).
 
@@ -407,12 +454,7 @@ def open_log(path: str | os.PathLike[str], stdin_limit: int = MAX_STDIN_BYTES) -
     except OSError as exc:
         raise SensorInputError(f"{path}: cannot read the log: {exc.strerror}") from None
     try:
-        mode = os.fstat(fd).st_mode
-        if not stat.S_ISREG(mode):
-            raise SensorInputError(
-                f"{path}: not a regular file ({_kind(mode)}); give a log file, or '-' to read "
-                "standard input"
-            )
+        _refuse_irregular(path, os.fstat(fd), "give a log file, or '-' to read standard input")
         if hasattr(os, "set_blocking"):
             os.set_blocking(fd, True)
         return open(fd, newline="", encoding="utf-8-sig", errors="surrogateescape")

@@ -31,7 +31,8 @@ def add_inspect_parser(
             "List the topics of a ROS 2 bag (a rosbag2 folder, sqlite3 or MCAP storage, or an "
             ".mcap file): message type, message count, whether it has header stamps, and "
             "the numeric fields a [[sensor]] can read (topic = ..., field = ...; sequences "
-            "sized by the topic's first message). Needs the [ros] extra."
+            "sized by the topic's first message; a type whose fields fan out is listed up to a "
+            "bound, with a note). Needs the [ros] extra."
         ),
     )
     p.add_argument("bag", metavar="BAG", help="a rosbag2 folder or an .mcap file")
@@ -76,10 +77,12 @@ def run_inspect(args: argparse.Namespace) -> int:
         print(f"\n{t.topic}  {t.msgtype}  {t.count} messages, {stamp}")
         fields = compact(t.fields)
         shown = fields if args.all else fields[:SHOWN_FIELDS]
-        if not fields:
+        if not fields and not t.note:
             print("  (no numeric fields)")
         for name in shown:
             print(f"  {name}")
         if len(shown) < len(fields):
             print(f"  ... {len(fields) - len(shown)} more (--all lists them)")
+        if t.note:
+            print(f"  ({t.note})")
     return 0

@@ -31,7 +31,11 @@ naming the topic, the field and what the type offers). Per message: a sequence i
 the end, a non-finite value, or a stamp before the previous one on its topic (or too late
 for the reorder window) raise the same error with the message's number, or with
 ``skip_bad=True`` skip the message and count it (``skipped``, and by reason in the
-summary).
+summary). A bag whose storage fails while it streams (a truncated sqlite3 database, a bad
+MCAP chunk) raises the same error naming the file and the message it stopped at, or with
+``skip_bad=True`` keeps the actions before the damage and counts the rest as one skip
+(reason ``damaged tail``). Every file of the bag must be a regular file, and
+``metadata.yaml`` valid (:mod:`sgreward.replay.bag_file`).
 
 The bag is streamed: memory does not grow with its length (rosbags reads the sqlite3
 rows and MCAP chunks one at a time; a row holds floats; the reorder window holds the
@@ -58,9 +62,9 @@ from pathlib import Path
 from typing import Any
 
 from sgreward.engines import SGRGenerator
-from sgreward.errors import ConfigError
+from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.actions import CHUNK_ROWS, _BadRow, _Row, _SensorNames
-from sgreward.replay.bag_file import TopicInfo, _Bag, inspect_bag, is_bag, open_bag
+from sgreward.replay.bag_file import BagDamaged, TopicInfo, _Bag, inspect_bag, is_bag, open_bag
 from sgreward.replay.bag_schema import NUMERIC_TYPES as NUMERIC_TYPES
 from sgreward.replay.bag_schema import (
     BagSensor,
@@ -110,6 +114,10 @@ class BagReading:
         clock_topic: The topic whose messages make inputs (default: the first sensor's).
         reorder_window: Seconds of header stamps held to merge topics in stamp order.
 
+    Every number is checked against a range its arithmetic can hold, with the range in
+    the message (``action_duration`` 1e-9 to 1e9 s, ``reorder_window`` 0 to 3600 s,
+    ``inputs_per_action`` 1 to 1e9), so a command line gets the checks with the reading.
+
     Raises:
         ConfigError: See :func:`~sgreward.replay.bag_stream.check_cuts`.
     """
@@ -126,6 +134,10 @@ class BagReading:
         check_cuts(
             self.inputs_per_action, self.action_duration, self.action_topic, self.reorder_window
         )
+        for name in ("action_field", "clock_topic"):
+            value = getattr(self, name)
+            if not (value is None and name == "clock_topic") and not isinstance(value, str):
+                raise ConfigError(f"evaluate_bag: {name} must be text, got {value!r}", field=name)
 
 
 #: The keyword options of :func:`evaluate_bag` and :func:`read_bag_blocks`.
@@ -249,19 +261,27 @@ class BagReplay(LogReplay):
             else:
                 bare = sorted(t for t in per_topic if not _stamp(bag.typestore, types[t]))
                 self.time_source = f"receive time (no header on {', '.join(bare)})"
-            for conn, received, raw in bag.messages(topics):
-                skip: _SkipMessage | None = None
-                try:
-                    self._take(bag, conn, received, raw, per_topic, order)
-                except _SkipMessage as exc:
-                    skip = exc
-                if skip is not None:
-                    self._skip(skip.reason, str(skip), skip.column)
-                    continue
-                for item in order.ready():
-                    row = self._apply(item, per_topic)
-                    if row is not None:
-                        yield row
+            try:
+                for conn, received, raw in bag.messages(topics):
+                    skip: _SkipMessage | None = None
+                    try:
+                        self._take(bag, conn, received, raw, per_topic, order)
+                    except _SkipMessage as exc:
+                        skip = exc
+                    if skip is not None:
+                        self._skip(skip.reason, str(skip), skip.column)
+                        continue
+                    for item in order.ready():
+                        row = self._apply(item, per_topic)
+                        if row is not None:
+                            yield row
+            except BagDamaged as exc:  # the rest of the bag cannot be read
+                if not self.skip_bad:
+                    raise SensorInputError(
+                        f"{exc} (pass --skip-bad / skip_bad=True to keep the actions before "
+                        "the damage)"
+                    ) from None
+                self._skip("damaged tail", str(exc), None)
             for item in order.drain():
                 row = self._apply(item, per_topic)
                 if row is not None:

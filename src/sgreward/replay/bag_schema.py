@@ -5,9 +5,10 @@ A sensor of a config names a ``topic`` and a ``field``, a path into the topic's 
 :class:`BagSensor` (:func:`bag_sensors`). Before any message is read, each path is checked
 against the bag's message definitions (:func:`check_sources`: an unknown topic, a missing
 field, an index past a fixed array's end, or a value that is not a number is refused,
-naming what the type offers, :func:`numeric_fields`); per message, :func:`_read` and
-:func:`_number` take the value. The bag itself is :mod:`sgreward.replay.bag_file`; the
-replay :mod:`sgreward.replay.bag`.
+naming what the type offers, :func:`numeric_fields`, which visits at most
+:data:`MAX_FIELDS_VISITED` fields, however far the type fans out); per message,
+:func:`_read` and :func:`_number` take the value. The bag itself is
+:mod:`sgreward.replay.bag_file`; the replay :mod:`sgreward.replay.bag`.
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ NUMERIC_TYPES = frozenset(
 _FIELD = re.compile(r"[A-Za-z_]\w*(?:\[\d+\])*(?:\.[A-Za-z_]\w*(?:\[\d+\])*)*", re.ASCII)
 _PART = re.compile(r"([A-Za-z_]\w*)|\[(\d+)\]", re.ASCII)
 _MAX_DEPTH = 8
+#: Most fields (and sequence elements) one listing of a type's numeric fields visits: a
+#: definition of a few hundred bytes can fan out to millions of paths (9 levels of 7
+#: sub-messages), so a listing stops there and says so (:func:`field_listing`).
+MAX_FIELDS_VISITED = 100_000
 
 
 def parse_field(text: str) -> tuple[str | int, ...]:
@@ -102,6 +107,36 @@ def _fields_of(store: Any, msgtype: str) -> list[tuple[str, Any]]:
     return fields
 
 
+def undefined_types(store: Any, msgtypes: set[str]) -> dict[str, str]:
+    """``{message type: a type it uses that the typestore lacks}``, for the types lacking one.
+
+    Each distinct type is visited once, so a fan-out costs nothing here.
+    """
+    from rosbags.interfaces import Nodetype
+
+    lacking: dict[str, str | None] = {}
+
+    def missing(msgtype: str, stack: tuple[str, ...]) -> str | None:
+        if msgtype in lacking:
+            return lacking[msgtype]
+        if msgtype not in store.fielddefs:
+            lacking[msgtype] = msgtype
+            return msgtype
+        lacking[msgtype] = None  # a type that uses itself is not a missing one
+        for _, (kind, detail) in _fields_of(store, msgtype):
+            if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+                kind, detail = detail[0]
+            if kind == Nodetype.NAME and detail not in stack:
+                found = missing(detail, (*stack, msgtype))
+                if found is not None:
+                    lacking[msgtype] = found
+                    return found
+        return None
+
+    out = {t: missing(t, ()) for t in sorted(msgtypes)}
+    return {t: m for t, m in out.items() if m is not None}
+
+
 def _resolve(store: Any, msgtype: str, parts: tuple[str | int, ...]) -> str | None:
     """Check a field path against the message type: None if numeric, else what is wrong."""
     from rosbags.interfaces import Nodetype
@@ -133,7 +168,7 @@ def _resolve(store: Any, msgtype: str, parts: tuple[str | int, ...]) -> str | No
             return None
         return f"{whole} is a {detail[0]}, not a number"
     if kind == Nodetype.NAME:
-        numeric = numeric_fields(store, detail)
+        numeric = numeric_fields(store, detail, limit=12)
         return f"{whole} is a message ({detail}), not a number: give one of its numeric fields " + (
             ", ".join(_show((*parts, *n)) for n in numeric[:12]) or "(it has none)"
         )
@@ -141,28 +176,70 @@ def _resolve(store: Any, msgtype: str, parts: tuple[str | int, ...]) -> str | No
 
 
 def numeric_fields(
-    store: Any, msgtype: str, sample: Any = None, depth: int = 0
+    store: Any, msgtype: str, sample: Any = None, limit: int | None = None
 ) -> list[tuple[str | int, ...]]:
-    """The numeric leaf paths of a message type; a sample message sizes its sequences."""
+    """The numeric leaf paths of a message type; a sample message sizes its sequences.
+
+    At most ``limit`` paths, from at most :data:`MAX_FIELDS_VISITED` fields visited
+    (:func:`field_listing` says whether the listing is complete).
+    """
+    return field_listing(store, msgtype, sample, limit)[0]
+
+
+def field_listing(
+    store: Any, msgtype: str, sample: Any = None, limit: int | None = None
+) -> tuple[list[tuple[str | int, ...]], bool]:
+    """:func:`numeric_fields`, and whether it is complete (False: a bound stopped it)."""
+    out: list[tuple[str | int, ...]] = []
+    budget = [MAX_FIELDS_VISITED, -1 if limit is None else limit]
+    complete = _walk(store, msgtype, sample, 0, (), out, budget)
+    return out, complete
+
+
+def _walk(
+    store: Any,
+    msgtype: str,
+    sample: Any,
+    depth: int,
+    prefix: tuple[str | int, ...],
+    out: list[tuple[str | int, ...]],
+    budget: list[int],
+) -> bool:
+    """Append the numeric leaves under ``prefix``; False once a bound is reached.
+
+    ``budget`` is ``[fields left to visit, paths left to list (-1: no bound)]``.
+    """
     from rosbags.interfaces import Nodetype
 
-    out: list[tuple[str | int, ...]] = []
-    if depth > _MAX_DEPTH:
-        return out
+    if depth > _MAX_DEPTH or msgtype not in store.fielddefs:
+        return True
+
+    def add(path: tuple[str | int, ...]) -> bool:
+        out.append(path)
+        budget[1] -= 1
+        return budget[1] != 0
+
     for name, (kind, detail) in _fields_of(store, msgtype):
+        budget[0] -= 1
+        if budget[0] < 0:
+            return False
         value = getattr(sample, name, None) if sample is not None else None
         if kind == Nodetype.BASE:
-            if detail[0] in NUMERIC_TYPES:
-                out.append((name,))
+            if detail[0] in NUMERIC_TYPES and not add((*prefix, name)):
+                return False
         elif kind == Nodetype.NAME:
-            out += [(name, *sub) for sub in numeric_fields(store, detail, value, depth + 1)]
+            if not _walk(store, detail, value, depth + 1, (*prefix, name), out, budget):
+                return False
         else:
             (inner, inner_detail), length = detail
             if kind == Nodetype.SEQUENCE:
                 length = len(value) if value is not None else 0
             if inner == Nodetype.BASE and inner_detail[0] in NUMERIC_TYPES:
-                out += [(name, i) for i in range(length)]
-    return out
+                for i in range(length):
+                    budget[0] -= 1
+                    if budget[0] < 0 or not add((*prefix, name, i)):
+                        return False
+    return True
 
 
 def _read(msg: Any, parts: tuple[str | int, ...]) -> Any:
@@ -249,11 +326,19 @@ def check_sources(
             field="clock_topic",
         )
     types = {t: topics[t][0] for t, _ in needed}
+    for topic, msgtype in types.items():
+        lacking = undefined_types(store, {msgtype}).get(msgtype)
+        if lacking is not None:
+            raise SensorInputError(
+                f"{path}: topic {topic!r}: its message type {msgtype} uses {lacking}, which "
+                "the bag does not define and is no standard ROS 2 type (record the bag with "
+                "its message definitions)"
+            )
     resolved = list(parts)
     for k, (s, sensor_parts) in enumerate(zip(sensors, parts, strict=True)):
         msgtype = types[s.topic]
         if not sensor_parts:  # no field: the message's only number
-            numeric = numeric_fields(store, msgtype)
+            numeric = numeric_fields(store, msgtype, limit=21)
             if len(numeric) != 1:
                 raise SensorInputError(
                     f"{path}: topic {s.topic!r} ({msgtype}), sensor {s.name!r}: give "

@@ -26,6 +26,13 @@ from sgreward.replay.bag_schema import BagSensor, _number, _read
 
 #: Default seconds of stamps held to merge topics in stamp order.
 REORDER_WINDOW = 1.0
+#: The reorder window's range, seconds: the window holds its messages in memory.
+REORDER_RANGE = (0.0, 3600.0)
+#: An action's duration, seconds: from a nanosecond (a stamp's unit) to about 31 years,
+#: so that an input's window number, ``(t - t0) / seconds``, stays an exact integer.
+DURATION_RANGE = (1e-9, 1e9)
+#: Inputs per action (each action's inputs are held until it is evaluated).
+INPUTS_RANGE = (1, 10**9)
 
 
 @dataclass(order=True)
@@ -202,6 +209,17 @@ def duration_actions(
         yield "end", None
 
 
+def _seconds(name: str, value: object, bounds: tuple[float, float], why: str) -> None:
+    low, high = bounds
+    number = value if isinstance(value, int | float) and not isinstance(value, bool) else None
+    if number is None or not (math.isfinite(number) and low <= number <= high):
+        raise ConfigError(
+            f"evaluate_bag: {name} must be >= {low:g} and <= {high:g} seconds ({why}), "
+            f"got {value!r}",
+            field=name,
+        )
+
+
 def check_cuts(
     inputs_per_action: int | None,
     action_duration: float | None,
@@ -211,9 +229,10 @@ def check_cuts(
     """Check how a bag's inputs are cut into actions, and the reorder window.
 
     Raises:
-        ConfigError: Unless exactly one of ``inputs_per_action`` (an integer >= 1),
-            ``action_duration`` (seconds > 0) and ``action_topic`` is given, or if
-            ``reorder_window`` is not a number of seconds >= 0.
+        ConfigError: Unless exactly one of ``inputs_per_action`` (an integer in
+            :data:`INPUTS_RANGE`), ``action_duration`` (seconds in :data:`DURATION_RANGE`)
+            and ``action_topic`` is given, or if ``reorder_window`` is not a number of
+            seconds in :data:`REORDER_RANGE`; each message gives the range.
     """
     given = [x is not None for x in (inputs_per_action, action_duration, action_topic)]
     if sum(given) != 1:
@@ -223,15 +242,17 @@ def check_cuts(
             field="inputs_per_action",
         )
     check_inputs_per_action("evaluate_bag", inputs_per_action)
-    if action_duration is not None and not (
-        isinstance(action_duration, int | float)
-        and math.isfinite(action_duration)
-        and action_duration > 0
-    ):
+    if inputs_per_action is not None and inputs_per_action > INPUTS_RANGE[1]:
         raise ConfigError(
-            f"evaluate_bag: action_duration must be a number of seconds > 0, got "
-            f"{action_duration!r}",
-            field="action_duration",
+            f"evaluate_bag: inputs_per_action must be an integer in [1, {INPUTS_RANGE[1]}], "
+            f"got {inputs_per_action!r}",
+            field="inputs_per_action",
         )
-    if not (math.isfinite(reorder_window) and reorder_window >= 0):
-        raise ConfigError(f"evaluate_bag: reorder_window must be >= 0, got {reorder_window!r}")
+    if action_duration is not None:
+        _seconds("action_duration", action_duration, DURATION_RANGE, "a nanosecond to 31 years")
+    _seconds("reorder_window", reorder_window, REORDER_RANGE, "its messages are held in memory")
+    if action_topic is not None and not isinstance(action_topic, str):
+        raise ConfigError(
+            f"evaluate_bag: action_topic must be a topic name, got {action_topic!r}",
+            field="action_topic",
+        )
