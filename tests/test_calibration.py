@@ -117,7 +117,13 @@ def test_clear_errors():
     with pytest.raises(ConfigError, match=r"sensor 'flat' is constant \(7\.0\).*give its range"):
         fit_calibration(constant, ["vib", "flat"], false_alarm=1e-2, base=linear_base())
     with pytest.raises(ConfigError, match="too little normal data"):
-        fit_calibration(normal[:40], robot.sensors(), false_alarm=1e-3, base=linear_base())
+        fit_calibration(
+            normal[:40], robot.sensors(), false_alarm=1e-3, base=linear_base(), small_log="refuse"
+        )
+    with pytest.raises(ConfigError, match=r"too little normal data.*at least 20 for a conserv"):
+        fit_calibration(normal[:19], robot.sensors(), false_alarm=1e-3, base=linear_base())
+    with pytest.raises(ConfigError, match="small_log must be one of bound, refuse"):
+        fit_calibration(normal, robot.sensors(), base=linear_base(), small_log="guess")
     broken = [b.copy() for b in normal]
     broken[5][3, 1] = np.nan
     with pytest.raises(SensorInputError, match="normal action 5, input 3, column 1 is not finite"):

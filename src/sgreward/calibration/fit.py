@@ -30,6 +30,17 @@ tail beyond the data):
   higher crossing than ``(max + m) / 2`` to keep its rate (readings never reach the
   raised part, so nothing is clipped that was not before).
 
+Small logs (beyond the paper's text, which sets no constant from data): a log with too few
+actions for a test's rate (:func:`sgreward.calibration.tail.min_samples`) is refused with
+``small_log="refuse"``; by default (``"bound"``) the test gets the conservative empirical
+bound (method ``"bound"``), and the report says what the log can and cannot show
+(:func:`sgreward.calibration.report.support`): a rate of 0 in sample on ``n`` actions only
+says the rate is below ``3 / n`` (95%), and a bound or capped threshold's own rate is
+unknown below ``1 / n``.
+:attr:`Calibration.blocks` is the rate the log supports out of sample, the tests on time
+blocks held out in turn (:mod:`sgreward.calibration.blocks`): stated before any evaluation,
+for a machine whose later normal operation drifts from the log.
+
 Thresholds the data cannot support are capped (:func:`sgreward.calibration.tail.tail_quantile`):
 where a fitted tail puts a test's threshold beyond the empirical bound, the bound is used
 instead and the test's method is ``"capped"`` (:attr:`SensorCalibration.methods`), so that
@@ -63,12 +74,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from sgreward._types import FloatArray
 from sgreward._validation import check_number, real_array
+from sgreward.calibration.blocks import BlockEstimate, block_estimate, statistics
 from sgreward.calibration.maxima import _errors_and_zeros, _measure
 from sgreward.calibration.tail import TailEstimate, tail_quantile
 from sgreward.calibration.thresholds import (
@@ -81,6 +93,7 @@ from sgreward.calibration.thresholds import (
 )
 from sgreward.calibration.thresholds import FLOOR_SHARE as FLOOR_SHARE
 from sgreward.config import SGRConfig, paper_config
+from sgreward.core.generator import RewardGenerator
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.log import warming_up
@@ -97,6 +110,8 @@ __all__ = [
 
 #: The indicators a calibration sets, in the order of the rates it reports.
 INDICATORS = ("magnitude", "predictability", "no_input")
+#: What ``small_log`` may be: a too short log's tests at the conservative bound, or refused.
+SMALL_LOG_CHOICES = ("bound", "refuse")
 
 
 @dataclass(frozen=True)
@@ -176,6 +191,10 @@ class Calibration:
             warm-up actions left out.
         warmup: Leading actions during which some sensor was warming up.
         warmup_alarms: Of those, how many indicated danger (never counted as alarms).
+        blocks: The rate the log supports out of sample (time blocks held out in turn,
+            :mod:`sgreward.calibration.blocks`), or None if it is too short to say.
+        generator: The generator as it stands after the log (thresholds, histories and
+            fits learned): ``sgreward calibrate --state`` saves it for ``evaluate``.
     """
 
     config: SGRConfig
@@ -185,6 +204,15 @@ class Calibration:
     measured: float
     warmup: int = 0
     warmup_alarms: int = 0
+    blocks: BlockEstimate | None = None
+    generator: RewardGenerator | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def tests(self) -> int:
+        """The (sensor, indicator) tests that share the rate (Bonferroni)."""
+        return sum(1 for s in self.sensors for rate in s.rate if rate > 0) + sum(
+            1 for s in self.sensors if s.direction == "both"
+        )
 
     @property
     def capped(self) -> list[tuple[str, str]]:
@@ -269,6 +297,7 @@ def fit_calibration(
     choose_predictor: bool = True,
     directions: str | None = None,
     progress: Callable[[str], None] | None = None,
+    small_log: str = "bound",
 ) -> Calibration:
     """Calibrate every sensor from normal operation; see the module docstring.
 
@@ -294,10 +323,14 @@ def fit_calibration(
             own (a given SensorSpec's, else ``base``'s sensor of that name, else "above").
         progress: Called with one line as each phase finishes (the command line prints
             them: a long log takes minutes).
+        small_log: Where the log has too few actions for a test's rate: ``"bound"`` (the
+            conservative empirical bound,
+            :func:`sgreward.calibration.report.support` says what that means) or
+            ``"refuse"``.
 
     Raises:
-        ConfigError: On too little data for the rate, a constant sensor without a given
-            range, or a bad argument.
+        ConfigError: On too little data for the rate (``small_log="refuse"``, or fewer
+            than 20 actions), a constant sensor without a given range, or a bad argument.
         SensorInputError: On malformed or non-finite normal data.
     """
     alpha = check_number("calibrate", "false_alarm", false_alarm, gt=0, le=0.5)
@@ -307,6 +340,13 @@ def fit_calibration(
             f"{directions!r}",
             field="directions",
         )
+    if small_log not in SMALL_LOG_CHOICES:
+        raise ConfigError(
+            f"calibrate: small_log must be one of {', '.join(SMALL_LOG_CHOICES)}, got "
+            f"{small_log!r}",
+            field="small_log",
+        )
+    cons = small_log == "bound"
     base = paper_config() if base is None else base
     templates = {spec.name: spec for spec in base.sensors}
     named = [_spec_for(s) for s in sensors]
@@ -318,7 +358,7 @@ def fit_calibration(
     kinds, chosen, tests = classify(named, data, directions, templates)
     p = alpha / tests  # Bonferroni: each test's share of the rate
     levels = [
-        magnitude_spec(blocks, data, j, item, templates, base, chosen[j][0], p)
+        magnitude_spec(blocks, data, j, item, templates, base, chosen[j][0], p, cons)
         for j, item in enumerate(named)
     ]
     specs = [lv.spec for lv in levels]
@@ -326,22 +366,22 @@ def fit_calibration(
     err_max, zero_max = _errors_and_zeros(blocks, specs, base)
     say("prediction errors and zero runs over the log (Eqs. 4, 8)")
     error_tails = [
-        tail_quantile(e, p, f"prediction error of {spec.name!r}")
+        tail_quantile(e, p, f"prediction error of {spec.name!r}", cons)
         for spec, e in zip(specs, err_max, strict=True)
     ]
     replaced: list[float | None] = [None] * len(specs)
     if choose_predictor:
         specs, err_max, error_tails, replaced = choose_predictors(
-            blocks, specs, err_max, error_tails, p, base
+            blocks, specs, err_max, error_tails, p, base, cons
         )
         say("the predictor of each SVR sensor chosen (SVR or linear AR)")
     errors = [t.value for t in error_tails]
-    final, errors, zeros, zero_tails = finish_specs(specs, kinds, errors, zero_max, p)
+    final, errors, zeros, zero_tails = finish_specs(specs, kinds, errors, zero_max, p, cons)
     config = base.replace(sensors=tuple(final), source=None)
     lengths = [block.shape[0] for block in blocks]
     warmups = [warmup_actions(lengths, spec) for spec in config.sensors]
     warmup = max(warmups)
-    measured, any_rate, warmup_alarms = _measure(blocks, config, warmup)
+    measured, any_rate, warmup_alarms, warmed = _measure(blocks, config, warmup)
     say("false-alarm rates measured on the log")
     out = tuple(
         _sensor_result(
@@ -356,7 +396,10 @@ def fit_calibration(
         )
         for j in range(len(final))
     )
-    return Calibration(config, out, alpha, len(blocks), any_rate, warmup, warmup_alarms)
+    estimate = block_estimate(statistics(out), p, warmup)
+    return Calibration(
+        config, out, alpha, len(blocks), any_rate, warmup, warmup_alarms, estimate, warmed
+    )
 
 
 def _sensor_result(

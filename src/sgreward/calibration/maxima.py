@@ -49,7 +49,9 @@ class _Magnitude:
     minima: FloatArray
 
 
-def _magnitude(blocks: list[FloatArray], j: int, p: float, name: str, beta: float) -> _Magnitude:
+def _magnitude(
+    blocks: list[FloatArray], j: int, p: float, name: str, beta: float, conservative: bool = False
+) -> _Magnitude:
     """Column ``j`` under Eqs. 1-3: the level, both tails of ``mu``, ``delta``'s range.
 
     ``delta`` (Eq. 3) follows the running means from ``delta0 = m``; its lowest value
@@ -69,8 +71,8 @@ def _magnitude(blocks: list[FloatArray], j: int, p: float, name: str, beta: floa
     level = float(np.concatenate([b[:, j] for b in blocks]).mean())
     # delta_t = delta_{t-1} + beta (mu_t - delta_{t-1}), from delta0 = m (a linear filter)
     delta, _ = signal.lfilter([beta], [1.0, beta - 1.0], mu, zi=[(1.0 - beta) * level])
-    theta = tail_quantile(maxima, p, f"running mean of {name!r}")
-    flipped = tail_quantile(-minima, p, f"running mean of {name!r} (below)")
+    theta = tail_quantile(maxima, p, f"running mean of {name!r}", conservative)
+    flipped = tail_quantile(-minima, p, f"running mean of {name!r} (below)", conservative)
     lower = dataclasses.replace(
         flipped, value=-flipped.value, bound=-flipped.bound, largest=-flipped.largest,
         fitted=None if flipped.fitted is None else -flipped.fitted,
@@ -113,11 +115,12 @@ def _errors_and_zeros(
 
 def _measure(
     blocks: list[FloatArray], config: SGRConfig, warmup: int = 0
-) -> tuple[list[tuple[float, float, float]], float, int]:
+) -> tuple[list[tuple[float, float, float]], float, int, RewardGenerator]:
     """In sample: per sensor, the share of actions each indicator fired on; any sensor.
 
     The share of any sensor leaves the first ``warmup`` actions out; the third value is
-    how many of those indicated danger.
+    how many of those indicated danger; the fourth the generator as it stands after the
+    log (thresholds, histories and fits learned: ``sgreward calibrate --state``).
     """
     gen = RewardGenerator.from_config(config)
     n = len(config.sensors)
@@ -140,4 +143,5 @@ def _measure(
         [tuple(float(v) for v in row) for row in rates],  # type: ignore[misc]
         any_active / counted,
         warmup_alarms,
+        gen,
     )

@@ -28,7 +28,7 @@ from sgreward.config import dump_config
 from sgreward.core.indicators import magnitude, no_input, predictability
 from sgreward.core.sensor import SensorSpec
 
-__all__ = ["calibration_summary", "capped_lines", "write_calibration"]
+__all__ = ["calibration_summary", "capped_lines", "support", "write_calibration"]
 
 
 def calibration_summary(cal: Calibration) -> dict[str, Any]:
@@ -79,6 +79,16 @@ def calibration_summary(cal: Calibration) -> dict[str, Any]:
         "warmup_alarms": cal.warmup_alarms,
         "capped": [{"sensor": name, "test": test} for name, test in cal.capped],
         "directions": {found.name: found.direction for found in cal.sensors},
+        "tests": cal.tests,
+        "held_out_blocks": None
+        if cal.blocks is None
+        else {
+            "rate": cal.blocks.rate,
+            "worst": cal.blocks.worst,
+            "rates": list(cal.blocks.rates),
+            "actions": list(cal.blocks.actions),
+        },
+        "support": support(cal),
         "sensors": sensors,
     }
 
@@ -128,6 +138,55 @@ def capped_lines(cal: Calibration) -> list[str]:
     return lines
 
 
+def support(cal: Calibration) -> list[str]:
+    """What a calibration's log can and cannot show about its rate, one sentence each.
+
+    ``n`` actions after the warm-up resolve rates down to ``1 / n`` only: a rate of 0 in
+    sample says the rate is below ``3 / n`` at 95% confidence (the rule of three); a test
+    whose threshold is the conservative bound or a capped tail has an own rate that the log
+    cannot measure below ``1 / n``; and with ``t`` tests the empirical quantile needs
+    ``n p >= 10`` at each test's rate ``p = false_alarm / t``, i.e. ``false_alarm >= 10 t /
+    n``.
+    """
+    n = max(cal.n_actions - cal.warmup, 1)
+    tests = max(cal.tests, 1)
+    lines = []
+    if cal.measured == 0:
+        lines.append(
+            f"no normal action of {n} indicated danger in sample: this says the rate is below "
+            f"{min(3.0 / n, 1.0):.2g} (95%, 3/n), not that it is {cal.false_alarm:g} or 0; the "
+            f"log cannot show a rate below 1/n = {1.0 / n:.2g}"
+        )
+    weak = [(s.name, test) for s in cal.sensors for test, m in s.methods.items() if m == "bound"]
+    if weak or cal.capped:
+        lines.append(
+            f"{len(weak)} thresholds at the conservative bound (too few actions for the rate) "
+            f"and {len(cal.capped)} capped: each lies beyond every normal value, and its own "
+            f"rate is below 1/n = {1.0 / n:.2g} but not known more closely from this log"
+        )
+    need = 10.0 * tests / n
+    if cal.false_alarm < need:
+        actions = math.ceil(10.0 * tests / cal.false_alarm)
+        lines.append(
+            (
+                f"every threshold empirical needs false_alarm >= {need:.2g}"
+                if need <= 0.5
+                else "no false_alarm up to 0.5 makes every threshold empirical"
+            )
+            + f" (10 x {tests} tests / {n} actions), or {actions} normal actions at "
+            f"{cal.false_alarm:g}"
+        )
+    if cal.blocks is not None:
+        b = cal.blocks
+        lines.append(
+            f"held out across {len(b.rates)} time blocks of the log, the tests fire on "
+            f"{b.rate:.2g} of normal actions (blocks: "
+            + ", ".join(f"{r:.2g}" for r in b.rates)
+            + f"; requested {cal.false_alarm:g}): expect about this on later normal operation"
+        )
+    return lines
+
+
 def _rate(v: float) -> str:
     return "off" if v == 0 else f"{v:.2e}"
 
@@ -171,6 +230,9 @@ def _markdown(cal: Calibration, summary: dict[str, Any], out: Path) -> str:
     ]
     if capped:
         lines += ["", "## Capped thresholds", "", *(f"* {line}." for line in capped)]
+    said = support(cal)
+    if said:
+        lines += ["", "## What this log supports", "", *(f"* {line}." for line in said)]
     lines += [
         "",
         "## Directions of Eq. 1",

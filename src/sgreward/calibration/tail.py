@@ -16,6 +16,13 @@ on a sensor whose maximum was 15,164). :func:`tail_quantile` therefore caps the 
 value at an empirical bound, the median of the maxima plus :data:`CAP_FACTOR` times the
 largest maximum's distance from it, and says which method it used
 (:class:`TailEstimate`: ``"empirical"``, ``"gpd"`` or ``"capped"``).
+
+A log too short for a rate (fewer than :func:`min_samples` maxima: at a rate of 1e-3 split
+over 28 tests, 1,400 actions) is refused by default. With ``conservative=True`` it gets the
+empirical bound itself instead (method ``"bound"``), at least :data:`MIN_BOUND_ACTIONS`
+maxima: a threshold beyond every normal value seen by twice the largest one's distance
+from the median, so the test fires less often than the rate asked (its own rate is not
+known below ``1 / n``; the calibration's report says so).
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from sgreward.errors import ConfigError
 __all__ = [
     "CAP_FACTOR",
     "EMPIRICAL_EXCEEDANCES",
+    "MIN_BOUND_ACTIONS",
     "MIN_EXPECTED",
     "TAIL_METHODS",
     "TailEstimate",
@@ -49,7 +57,9 @@ MIN_EXPECTED = 0.05
 #: capped there: the data support no threshold that far out.
 CAP_FACTOR = 3.0
 #: How :func:`tail_quantile` found its value.
-TAIL_METHODS: tuple[str, ...] = ("empirical", "gpd", "capped")
+TAIL_METHODS: tuple[str, ...] = ("empirical", "gpd", "capped", "bound")
+#: Fewest maxima the conservative bound is set from (``conservative=True``).
+MIN_BOUND_ACTIONS = 20
 _TAIL_SHARE = 0.05
 _MIN_TAIL = 20
 
@@ -61,8 +71,9 @@ class TailEstimate:
     Attributes:
         value: The quantile used (capped, if ``method == "capped"``).
         method: ``"empirical"`` (enough exceedances in the data), ``"gpd"`` (a generalized
-            Pareto tail beyond them) or ``"capped"`` (the fitted tail lay beyond the
-            empirical bound, ``value`` is that bound).
+            Pareto tail beyond them), ``"capped"`` (the fitted tail lay beyond the
+            empirical bound, ``value`` is that bound) or ``"bound"`` (too few maxima for
+            the rate: the empirical bound, conservatively).
         fitted: The generalized Pareto quantile before any cap (``None`` if empirical;
             ``inf`` if the fit gave no finite quantile).
         bound: The empirical bound ``median + CAP_FACTOR (max - median)`` of the maxima.
@@ -98,28 +109,40 @@ def upper_quantile(maxima: FloatArray, p: float, what: str = "statistic") -> flo
     return tail_quantile(maxima, p, what).value
 
 
-def tail_quantile(maxima: FloatArray, p: float, what: str = "statistic") -> TailEstimate:
+def tail_quantile(
+    maxima: FloatArray, p: float, what: str = "statistic", conservative: bool = False
+) -> TailEstimate:
     """The value a per-action maximum exceeds with probability ``p``, and how it was found.
 
     Args:
         maxima: One maximum per action of normal operation, finite.
         p: The exceedance probability, in (0, 1).
         what: What the maxima are, for the error message.
+        conservative: Where there are too few maxima for ``p`` (but at least
+            :data:`MIN_BOUND_ACTIONS`), return the empirical bound (method ``"bound"``)
+            instead of refusing.
 
     Returns:
         A :class:`TailEstimate`; its value is at least ``max(maxima)`` and at most the
         empirical bound ``median + CAP_FACTOR (max - median)`` unless empirical.
 
     Raises:
-        ConfigError: If there are fewer than :func:`min_samples` maxima.
+        ConfigError: If there are fewer than :func:`min_samples` maxima (with
+            ``conservative``: fewer than :data:`MIN_BOUND_ACTIONS`).
     """
     x = np.sort(np.asarray(maxima, dtype=np.float64))
     n = x.shape[0]
+    if conservative and MIN_BOUND_ACTIONS <= n < min_samples(p):
+        largest = float(x[-1])
+        median = float(np.median(x))
+        bound = median + CAP_FACTOR * (largest - median)
+        return TailEstimate(max(bound, largest), "bound", None, bound, largest)
     if n < min_samples(p):
+        floor = f" (at least {MIN_BOUND_ACTIONS} for a conservative bound)" if conservative else ""
         raise ConfigError(
             f"too little normal data to set a false-alarm rate of {p:.2g} per action for "
-            f"the {what}: {n} actions, need at least {min_samples(p)}; record more normal "
-            "operation or ask for a larger false_alarm",
+            f"the {what}: {n} actions, need at least {min_samples(p)}{floor}; record more "
+            "normal operation or ask for a larger false_alarm",
             field="false_alarm",
         )
     largest = float(x[-1])

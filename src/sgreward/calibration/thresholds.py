@@ -111,17 +111,19 @@ def magnitude_spec(
     base: SGRConfig,
     direction: str,
     p: float,
+    conservative: bool = False,
 ) -> _Level:
     """Sensor ``j``'s range and Eq. 1's constants at the test rate ``p`` (Eqs. 1-3).
 
     ``max = 2 theta - delta_low`` puts Eq. 1's crossing at ``theta`` or above it (below:
     ``max >= 3 delta_high - 2 theta_below``; both: the larger), and ``N`` gives
     ``E_M(m) = 1 - p`` and ``E_M(max) = p``; a given range is kept, ``max`` raised if
-    needed.
+    needed; ``conservative``: a log too short for ``p`` gets the empirical bound
+    (:func:`~sgreward.calibration.tail.tail_quantile`).
     """
     name, given = named
     template = templates.get(name, base.sensors[0])
-    mag = _magnitude(blocks, j, p, name, template.beta)
+    mag = _magnitude(blocks, j, p, name, template.beta, conservative)
     level, theta_tail, delta_low, mu_max = mag.level, mag.upper, mag.delta_low, mag.maxima
     theta = theta_tail.value
     low = float(min(0.0, data[:, j].min()))
@@ -167,6 +169,7 @@ def choose_predictors(
     error_tails: list[TailEstimate],
     p: float,
     base: SGRConfig,
+    conservative: bool = False,
 ) -> tuple[list[SensorSpec], list[FloatArray], list[TailEstimate], list[float | None]]:
     """Where a sensor's predictor is the SVR, the linear AR one if its error tail is narrower.
 
@@ -190,7 +193,7 @@ def choose_predictors(
     ]
     err_linear, _ = _errors_and_zeros([block[:, svr] for block in blocks], linear, base)
     for j, spec_linear, err in zip(svr, linear, err_linear, strict=True):
-        linear_tail = tail_quantile(err, p, f"prediction error of {specs[j].name!r}")
+        linear_tail = tail_quantile(err, p, f"prediction error of {specs[j].name!r}", conservative)
         if linear_tail.value < error_tails[j].value:
             replaced[j] = error_tails[j].value
             specs[j], err_max[j], error_tails[j] = spec_linear, err, linear_tail
@@ -203,6 +206,7 @@ def finish_specs(
     errors: list[float],
     zero_max: list[FloatArray],
     p: float,
+    conservative: bool = False,
 ) -> tuple[list[SensorSpec], list[float], list[float], list[TailEstimate | None]]:
     """Eq. 4's ``S`` and Eq. 7's ``k`` of every sensor.
 
@@ -223,7 +227,7 @@ def finish_specs(
         span = spec.max - spec.min
         error = max(errors[j], 1e-6 * span)
         if kinds[j] == "busy":
-            zero_tail = tail_quantile(zero_max[j], p, f"zero runs of {spec.name!r}")
+            zero_tail = tail_quantile(zero_max[j], p, f"zero runs of {spec.name!r}", conservative)
             zeros = max(zero_tail.value, float(zero_max[j].max())) + 1.0
             k = zeros / _LN2
             zero_tails.append(zero_tail)

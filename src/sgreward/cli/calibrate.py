@@ -11,16 +11,22 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
-from sgreward._io import STDIN, log_header, output_folder
-from sgreward.calibration.fit import fit_calibration
-from sgreward.calibration.report import capped_lines, write_calibration
-from sgreward.cli.evaluate import add_action_options, bag_reading, check_action_options
-from sgreward.config import load_config, paper_config
+from sgreward._io import STDIN, output_folder
+from sgreward.calibration.fit import SMALL_LOG_CHOICES, Calibration, fit_calibration
+from sgreward.calibration.report import capped_lines, support, write_calibration
+from sgreward.cli.evaluate import (
+    add_action_options,
+    add_delimiter_option,
+    bag_reading,
+    check_action_options,
+)
+from sgreward.config import SGRConfig, load_config, paper_config
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.bag import bag_sensors, is_bag, read_bag_blocks
-from sgreward.replay.log import LogReplay, read_blocks
+from sgreward.replay.log import LogReplay, read_blocks, read_header
 
 __all__ = ["add_calibrate_parser", "run_calibrate"]
 
@@ -34,6 +40,13 @@ calibration.md and calibration.json (thresholds and how each was found; rates se
 measured; the warm-up) beside it. A fitted tail beyond what the data support is capped at
 an empirical bound and reported (--strict: exit status 1 then). The config is read by
 `sgreward evaluate --config` and RewardGenerator.from_config.
+
+The sensors are every column but the action's, the time's (--time-column, a column named
+'time', or one whose first cell is a date and time such as 2020-03-09 10:14:33) and
+label-like columns (anomaly, changepoint, label, labels: a log's answers, not sensors), or
+those of --sensors, less those of --exclude. A log too short for the rate gets the
+conservative empirical bound (--small-log refuse: refused instead), and the command says
+what rate the log supports: in sample, and on time blocks of the log held out in turn.
 """
 
 
@@ -65,10 +78,24 @@ def add_calibrate_parser(
         "--sensors",
         nargs="+",
         metavar="NAME",
-        help="the sensor columns (default: every column but --action-column, --time-column "
-        "and a column named 'time')",
+        help="the sensor columns (default: every column but --action-column, the time column "
+        "and label-like columns: anomaly, changepoint, label, labels)",
     )
-    p.add_argument("--time-column", metavar="NAME", help="a time column (not a sensor)")
+    p.add_argument(
+        "--exclude",
+        nargs="+",
+        default=[],
+        metavar="NAME",
+        help="columns that are not sensors (left out of the default or of --sensors)",
+    )
+    p.add_argument(
+        "--time-column",
+        metavar="NAME",
+        help="a time column (not a sensor): seconds, or dates and times (2020-03-09 "
+        "10:14:33, ISO 8601); default: a column named 'time', else the first whose first "
+        "cell is a date and time",
+    )
+    add_delimiter_option(p)
     p.add_argument(
         "--range",
         action="append",
@@ -110,6 +137,21 @@ def add_calibrate_parser(
         help="keep an SVR predictor even where the linear AR predicts the normal log better "
         "(default: the predictor with the narrower tail of normal errors is kept)",
     )
+    p.add_argument(
+        "--small-log",
+        choices=SMALL_LOG_CHOICES,
+        default="bound",
+        help="a log with too few actions for a test's rate: bound (default: the conservative "
+        "empirical bound, beyond every normal value; the output says what the log supports) "
+        "or refuse",
+    )
+    p.add_argument(
+        "--state",
+        metavar="FILE.npz",
+        help="also save the generator as it stands after the normal log (thresholds, "
+        "histories, fits): sgreward evaluate --state starts from it, so that the first "
+        "actions of a replay can alarm",
+    )
     p.add_argument("--skip-bad", action="store_true", help="skip malformed rows and count them")
     p.add_argument("--no-plot", action="store_true", help="do not draw calibration.png")
     p.set_defaults(func=run_calibrate)
@@ -132,6 +174,37 @@ def _ranges(items: list[str]) -> dict[str, tuple[float, float]]:
 
 #: A column of this name is the log's time, never a sensor, unless --sensors names it.
 TIME_COLUMN = "time"
+#: Columns of these names (any case) are a log's labels, never sensors, unless --sensors
+#: names them (SKAB's anomaly and changepoint).
+LABEL_COLUMNS = ("anomaly", "changepoint", "label", "labels")
+
+
+def _note(text: str) -> None:
+    print(f"note: {text}", file=sys.stderr)
+
+
+def _csv_sensors(args: argparse.Namespace, log: Path, skip: set[str]) -> tuple[list[str], str]:
+    """The sensor columns of a CSV log and its delimiter.
+
+    Without ``--time-column`` a column named ``time``, else the first whose first cell is a
+    date and time, is left out as the time (not read: as ``evaluate`` without one).
+    """
+    header = read_header(log, args.delimiter)
+    if args.time_column is None and not args.sensors:
+        stamped = [c for c in header.stamp_columns() if c not in skip]
+        found = TIME_COLUMN if TIME_COLUMN in header.names else next(iter(stamped), None)
+        if found is not None:
+            skip.add(found)  # as `evaluate`: a "time" column is never a sensor
+            _note(f"{log}: column {found!r} taken as time, not a sensor "
+                  "(name it in --sensors to calibrate it)")  # fmt: skip
+    if args.sensors:
+        return list(args.sensors), header.delimiter
+    labels = [h for h in header.names if h.lower() in LABEL_COLUMNS and h not in skip]
+    if labels:
+        _note(f"{log}: columns {labels} look like labels, not sensors: left out (name them "
+              "in --sensors to calibrate them)")  # fmt: skip
+    names = [h for h in header.names if h and h not in skip and h not in labels]
+    return names, header.delimiter
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
@@ -146,7 +219,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
             field="config",
         )
     base = paper_config() if args.config is None else load_config(args.config)
-    skip = {c for c in (args.action_column, args.time_column) if c}
+    skip = {c for c in (args.action_column, args.time_column, *args.exclude) if c}
     if args.log == STDIN and not args.sensors:
         raise ConfigError(
             "LOG '-' (standard input) needs --sensors: the header cannot be read twice",
@@ -158,13 +231,12 @@ def run_calibrate(args: argparse.Namespace) -> int:
         unknown_names = [n for n in names if n not in sources]
         if unknown_names:
             raise ConfigError(f"--sensors {unknown_names} are not sensors of {args.config}")
+        names = [n for n in names if n not in args.exclude]
+    elif args.log == STDIN:
+        names, delimiter = [n for n in args.sensors if n not in args.exclude], args.delimiter
     else:
-        header = log_header(log)
-        if args.time_column is None and TIME_COLUMN in header and not args.sensors:
-            skip.add(TIME_COLUMN)  # as `evaluate`: a "time" column is never a sensor
-            print(f"note: {log}: column {TIME_COLUMN!r} taken as time, not a sensor "
-                  "(name it in --sensors to calibrate it)", file=sys.stderr)  # fmt: skip
-        names = args.sensors or [h for h in header if h and h not in skip]
+        names, delimiter = _csv_sensors(args, log, skip)
+        names = [n for n in names if n not in args.exclude]
     if not names:
         raise SensorInputError(f"{log}:1: no sensor columns in the header")
     ranges = _ranges(args.range)
@@ -182,20 +254,20 @@ def run_calibrate(args: argparse.Namespace) -> int:
         reader = read_bag_blocks(log, [sources[n] for n in names], reading=bag_reading(args))
     else:
         reader = read_blocks(
-            log, tuple(names), args.inputs_per_action, args.action_column, args.skip_bad
+            args.log,
+            tuple(names),
+            args.inputs_per_action,
+            args.action_column,
+            args.skip_bad,
+            time_column=args.time_column,
+            delimiter=delimiter,
         )
     blocks = [block for block, _, _ in reader.blocks()]
     with output_folder(out.parent if str(out.parent) else Path("."), replaces=False):
-        cal = fit_calibration(
-            blocks,
-            sensors,
-            args.false_alarm,
-            base=base,
-            choose_predictor=not args.keep_svr,
-            directions=args.directions,
-            progress=lambda line: print(f"sgreward calibrate: {line}", file=sys.stderr),
-        )
+        cal = _fit(args, blocks, sensors, base)
         write_calibration(cal, out, plot=not args.no_plot, report=args.report)
+        if args.state is not None and cal.generator is not None:
+            cal.generator.save(args.state)
     if reader.skipped:
         what = "messages" if bag else "rows"
         print(f"sgreward calibrate: skipped {reader.skipped} bad {what}", file=sys.stderr)
@@ -217,7 +289,10 @@ def run_calibrate(args: argparse.Namespace) -> int:
         f"calibrated {len(names)} sensors from {cal.n_actions} actions ({reader.rows} rows); "
         f"normal actions indicating danger: {cal.measured:.2e} (requested "
         f"{args.false_alarm:g}; warm-up: {cal.warmup} actions) -> {out}"
+        + (f" (state: {args.state})" if args.state else "")
     )
+    for line in support(cal):
+        print(f"what the log supports: {line}")
     if capped and args.strict:
         print(
             f"sgreward calibrate: --strict: {len(capped)} thresholds capped (see "
@@ -226,3 +301,28 @@ def run_calibrate(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def _fit(
+    args: argparse.Namespace, blocks: list[Any], sensors: list[str | SensorSpec], base: SGRConfig
+) -> Calibration:
+    """:func:`fit_calibration` with the command's options (a constant column: how to fix)."""
+    try:
+        return fit_calibration(
+            blocks,
+            sensors,
+            args.false_alarm,
+            base=base,
+            choose_predictor=not args.keep_svr,
+            directions=args.directions,
+            progress=lambda line: print(f"sgreward calibrate: {line}", file=sys.stderr),
+            small_log=args.small_log,
+        )
+    except ConfigError as exc:
+        if "is constant" not in str(exc):
+            raise
+        raise ConfigError(
+            f"{exc}; on the command line: --range NAME=MIN:MAX, or --exclude NAME if the "
+            "column is not a sensor",
+            field="sensors",
+        ) from None

@@ -3,17 +3,28 @@
 A thin layer over :func:`sgreward.replay.evaluate_log` (a CSV log),
 :func:`sgreward.replay.bag.evaluate_bag` (a ROS 2 bag: a rosbag2 folder or an ``.mcap``
 file) and :func:`sgreward.replay.report.write_replay`.
+
+Several logs in one call (``sgreward evaluate A.csv B.csv ... --out DIR``) pay the
+start-up (imports, the compiled kernels) once: each log is evaluated from the same
+starting state (``--state``, else fresh) into ``DIR/<name>/``, and ``DIR/logs.csv`` has a
+row per log. ``--state FILE.npz`` (``sgreward calibrate --state``) starts every replay
+from the generator as it stood after the normal log: thresholds, histories and fits
+learned, so the first inputs of a replay are judged, not warmed up on.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import sys
 from pathlib import Path
+from typing import Any
 
-from sgreward._io import STDIN, output_folder
+from sgreward._io import STDIN, TempFiles, output_folder
 from sgreward.config import SGRConfig, load_config
-from sgreward.engines import ENGINES, make_generator
+from sgreward.core.generator import RewardGenerator
+from sgreward.engines import ENGINES, SGRGenerator, make_generator
 from sgreward.errors import ConfigError
 from sgreward.registry import integration_names
 from sgreward.replay.bag import REORDER_WINDOW, BagReading, bag_sensors, evaluate_bag, is_bag
@@ -42,12 +53,25 @@ def add_evaluate_parser(
     p.add_argument(
         "log",
         metavar="LOG",
-        help="the sensor log: a CSV file (- for stdin), a rosbag2 folder or an .mcap file",
+        nargs="+",
+        help="the sensor log: a CSV file (- for stdin), a rosbag2 folder or an .mcap file; "
+        "several logs: each from the same starting state, into --out DIR/<name>/",
     )
     p.add_argument("--config", required=True, metavar="FILE", help="the SGR config (TOML)")
     add_action_options(p)
     p.add_argument(
-        "--time-column", metavar="NAME", help="a CSV column of times, reported per action"
+        "--time-column",
+        metavar="NAME",
+        help="a CSV column of times, reported per action: seconds, or dates and times "
+        "(2020-03-09 10:14:33, ISO 8601; UTC unless the stamp has an offset)",
+    )
+    add_delimiter_option(p)
+    p.add_argument(
+        "--state",
+        metavar="FILE.npz",
+        help="start from this generator state (sgreward calibrate --state writes it: the "
+        "generator after the normal log), so that the first actions are not a warm-up; "
+        "it must be saved for --config's sensors",
     )
     p.add_argument(
         "--integration",
@@ -68,6 +92,16 @@ def add_evaluate_parser(
     p.add_argument("--no-plot", action="store_true", help="do not draw evaluations.png")
     p.set_defaults(func=run_evaluate)
     return p
+
+
+def add_delimiter_option(p: argparse.ArgumentParser) -> None:
+    """``--delimiter`` (shared by ``evaluate`` and ``calibrate``)."""
+    p.add_argument(
+        "--delimiter",
+        metavar="CHAR",
+        help="CSV: the delimiter (',', ';', 'tab' or another character); default: whichever "
+        "of ',', ';' and a tab splits the header line into the most fields",
+    )
 
 
 def add_action_options(p: argparse.ArgumentParser) -> None:
@@ -119,6 +153,8 @@ def check_action_options(args: argparse.Namespace, bag: bool) -> None:
         raise ConfigError("--action-column is for a CSV log; for a bag use --action-topic")
     if bag and getattr(args, "time_column", None):
         raise ConfigError("--time-column is for a CSV log; a bag's inputs carry their times")
+    if bag and getattr(args, "delimiter", None):
+        raise ConfigError("--delimiter is for a CSV log, not a ROS 2 bag")
     if not bag:
         for flag, value in (
             ("--action-duration", args.action_duration),
@@ -139,26 +175,109 @@ def bag_reading(args: argparse.Namespace) -> BagReading:
 
 def run_evaluate(args: argparse.Namespace) -> int:
     """``sgreward evaluate``: returns 0; raises :class:`~sgreward.SGRError` on bad input."""
-    log = Path(args.log)  # "-" is standard input (sgreward._io.open_log)
-    bag = args.log != STDIN and is_bag(log)
-    check_action_options(args, bag)
-    stem = "stdin" if args.log == STDIN else (log.name if log.is_dir() else log.stem)
-    out = Path(args.out) if args.out else Path.cwd() / f"{stem}-sgr"
+    logs = [str(log) for log in args.log]
+    if STDIN in logs and len(logs) > 1:
+        raise ConfigError("LOG '-' (standard input) cannot be one of several logs", field="log")
     config = load_config(args.config)
     check_engine(config, args.engine)
-    generator = make_generator(config, args.integration, args.engine)
+    start = starting_generator(config, args.integration, args.engine, args.state)
+    if len(logs) == 1:
+        out = Path(args.out) if args.out else Path.cwd() / f"{_stem(logs[0])}-sgr"
+        _evaluate_one(args, logs[0], out, config, start)
+        return 0
+    if not args.out:
+        raise ConfigError("several logs need --out DIR (each log goes to DIR/<name>/)")
+    root = Path(args.out)
+    rows: list[dict[str, Any]] = []
+    with output_folder(root, replaces=False):
+        for log, name in zip(logs, _names(logs), strict=True):
+            summary = _evaluate_one(args, log, root / name, config, start.copy())
+            rows.append({"log": log, "out": name, **{k: summary[k] for k in _LOG_FIELDS}})
+        files = TempFiles(root)
+        _, fh = files.new("logs.csv")
+        with fh:
+            text = io.StringIO()
+            writer = csv.DictWriter(text, ["log", "out", *_LOG_FIELDS], lineterminator="\n")
+            writer.writeheader()
+            writer.writerows(rows)
+            fh.write(text.getvalue())
+        files.commit()
+    alarms = sum(int(r["alarms"]) for r in rows)
+    print(f"evaluated {len(rows)} logs ({alarms} alarm actions in all) -> {root / 'logs.csv'}")
+    return 0
+
+
+#: What ``logs.csv`` holds per log (from each log's ``summary.json``).
+_LOG_FIELDS = ("rows", "actions", "skipped", "alarms", "warming_up_actions", "seconds")
+
+
+def _stem(log: str) -> str:
+    path = Path(log)
+    return "stdin" if log == STDIN else (path.name if path.is_dir() else path.stem)
+
+
+def _names(logs: list[str]) -> list[str]:
+    """A folder name per log: its stem, or ``parent-stem`` where stems repeat.
+
+    Raises:
+        ConfigError: If two logs would still share a name (the same file given twice).
+    """
+    stems = [_stem(log) for log in logs]
+    if len(set(stems)) < len(stems):
+        stems = [f"{Path(log).parent.name}-{stem}" for log, stem in zip(logs, stems, strict=True)]
+    repeated = sorted({s for s in stems if stems.count(s) > 1})
+    if repeated:
+        raise ConfigError(f"two logs would share the output folder(s) {repeated}: name each once")
+    return stems
+
+
+def starting_generator(
+    config: SGRConfig, integration: str | None, engine: str, state: str | None
+) -> SGRGenerator:
+    """The generator a replay starts from: fresh, or loaded from ``--state``.
+
+    Raises:
+        ConfigError: If the state is not for ``config``'s sensors and settings, or
+            ``--engine reference`` is asked with a state.
+    """
+    if state is None:
+        return make_generator(config, integration, engine)
+    if engine != "fast":
+        raise ConfigError("--state is a state of the fast engine: use --engine fast")
+    gen = RewardGenerator.load(state)
+    fresh = RewardGenerator.from_config(config, integration)
+    theirs = (gen.specs, gen.gamma_e, gen.delta_update, gen.delta_scope)
+    if theirs != (fresh.specs, fresh.gamma_e, fresh.delta_update, fresh.delta_scope):
+        raise ConfigError(
+            f"--state {state}: saved for other sensors or constants than "
+            f"{config.source or 'the config'} (recalibrate with sgreward calibrate --state, "
+            "or leave --state out)",
+            field="state",
+        )
+    gen.integration = fresh.integration
+    return gen
+
+
+def _evaluate_one(
+    args: argparse.Namespace, name: str, out: Path, config: SGRConfig, generator: SGRGenerator
+) -> dict[str, Any]:
+    """Evaluate one log into ``out`` and print what it found; its summary."""
+    log = Path(name)  # "-" is standard input (sgreward._io.open_log)
+    bag = name != STDIN and is_bag(log)
+    check_action_options(args, bag)
     with output_folder(out):  # checked before reading; removed if the run fails and it is empty
         replay: LogReplay
         if bag:
             replay = evaluate_bag(log, generator, bag_sensors(config), reading=bag_reading(args))
         else:
             replay = evaluate_log(
-                log,
+                name,
                 generator,
                 inputs_per_action=args.inputs_per_action,
                 action_column=args.action_column,
                 skip_bad=args.skip_bad,
                 time_column=args.time_column,
+                delimiter=args.delimiter,
             )
         summary = write_replay(replay, out, config, plot=not args.no_plot)
     what = "messages" if bag else "rows"
@@ -183,7 +302,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         )
         + (f"; times: {summary['time']}" if bag else "")
     )
-    return 0
+    return summary
 
 
 def check_engine(config: SGRConfig, engine: str) -> None:

@@ -2,7 +2,10 @@
 
 A log is a CSV file with a header row and one row per input: a column per sensor, named
 as the config's sensors, an optional action column (a label that stays constant during
-an action) and an optional time column; other columns are ignored. Rows are grouped into
+an action) and an optional time column (numbers of seconds, or dates and times such as
+``2020-03-09 10:14:33`` and ISO 8601 stamps, :func:`~sgreward.replay.csv_text.cell_time`);
+other columns are ignored. The delimiter is ``,``, ``;`` or a tab, found from the header
+line unless given (``delimiter``). Rows are grouped into
 actions either by a fixed count (``inputs_per_action``, Table 2's 100 inputs per action in
 the paper) or by runs of equal labels in the action column, and each action is evaluated
 by a :class:`~sgreward.RewardGenerator` (Eqs. 1-17) whose state carries over from action to
@@ -54,13 +57,26 @@ from sgreward.replay.actions import _BadRow as _BadRow
 from sgreward.replay.actions import _Row as _Row
 from sgreward.replay.actions import _sensor_specs as _sensor_specs
 from sgreward.replay.actions import _SensorNames as _SensorNames
-from sgreward.replay.csv_text import _Lines, _LongLine, _reason, cell_number, undecodable
+from sgreward.replay.csv_text import (
+    _Lines,
+    _LongLine,
+    _reason,
+    cell_number,
+    cell_time,
+    check_delimiter,
+    delimiter_name,
+    detect_delimiter,
+    other_delimiter,
+    parse_stamp,
+    undecodable,
+)
 
 __all__ = [
     "ActionRecord",
     "LogReplay",
     "evaluate_log",
     "read_blocks",
+    "read_header",
     "warming_up",
 ]
 
@@ -88,6 +104,9 @@ class LogReplay(_ActionReplay):
         skipped_examples: The messages of the first skipped rows.
         actions: Actions yielded so far.
         header: The header's column names, once read.
+        delimiter: The delimiter given, or (once the header is read) the one found.
+        stamped: Whether the time column holds dates and times (seconds since the epoch
+            are reported; the plot counts from the first input).
     """
 
     def __init__(
@@ -99,6 +118,7 @@ class LogReplay(_ActionReplay):
         skip_bad: bool = False,
         time_column: str | None = None,
         chunk_rows: int = CHUNK_ROWS,
+        delimiter: str | None = None,
     ):
         if (inputs_per_action is None) == (action_column is None):
             raise ConfigError(
@@ -123,6 +143,11 @@ class LogReplay(_ActionReplay):
         self.skipped_examples: list[str] = []
         self.actions = 0
         self.header: tuple[str, ...] | None = None
+        try:
+            self.delimiter = check_delimiter(delimiter)
+        except ValueError as exc:
+            raise ConfigError(f"evaluate_log: {exc}", field="delimiter") from None
+        self.stamped = False
         self._init_warmup()
         self._it = self._run()
 
@@ -155,7 +180,9 @@ class LogReplay(_ActionReplay):
         """
         with self._open() as f:
             lines = _Lines(f, MAX_LINE_CHARS)  # the bound as it is now
-            reader = csv.reader(lines, strict=True)
+            if self.delimiter is None:
+                self.delimiter = detect_delimiter(lines.peek())
+            reader = csv.reader(lines, delimiter=self.delimiter, strict=True)
             columns = self._read_header(reader)
             while True:
                 lines.start_record()
@@ -200,6 +227,15 @@ class LogReplay(_ActionReplay):
         if bad_header is not None:
             raise SensorInputError(f"{bad_header} in the header") from None
         self.header = tuple(header)
+        assert self.delimiter is not None
+        other = other_delimiter(header, self.delimiter)
+        if other is not None:
+            raise SensorInputError(
+                f"{self.path}:1: the header is one column {header[0]!r} when split at "
+                f"{delimiter_name(self.delimiter)}, and it holds {delimiter_name(other)}: the "
+                f"file looks {delimiter_name(other)}-separated; pass --delimiter "
+                f"{delimiter_name(other)} (delimiter={other!r}), or leave it out to detect it"
+            )
         sensor_idx = [self._column_index(header, n, "sensor of the config") for n in names]
         act_idx = (
             None
@@ -239,11 +275,11 @@ class LogReplay(_ActionReplay):
                 None,
             )
         values = [cell_number(self.path, row, j, n, line) for j, n in columns.sensors]
-        t = (
-            None
-            if time_idx is None
-            else cell_number(self.path, row, time_idx, header[time_idx], line)
-        )
+        t = None
+        if time_idx is not None:
+            t, stamped = cell_time(self.path, row, time_idx, header[time_idx], line)
+            if stamped and not self.stamped:
+                self.stamped = self.relative_time = True  # the plot counts from t0
         label = None
         if act_idx is not None:
             label = row[act_idx].strip()
@@ -273,14 +309,74 @@ def read_blocks(
     inputs_per_action: int | None = None,
     action_column: str | None = None,
     skip_bad: bool = False,
+    time_column: str | None = None,
+    delimiter: str | None = None,
 ) -> LogReplay:
     """A log's actions as raw blocks, read as :func:`evaluate_log` reads them.
 
     Iterate ``reader.blocks()`` for ``(block, first_line, last_line)``; the counters
-    (``rows``, ``skipped``) are those of :class:`LogReplay`.
+    (``rows``, ``skipped``) are those of :class:`LogReplay`. A ``time_column`` is read as
+    :func:`evaluate_log` reads it (numbers or dates and times; a bad cell is a bad row).
     """
     names = _SensorNames(tuple(sensor_names))
-    return LogReplay(path, names, inputs_per_action, action_column, skip_bad)  # type: ignore[arg-type]
+    return LogReplay(
+        path, names, inputs_per_action, action_column, skip_bad, time_column,  # type: ignore[arg-type]
+        delimiter=delimiter,
+    )  # fmt: skip
+
+
+class Header(NamedTuple):
+    """A log's header as :func:`read_header` finds it.
+
+    Attributes:
+        names: The column names (stripped).
+        delimiter: The delimiter given, or the one found.
+        first: The first data row's cells (empty if there is none or it is unreadable).
+    """
+
+    names: list[str]
+    delimiter: str
+    first: list[str]
+
+    def stamp_columns(self) -> list[str]:
+        """The columns whose first data cell is a date and time (a time, not a sensor)."""
+        return [
+            name
+            for name, cell in zip(self.names, self.first, strict=False)
+            if parse_stamp(cell.strip()) is not None
+        ]
+
+
+def read_header(path: str | os.PathLike[str], delimiter: str | None = None) -> Header:
+    """The header (and first data row) of a CSV log, its delimiter found if not given.
+
+    Raises:
+        ConfigError: If ``delimiter`` is not a valid delimiter.
+        SensorInputError: If the file cannot be read, its header cannot be parsed, or the
+            header is one column holding another delimiter (the wrong one was given).
+    """
+    try:
+        given = check_delimiter(delimiter)
+    except ValueError as exc:
+        raise ConfigError(f"--delimiter: {exc}", field="delimiter") from None
+    name = log_name(path)
+    with open_log(path) as fh:
+        lines = _Lines(fh, MAX_LINE_CHARS)
+        found = given or detect_delimiter(lines.peek())
+        reader = csv.reader(lines, delimiter=found, strict=True)
+        try:
+            names = [h.strip() for h in next(reader, [])]
+            first = next(reader, [])
+        except (csv.Error, _LongLine) as exc:
+            raise SensorInputError(f"{name}:1: cannot parse the header: {exc}") from None
+    other = other_delimiter(names, found)
+    if other is not None:
+        raise SensorInputError(
+            f"{name}:1: the header is one column {names[0]!r} when split at "
+            f"{delimiter_name(found)}, and it holds {delimiter_name(other)}: pass --delimiter "
+            f"{delimiter_name(other)}, or leave it out to detect it"
+        )
+    return Header(names, found, first)
 
 
 def evaluate_log(
@@ -290,6 +386,7 @@ def evaluate_log(
     action_column: str | None = None,
     skip_bad: bool = False,
     time_column: str | None = None,
+    delimiter: str | None = None,
 ) -> LogReplay:
     """Stream a sensor log through a generator, one action at a time.
 
@@ -302,7 +399,11 @@ def evaluate_log(
         action_column: Instead, a column whose value labels the action: a new action
             starts wherever the label changes.
         skip_bad: Skip malformed rows (counted in ``.skipped``) instead of raising.
-        time_column: An optional column of numeric times, reported per action.
+        time_column: An optional column of times, reported per action: numbers of
+            seconds, or dates and times (``2020-03-09 10:14:33``, ISO 8601), read as
+            seconds since the epoch (UTC unless the stamp has an offset).
+        delimiter: ``","``, ``";"``, a tab (``"tab"``) or another character; ``None``:
+            the one of those three that splits the header line into the most fields.
 
     Returns:
         A :class:`LogReplay`: an iterator of :class:`ActionRecord` in file order, with
@@ -315,4 +416,7 @@ def evaluate_log(
             missing from the header, or (without ``skip_bad``) a row is malformed; the
             message starts with ``LOG.csv:LINE: column 'x':``.
     """
-    return LogReplay(path, generator, inputs_per_action, action_column, skip_bad, time_column)
+    return LogReplay(
+        path, generator, inputs_per_action, action_column, skip_bad, time_column,
+        delimiter=delimiter,
+    )  # fmt: skip

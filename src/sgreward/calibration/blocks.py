@@ -1,0 +1,116 @@
+"""What rate a log of normal operation supports: the tests on time blocks held out in turn.
+
+A calibration's in-sample rate (:attr:`~sgreward.calibration.fit.Calibration.measured`)
+is measured on the actions its thresholds were set from, and a real machine drifts: the
+same thresholds fire more often on its later normal operation (SKAB: a temperature that
+leaves its first minutes' range). Before any evaluation, :func:`block_estimate` says what
+rate the log itself supports out of sample. The normal actions after the warm-up are cut
+into :data:`BLOCKS` contiguous time blocks; each block is held out in turn, every test's
+threshold is set again from the other blocks' per-action statistics at the same rate
+(:func:`~sgreward.calibration.tail.tail_quantile`, conservatively), and the held-out
+block's actions on which some test's statistic passes its threshold are counted:
+
+* magnitude (Eq. 1): the per-action maximum of the running mean ``mu`` (Eq. 2) against
+  the upper quantile (and the minimum against the lower one where Eq. 1 looks below);
+* predictability (Eq. 4): the per-action maximum of the prediction error ``D`` (Eq. 5);
+* no input (Eq. 7): the longest zero run (Eq. 8), for a busy sensor.
+
+This compares each statistic with its threshold, as the calibration sets the constants
+(Eq. 1's crossing at the threshold, ``E_P = 0.5`` at the error threshold), without
+running the generator again: Eq. 3's adaptation of the threshold is left out. The
+stated rate is the mean over the held-out blocks, with the largest beside it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sgreward._types import FloatArray
+from sgreward.calibration.tail import MIN_BOUND_ACTIONS, tail_quantile
+
+if TYPE_CHECKING:
+    from sgreward.calibration.fit import SensorCalibration
+
+__all__ = ["BLOCKS", "BlockEstimate", "block_estimate", "statistics"]
+
+#: Contiguous time blocks the normal log is cut into.
+BLOCKS = 4
+
+
+@dataclass(frozen=True)
+class BlockEstimate:
+    """The false-alarm rate of a calibration's tests on each time block held out.
+
+    Attributes:
+        rates: Per block (in time order), the share of its actions on which some test
+            passed the threshold set from the other blocks.
+        actions: Actions per block.
+        rate: The stated rate: the mean of ``rates`` weighted by ``actions``.
+        worst: The largest of ``rates``.
+    """
+
+    rates: tuple[float, ...]
+    actions: tuple[int, ...]
+    rate: float
+    worst: float
+
+
+def block_estimate(
+    statistics: Sequence[FloatArray],
+    rate: float,
+    warmup: int = 0,
+    blocks: int = BLOCKS,
+) -> BlockEstimate | None:
+    """The rate the tests show on time blocks held out in turn (see the module docstring).
+
+    Args:
+        statistics: Per test, its statistic per normal action, oriented so that the test
+            fires above its threshold (the running mean's minima negated for Eq. 1 below).
+        rate: Each test's rate (the Bonferroni share of the requested false-alarm rate).
+        warmup: Leading actions left out (the calibration's warm-up).
+        blocks: Number of contiguous time blocks.
+
+    Returns:
+        The estimate, or None if the other blocks would hold fewer than
+        :data:`~sgreward.calibration.tail.MIN_BOUND_ACTIONS` actions (or no test is given).
+    """
+    if not statistics:
+        return None
+    n = statistics[0].shape[0]
+    index = np.arange(warmup, n)
+    parts = [part for part in np.array_split(index, blocks) if part.size]
+    if len(parts) < 2 or min(index.size - part.size for part in parts) < MIN_BOUND_ACTIONS:
+        return None
+    rates, sizes = [], []
+    for part in parts:
+        held = np.zeros(n, dtype=bool)
+        held[part] = True
+        others = ~held
+        others[:warmup] = False
+        fired = np.zeros(part.size, dtype=bool)
+        for stat in statistics:
+            threshold = tail_quantile(stat[others], rate, "statistic", conservative=True).value
+            fired |= stat[part] > threshold
+        rates.append(float(fired.mean()))
+        sizes.append(int(part.size))
+    mean = float(np.average(rates, weights=sizes))
+    return BlockEstimate(tuple(rates), tuple(sizes), mean, max(rates))
+
+
+def statistics(sensors: Sequence[SensorCalibration]) -> list[FloatArray]:
+    """Per test that can fire, its per-action statistic, oriented to fire above."""
+    out: list[FloatArray] = []
+    for s in sensors:
+        mu, err, zeros = s.maxima
+        if s.direction != "below":
+            out.append(mu)
+        if s.direction != "above" and s.mu_min is not None:
+            out.append(-s.mu_min)
+        out.append(err)
+        if s.kind == "busy":
+            out.append(zeros)
+    return out
