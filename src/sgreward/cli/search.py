@@ -7,6 +7,7 @@ import sys
 import time
 from typing import Any
 
+from sgreward._io import output_folder
 from sgreward.cli import bounded_int
 from sgreward.cli.sweep import add_backend_options
 from sgreward.sweep.search import load_search, run_search
@@ -21,7 +22,9 @@ paper's eight results of section 4.4 is a constraint. The best candidates are th
 again at the confirmation's seeds. Writes into DIR: study.sqlite3 (the Optuna study:
 resumable, `optuna-dashboard sqlite:///DIR/study.sqlite3`), runs/tasks/ (every task, cached
 by its key: rerunning the command after a stop runs only what is missing), search.json
-and search.md (the trials ranked, the confirmed candidates and the chosen one).
+and search.md (the trials ranked, the confirmed candidates and the chosen one). DIR is
+locked while the search runs; its study keeps the search file's digest, and a study of
+another search file (or not of this program) is refused unless --fresh is given.
 """
 
 
@@ -47,6 +50,12 @@ def add_search_parser(sub: Any) -> None:
         default=None,
         help="override the file's screen seeds",
     )
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="DIR's study is of another search file: delete it and start afresh (the cached "
+        "tasks are kept)",
+    )
     p.set_defaults(func=search)
 
 
@@ -63,15 +72,17 @@ def search(args: argparse.Namespace) -> int:
     def progress(line: str) -> None:
         print(f"[{time.perf_counter() - start:7.1f} s] {line}", file=sys.stderr, flush=True)
 
-    report = run_search(
-        spec,
-        args.out,
-        on_trial=progress,
-        backend=args.backend,
-        jobs=args.jobs,
-        scheduler=args.scheduler,
-        progress=False,
-    )
+    with output_folder(args.out, replaces=False):  # locked for the search's lifetime
+        report = run_search(
+            spec,
+            args.out,
+            on_trial=progress,
+            fresh=args.fresh,
+            backend=args.backend,
+            jobs=args.jobs,
+            scheduler=args.scheduler,
+            progress=False,
+        )
     chosen = report["chosen"]
     summary = "none confirmed" if chosen is None else f"{chosen['held']} of 8, {chosen['values']}"
     print(

@@ -29,11 +29,21 @@ seeds, reruns nothing it already ran. The objective is the fidelity score
 was: a trial cut short is run again with its values, and the ``k``-th completed trial is drawn
 by a sampler seeded with ``sampler_seed + k`` from the ``k`` before it, so a resumed search
 proposes what an uninterrupted one would have.
+
+The folder is locked for the whole search (a second search on it is refused at once,
+:func:`~sgreward._io.folder_lock`). The study keeps the search's digest
+(:func:`search_digest`: base config, space, settings, seeds, methods) and is checked before
+the first trial (:mod:`sgreward.sweep.study`): a study of another search file, another
+program, or a damaged or foreign file in its place is refused in one line; ``fresh=True``
+starts the study afresh (the cached tasks are kept: they are keyed by what they ran).
+A search stops after at most ``trials x (1 + 20)`` attempts (refused combinations count),
+so a study whose trials never complete cannot loop forever.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 from collections.abc import Callable, Mapping
@@ -41,15 +51,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sgreward._io import write_atomic
+from sgreward._io import folder_lock, write_atomic
 from sgreward.config import read_toml
 from sgreward.errors import ConfigError, SGRError
 from sgreward.experiment.fidelity import RESULTS, rank_key, seeds_needed
 from sgreward.experiment.report import summarize
 from sgreward.sweep.run import run_sweep
 from sgreward.sweep.spec import sweep_from_dict
+from sgreward.sweep.study import open_study
 
-__all__ = ["SearchSpec", "load_search", "run_search", "search_from_dict"]
+__all__ = ["SearchSpec", "load_search", "run_search", "search_digest", "search_from_dict"]
 
 _HEAD = (
     "config",
@@ -200,6 +211,22 @@ def load_search(path: str | Path) -> SearchSpec:
     return search_from_dict(read_toml(path), source=str(path))
 
 
+def search_digest(spec: SearchSpec) -> str:
+    """SHA-256 of what a search's trials measure: base config, space, settings, seeds, methods.
+
+    Not the number of trials nor the confirmation: a search resumed with more trials, or
+    confirmed on more seeds, continues its study.
+    """
+    what = {
+        "config": spec.base,
+        "space": spec.space,
+        "settings": spec.settings,
+        "seeds": spec.seeds,
+        "methods": spec.methods,
+    }
+    return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def _cell_spec(spec: SearchSpec, values: Mapping[str, Any], seeds: int) -> Any:
     """The one-cell sweep of ``values`` at ``seeds`` seeds."""
     head: dict[str, Any] = {"config": spec.base, "seeds": seeds}
@@ -268,6 +295,7 @@ def run_search(
     spec: SearchSpec,
     out: str | Path,
     on_trial: Callable[[str], None] | None = None,
+    fresh: bool = False,
     **backend: Any,
 ) -> dict[str, Any]:
     """Screen ``spec.trials`` candidates on Optuna, confirm the best, write the report.
@@ -275,8 +303,9 @@ def run_search(
     Args:
         spec: The search (:func:`load_search`).
         out: The folder: ``study.sqlite3``, ``runs/`` (the cached tasks), ``search.json``
-            and ``search.md``.
+            and ``search.md``; locked while the search runs.
         on_trial: Called with one line per finished trial and confirmation.
+        fresh: Start the study afresh if it holds another search's trials.
         **backend: ``backend``, ``jobs``, ``scheduler`` and ``progress`` (the bar) of
             :func:`~sgreward.sweep.run_sweep`.
 
@@ -284,15 +313,30 @@ def run_search(
         The content of ``search.json``: every screened trial, the confirmed candidates and
         the chosen one (all eight results held over the confirmation seeds and the best
         score; else the most results held, ties by score).
+
+    Raises:
+        ConfigError: If the folder is in use by another run, its study is not this
+            search's (:mod:`sgreward.sweep.study`), or the trials do not complete.
     """
     optuna = _import_optuna()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    storage = f"sqlite:///{(out / 'study.sqlite3').resolve()}"
-    study = optuna.create_study(
-        study_name="sgreward-search", storage=storage, load_if_exists=True, direction="minimize"
-    )
+    with folder_lock(out):
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        study = open_study(optuna, out, search_digest(spec), spec.source, spec.space, fresh)
+        _screen(optuna, spec, study, out, on_trial, backend)
+        return _report(spec, study, out, backend, on_trial)
+
+
+def _screen(
+    optuna: Any,
+    spec: SearchSpec,
+    study: Any,
+    out: Path,
+    on_trial: Callable[[str], None] | None,
+    backend: Mapping[str, Any],
+) -> None:
+    """Run trials until ``spec.trials`` are complete (or the attempts' bound is reached)."""
     for candidate in spec.start:  # tried first, once (kept in the study on a resume)
         study.enqueue_trial(candidate, skip_if_exists=True)
     for stale in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
@@ -313,28 +357,38 @@ def run_search(
         return float(scored["score"])
 
     done, refused = optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED
+    attempts = 0
+    bound = spec.trials * (1 + _MAX_REFUSED_PER_TRIAL)  # attempted in this call
     while len(study.get_trials(deepcopy=False, states=(done,))) < spec.trials:
         # seeded by the trials finished so far: a trial cut short by a stop is rerun with its
         # own values (enqueued above), and the next one is drawn as without the stop
         count = len(study.get_trials(deepcopy=False, states=(done, refused)))
         pruned = len(study.get_trials(deepcopy=False, states=(refused,)))
-        if pruned > _MAX_REFUSED_PER_TRIAL * spec.trials:  # a space of mostly refused cells
+        if pruned > _MAX_REFUSED_PER_TRIAL * spec.trials or attempts >= bound:
             raise ConfigError(
                 f"{spec.source or 'search'}: {pruned} sampled combinations were refused by "
-                "the config; narrow [space] to combinations it accepts"
+                f"the config ({attempts} trials attempted by this run); narrow [space] to "
+                "combinations it accepts"
             )
         study.sampler = optuna.samplers.TPESampler(
             seed=spec.sampler_seed + count, n_startup_trials=10
         )
         finished: list[Any] = []  # the trial this call ran (enqueued ones have later numbers)
         study.optimize(objective, n_trials=1, callbacks=[_collect_into(finished)])
-        if on_trial is not None and finished and finished[0].value is not None:
-            last = finished[0]
+        attempts += 1
+        last = finished[0] if finished else None
+        if last is None or last.state not in (done, refused):
+            reason = "" if last is None else last.system_attrs.get("fail_reason", "")
+            raise ConfigError(
+                f"{out / 'study.sqlite3'}: trial {'?' if last is None else last.number} "
+                f"did not complete ({' '.join(str(reason).split())[:200] or 'no reason'}); "
+                "the study is not one this program can continue: use another --out or --fresh"
+            )
+        if on_trial is not None and last.value is not None:
             on_trial(
                 f"trial {last.number}: score {last.value:.4f}, "
                 f"{last.user_attrs.get('held', 0)} of 8 results held, {last.params}"
             )
-    return _report(spec, study, out, backend, on_trial)
 
 
 def _collect_into(finished: list[Any]) -> Callable[[Any, Any], None]:
