@@ -134,14 +134,14 @@ def test_compiled_loop_clips_readings_beyond_a_sensors_range_as_the_wrapper_does
 
 _KINDS_COMPILED = """
 import numpy as np, sgreward
-from sgreward.core import predictors, svr_solver
+from sgreward.core import linear_solver, svr_solver
 cfg = sgreward.paper_config()
 cfg = cfg.with_predictor(kind="{kind}")
 gen = sgreward.RewardGenerator.from_config(cfg)
 for k in range(4):
     gen.evaluate_action(np.column_stack([2.0 + 0.1 * np.sin(np.arange(30) + k),
                                          np.full(30, 20.0), np.zeros(30)]))
-print(len(svr_solver.solve_epsilon_svr.signatures), len(predictors._linear_fit.signatures))
+print(len(svr_solver.solve_epsilon_svr.signatures), len(linear_solver._solve.signatures))
 """
 
 

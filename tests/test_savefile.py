@@ -232,7 +232,7 @@ def test_metadata_is_the_single_source_of_the_constants(saved, tmp_path):
     refused(write(tmp_path / "m.npz", with_meta(parts, other)), "state_hist.npy", "outside")
     for bad, match in [
         ({**meta, "gamma_e": True}, "gamma_e"),
-        ({**meta, "format": 3}, "format 3"),
+        ({**meta, "format": 4}, "format 4"),
         ({**meta, "extra": 1}, "unknown keys"),
         ({**meta, "sensors": "abc"}, "list"),
         ({**meta, "integration": {"name": "pickle"}}, "integration"),
@@ -253,6 +253,8 @@ def test_format_1_files_are_read_only_if_their_constants_agree(saved, tmp_path):
     old["state_par.npy"] = npy(gen.state.par)
     old["state_ipar.npy"] = npy(np.ascontiguousarray(gen.state.ipar[:, :3]))  # before fit_on
     old["state_scratch.npy"] = b"never read"
+    for added in ("lin", "lin_age"):  # format 3's running sums, rebuilt from the history
+        del old[f"state_{added}.npy"]
     twin = RewardGenerator.load(write(tmp_path / "v1.npz", old))
     np.testing.assert_array_equal(twin.state.delta, gen.state.delta)
     par = gen.state.par.copy()

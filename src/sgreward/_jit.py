@@ -29,6 +29,7 @@ KERNEL_MODULES: tuple[str, ...] = (
     "agents/qlearning.py",
     "core/indicators.py",
     "core/integration.py",
+    "core/linear_solver.py",
     "core/predictors.py",
     "core/rbf_kernel.py",
     "core/sensor.py",

@@ -1,7 +1,7 @@
 """The golden stream: recorded sensor inputs and the rewards sgreward 0.3.0 gave for them.
 
 ``python tests/data/golden_stream.py`` wrote ``golden_stream.npz`` once, at commit d961e5d
-(before the 0.4 speed work); ``tests/core/test_golden.py`` checks today's engine against it.
+(before the 0.4 speed work); ``tests/test_golden.py`` checks today's engine against it.
 Re-running this script records the *current* engine's numbers, so only do it deliberately.
 
 Four sensors (a Hopper-like height, tilt, joint speed and forward speed), 400 actions: the

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
+from sgreward.core.linear_solver import fit_linear
 from sgreward.core.rbf_kernel import rbf_expansion
 from sgreward.core.svr_estimator import SCALE, fit_svr_stream
 from sgreward.core.svr_solver import MAX_SVR_ITERATIONS
@@ -111,30 +112,6 @@ def training_pairs(stream: FloatArray, window: int) -> tuple[FloatArray, FloatAr
 
 
 # ---------------------------------------------------------------------- the kernels
-@jit
-def _linear_fit(
-    scaled: NDArray[np.float64], window: int, ridge: float, coef: NDArray[np.float64]
-) -> float:
-    """Ridge normal equations on centred pairs; ``coef[:L]`` gets ``a``; returns ``b``."""
-    n_pairs = scaled.shape[0] - window
-    x = np.empty((n_pairs, window))
-    for r in range(n_pairs):  # element by element: a slice copy compiles a shape check
-        for col in range(window):
-            x[r, col] = scaled[r + col]
-    y = scaled[window:]
-    x_mean = np.empty(window)
-    for col in range(window):
-        x_mean[col] = x[:, col].mean()
-    y_mean = y.mean()
-    xc = x - x_mean
-    gram = xc.T @ xc + ridge * np.eye(window)
-    # Least squares, not a plain solve: with ridge = 0 and a constant stream the normal
-    # equations are singular, and the minimum-norm solution is the right one.
-    a = np.linalg.lstsq(gram, xc.T @ (y - y_mean))[0]
-    coef[:window] = a
-    return float(y_mean - (x_mean * a).sum())
-
-
 @jit(inline=True)
 def fit_predictor(
     kind: int,
@@ -174,7 +151,7 @@ def fit_predictor(
             return fit_svr_stream(scaled, window, c, epsilon, gamma, coef, index)
     if linear is not None:  # noqa: SIM102
         if kind == _LINEAR:
-            return _linear_fit(scaled, window, ridge, coef), 0.0, window
+            return fit_linear(scaled, window, ridge, coef), 0.0, window
     return 0.0, 0.0, 0
 
 

@@ -41,14 +41,16 @@ from numpy.typing import NDArray
 from sgreward.core.integration import Integration
 from sgreward.core.predictors import PredictorSpec
 from sgreward.core.sensor import SensorSpec
-from sgreward.core.state import GeneratorState
+from sgreward.core.state import GeneratorState, exact_sums, rebuild_sums
 from sgreward.errors import ConfigError, SavedStateError
 from sgreward.registry import INTEGRATIONS
 
 __all__ = ["DERIVED", "FORMAT", "META", "OPTIONS", "SavedFile", "Settings", "encode"]
 
-#: The format :func:`encode` writes; :class:`SavedFile` reads 1 and 2.
-FORMAT = 2
+#: The format :func:`encode` writes; :class:`SavedFile` reads 1, 2 and 3.
+FORMAT = 3
+#: State fields that formats 1 and 2 did not have, rebuilt from the saved history.
+ADDED_IN_3 = ("lin", "lin_age")
 #: The member holding the config as JSON.
 META = "meta.npy"
 #: State fields built from the config, not saved (format 1 saved them; they must agree).
@@ -252,8 +254,8 @@ class SavedFile:
         if set(meta) - known or known - {"options"} - set(meta):
             raise ValueError(f"unknown keys or missing keys: {sorted(meta)}, expected {known}")
         fmt = meta["format"]
-        if type(fmt) is not int or fmt not in (1, FORMAT):
-            raise ValueError(f"format {fmt!r} is not one this version reads (1, {FORMAT})")
+        if type(fmt) is not int or fmt not in (1, 2, FORMAT):
+            raise ValueError(f"format {fmt!r} is not one this version reads (1, 2, {FORMAT})")
         self.format = fmt
         integ = meta["integration"]
         if not isinstance(integ, dict) or integ.get("name") not in INTEGRATIONS:
@@ -282,7 +284,8 @@ class SavedFile:
                 and shapes, and the derived constants.
             specs: The config's sensors (for the value checks and the messages).
         """
-        saved = {f"state_{f}{_SUFFIX}": f for f in template._fields if f not in DERIVED + NOT_SAVED}
+        skip = DERIVED + NOT_SAVED + (ADDED_IN_3 if self.format < 3 else ())
+        saved = {f"state_{f}{_SUFFIX}": f for f in template._fields if f not in skip}
         allowed = set(saved) | {META}
         if self.format == 1:
             allowed |= {f"state_{f}{_SUFFIX}" for f in (*DERIVED, *NOT_SAVED)}
@@ -299,11 +302,18 @@ class SavedFile:
                     like = np.ascontiguousarray(like[:, :3])
                 if not np.array_equal(self._read(name, like.dtype, like.shape), like):
                     raise self.error(name, "the saved constants disagree with the config's")
+        if self.format < 3:  # the running sums, exactly from the saved history
+            arrays.update(lin=template.lin.copy(), lin_age=template.lin_age.copy())
         try:
             _check_values(arrays, template, specs)
+            state = template._replace(**arrays)
+            if self.format < 3:
+                rebuild_sums(state)
+            else:
+                _check_sums(state, specs)
         except _Bad as exc:
             raise self.error(f"state_{exc.field}{_SUFFIX}", exc.detail) from None
-        return template._replace(**arrays)
+        return state
 
 
 class _Bad(Exception):
@@ -324,7 +334,7 @@ def _within(values: NDArray[np.float64], low: float, high: float) -> bool:
 #: state's values are accepted (a new index field needs its rule here first).
 _RULED_NAMES = (
     "glob hist hist_len delta d slot cache_len cache_hist cache_scaled cache_coef cache_index "
-    "cache_terms cache_b cache_next total inputs m_e active"
+    "cache_terms cache_b cache_next total inputs m_e active lin lin_age"
 )
 _RULED = frozenset(_RULED_NAMES.split())
 #: ``glob``'s learned entry (``frozen``); every other entry is derived from the config.
@@ -395,6 +405,22 @@ def _check_values(a: dict[str, NDArray[Any]], fresh: GeneratorState, specs: Any)
                   f"{where}: a dual coefficient 0 or beyond C = {p.c}")  # fmt: skip
             _need(gamma > 0 and (p.gamma == "scale" or gamma == p.gamma_code), "cache_b",
                   f"{where}: gamma {gamma} is not the config's")  # fmt: skip
+
+
+def _check_sums(state: GeneratorState, specs: Any) -> None:
+    """Raise :class:`_Bad` unless the running sums are the saved history's within rounding.
+
+    A fit made from sums that are not its history's would be another fit: the sums must
+    agree with the exact ones (:func:`~sgreward.core.state.exact_sums`, centred on the
+    saved ``r``) to ``1e-9`` of the history's size.
+    """
+    for i, spec in enumerate(specs):
+        at = f"[{i}] (sensor {spec.name!r})"
+        age = int(state.lin_age[i])
+        _need(age >= 0, "lin_age", f"{at} is {age}, below 0")
+        exact, size = exact_sums(state, i)
+        close = np.abs(state.lin[i] - exact) <= 1e-9 * size
+        _need(close.all(), "lin", f"{at}: the running sums are not the history's")
 
 
 def _reason(exc: BaseException) -> str:

@@ -27,6 +27,13 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.indicators import NEUTRAL_EVALUATION
+from sgreward.core.linear_solver import (
+    drop_sums,
+    fit_from_sums,
+    push_sums,
+    refresh_sums,
+    sums_about,
+)
 from sgreward.core.predictors import (
     FIT_ON,
     KIND_CODES,
@@ -44,8 +51,10 @@ __all__ = [
     "GeneratorState",
     "begin_action",
     "begin_episode",
+    "exact_sums",
     "new_state",
     "observe_block",
+    "rebuild_sums",
     "switches",
 ]
 
@@ -70,6 +79,7 @@ _DIRECTION = 15  # Eq. 1's direction, an index of DIRECTIONS (beyond the paper)
 _WINDOW, _HISTORY, _KIND, _FIT_ON = range(4)
 _GAMMA_E, _FROZEN, _UPDATE, _SCOPE = range(4)
 KIND_LAST = KIND_CODES["last"]
+KIND_LINEAR = KIND_CODES["linear"]
 _UPDATE_INPUT, _UPDATE_ACTION, _UPDATE_ACTION_INPUTS = range(3)
 _SCOPE_RUN, _SCOPE_EPISODE, _SCOPE_ACTION = range(3)
 _FIT_ON_ACTION = 1
@@ -98,8 +108,13 @@ class GeneratorState(NamedTuple):
     ``cache_b`` (intercept, gamma), ``cache_next`` (the slot to overwrite).
 
     The current action: ``total`` and ``inputs`` (sum and count, Eq. 2), ``m_e`` (Eq. 12),
-    ``active`` (some input had ``m > 0``, Eq. 11). ``scratch (2, cap)``: work space of
-    :func:`observe_block`.
+    ``active`` (some input had ``m > 0``, Eq. 11).
+
+    The linear predictor's running sums over the history (fit on the history only):
+    ``lin (n, Lmax + 3)``, ``[r, sum c, T_0 .. T_L]`` of
+    :mod:`sgreward.core.linear_solver` (``c`` the scaled history less ``r``, its mean when
+    the sums were last recomputed), and ``lin_age (n,)``: inputs added since then.
+    ``scratch (2, cap)``: work space of :func:`observe_block`.
     """
 
     par: FloatArray
@@ -122,6 +137,8 @@ class GeneratorState(NamedTuple):
     inputs: IntArray
     m_e: FloatArray
     active: BoolArray
+    lin: FloatArray
+    lin_age: IntArray
     scratch: FloatArray
 
 
@@ -182,6 +199,8 @@ def new_state(
         inputs=np.zeros(n, dtype=np.int64),
         m_e=np.full(n, NEUTRAL_EVALUATION),
         active=np.zeros(n, dtype=np.bool_),
+        lin=np.zeros((n, int(ipar[:, 0].max()) + 3)),
+        lin_age=np.zeros(n, dtype=np.int64),
         scratch=np.zeros((2, capacity + int(ipar[:, 0].max()))),
     )
 
@@ -192,6 +211,36 @@ def with_capacity(state: GeneratorState, n_inputs: int) -> GeneratorState:
     if state.scratch.shape[1] >= need:
         return state
     return state._replace(scratch=np.zeros((2, max(need, 2 * state.scratch.shape[1]))))
+
+
+def _scaled_history(state: GeneratorState, i: int) -> FloatArray:
+    lo, span = state.par[i, _LO], state.par[i, _SPAN]
+    return (state.hist[i, : state.hist_len[i]] - lo) / span
+
+
+def exact_sums(state: GeneratorState, i: int) -> tuple[FloatArray, float]:
+    """Sensor ``i``'s running sums recomputed exactly about its saved centre, and their size.
+
+    Returns:
+        ``(sums, size)``: the row ``state.lin[i]`` should hold within rounding (zeros for a
+        sensor that keeps none), and a scale for that rounding (``n (1 + max |c|)^2``).
+    """
+    exact = np.zeros(state.lin.shape[1])
+    if state.ipar[i, _KIND] != KIND_LINEAR or state.ipar[i, _FIT_ON] == _FIT_ON_ACTION:
+        return exact, 1.0
+    scaled = _scaled_history(state, i)
+    ref = float(state.lin[i, 0])
+    sums_about(scaled, ref, int(state.ipar[i, _WINDOW]), exact)
+    peak = float(np.abs(scaled - ref).max()) if scaled.size else 0.0
+    return exact, max(1.0, scaled.size) * (1.0 + peak) ** 2
+
+
+def rebuild_sums(state: GeneratorState) -> None:
+    """Recompute every sensor's running sums from its history (a state saved without them)."""
+    for i in range(state.par.shape[0]):
+        if state.ipar[i, _KIND] == KIND_LINEAR and state.ipar[i, _FIT_ON] != _FIT_ON_ACTION:
+            refresh_sums(_scaled_history(state, i), int(state.ipar[i, _WINDOW]), state.lin[i])
+        state.lin_age[i] = 0
 
 
 def switches(state: GeneratorState) -> KindSwitches:
@@ -249,6 +298,67 @@ def begin_episode(st: GeneratorState) -> None:
 
 
 @jit
+def _tracks_sums(st: GeneratorState, i: int) -> bool:
+    """Whether sensor ``i`` keeps running sums (a linear predictor fitted on the history)."""
+    return bool(st.ipar[i, _KIND] == KIND_LINEAR and st.ipar[i, _FIT_ON] != _FIT_ON_ACTION)
+
+
+@jit
+def _incremental(st: GeneratorState, i: int) -> bool:
+    """Whether sensor ``i``'s fit is made from its running sums, ``O(L^3)``.
+
+    Where ``L^2`` exceeds the pairs (short histories, long windows) the direct fit,
+    ``O(n L)``, is as cheap, and is made instead.
+    """
+    window = st.ipar[i, _WINDOW]
+    return _tracks_sums(st, i) and window * window <= st.hist_len[i] - window
+
+
+@jit
+def _refresh_sums(st: GeneratorState, i: int) -> None:
+    """Recompute sensor ``i``'s running sums exactly when they are due.
+
+    Due once as many inputs as the history holds (or ``H``) were added since the last
+    time, so rounding cannot build up.
+    """
+    n = st.hist_len[i]
+    if not _tracks_sums(st, i) or (st.lin_age[i] < n and st.lin_age[i] < st.ipar[i, _HISTORY]):
+        return
+    lo, span = st.par[i, _LO], st.par[i, _SPAN]
+    scaled = np.empty(n)
+    for t in range(n):
+        scaled[t] = (st.hist[i, t] - lo) / span
+    refresh_sums(scaled, st.ipar[i, _WINDOW], st.lin[i])
+    st.lin_age[i] = 0
+
+
+@jit
+def _update_sums(
+    st: GeneratorState, i: int, x: NDArray[np.float64], stream: NDArray[np.float64]
+) -> None:
+    """Update sensor ``i``'s running sums as the block ``x`` joins its history.
+
+    Input by input, the oldest inputs leaving it as the new ones come; ``stream`` is work
+    space of ``n + len(x)`` inputs.
+    """
+    if not _tracks_sums(st, i):
+        return
+    n, history, window = st.hist_len[i], st.ipar[i, _HISTORY], st.ipar[i, _WINDOW]
+    lo, span = st.par[i, _LO], st.par[i, _SPAN]
+    for t in range(n):
+        stream[t] = (st.hist[i, t] - lo) / span
+    for t in range(x.shape[0]):
+        stream[n + t] = (x[t] - lo) / span
+    start = 0
+    for new in range(n, n + x.shape[0]):
+        if new - start == history:
+            drop_sums(stream, start, new, window, st.lin[i])
+            start += 1
+        push_sums(stream, start, new, window, st.lin[i])
+    st.lin_age[i] += x.shape[0]
+
+
+@jit
 def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> None:
     """Start an action: refit the predictors on the last ``H`` inputs, ``M_E <- 0.5``.
 
@@ -259,6 +369,7 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
     """
     for i in range(st.par.shape[0]):
         _threshold_at_action_start(st, i)
+        _refresh_sums(st, i)
         st.total[i] = 0.0
         st.inputs[i] = 0
         st.m_e[i] = NEUTRAL_EVALUATION  # Eq. 12 starts every action at 0.5
@@ -268,7 +379,7 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
         if kind == KIND_LAST or own or n <= window or st.glob[1] != 0.0:  # no fit, or frozen
             continue
         slot = _find_fit(st.cache_len[i], st.cache_hist[i], st.hist[i, :n])
-        if slot < 0:  # a fit is deterministic: reuse one on the same history
+        if slot < 0:  # reuse a fit on the same history (fits are deterministic)
             slot = st.cache_next[i]
             st.cache_next[i] = (slot + 1) % st.cache_len.shape[1]
             lo, span = st.par[i, _LO], st.par[i, _SPAN]
@@ -277,10 +388,20 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
                 st.cache_hist[i, slot, t] = st.hist[i, t]
                 scaled[t] = (st.hist[i, t] - lo) / span
             st.cache_len[i, slot] = n
-            b, g, terms = fit_predictor(
-                kind, scaled, window, st.par[i, _C], st.par[i, _EPS], st.par[i, _GAMMA],
-                st.par[i, _RIDGE], st.cache_coef[i, slot], st.cache_index[i, slot], svr, linear,
-            )  # fmt: skip
+            if _incremental(st, i) and linear is not None:
+                b, g, terms = (
+                    fit_from_sums(
+                        scaled, window, st.par[i, _RIDGE], st.lin[i], st.cache_coef[i, slot]
+                    ),
+                    0.0,
+                    window,
+                )
+            else:
+                b, g, terms = fit_predictor(
+                    kind, scaled, window, st.par[i, _C], st.par[i, _EPS], st.par[i, _GAMMA],
+                    st.par[i, _RIDGE], st.cache_coef[i, slot], st.cache_index[i, slot], svr,
+                    linear,
+                )  # fmt: skip
             st.cache_terms[i, slot] = terms
             st.cache_b[i, slot, 0] = b
             st.cache_b[i, slot, 1] = g
@@ -368,6 +489,7 @@ def observe_block(
     """
     n_in = rows.shape[1]
     prediction = st.scratch[0, :n_in]
+    sums_work = np.empty(st.hist.shape[1] + n_in)
     for i in range(rows.shape[0]):
         x = rows[i]
         low, high = st.par[i, _LOW], st.par[i, _HIGH]
@@ -402,6 +524,7 @@ def observe_block(
         st.total[i], st.inputs[i], st.m_e[i] = total, count, m_e
         st.delta[i], st.d[i] = delta, d
         st.active[i] = st.active[i] or active
+        _update_sums(st, i, x, sums_work)
         # the history becomes the last H inputs of (history, block)
         history = st.ipar[i, _HISTORY]
         keep = min(history, n + n_in)
