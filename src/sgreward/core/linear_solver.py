@@ -157,7 +157,7 @@ def _solve(
     a = coef[:window]
     if not _cholesky_solve(gram, rhs, a):
         _min_norm_solve(gram, rhs, a)
-    intercept = centre + shift[window]  # mean(y) - mean(X)^T a
+    intercept = float(centre + shift[window])  # mean(y) - mean(X)^T a
     for i in range(window):
         intercept -= (centre + shift[i]) * a[i]
     return intercept

@@ -214,8 +214,9 @@ def with_capacity(state: GeneratorState, n_inputs: int) -> GeneratorState:
 
 
 def _scaled_history(state: GeneratorState, i: int) -> FloatArray:
-    lo, span = state.par[i, _LO], state.par[i, _SPAN]
-    return (state.hist[i, : state.hist_len[i]] - lo) / span
+    lo, span = float(state.par[i, _LO]), float(state.par[i, _SPAN])
+    scaled: FloatArray = (state.hist[i, : state.hist_len[i]] - lo) / span
+    return scaled
 
 
 def exact_sums(state: GeneratorState, i: int) -> tuple[FloatArray, float]:
