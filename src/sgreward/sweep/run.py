@@ -6,8 +6,9 @@ differ only in how the results are read (``experiment.label``, ``experiment.prob
 share their tasks: every run measures both readings.
 
 Tasks are keyed by a hash of what they run (config, settings, map, seed, sgreward's
-version and the compiled kernels' sources; not the rest of the Python code: after editing
-the experiment itself, use a new folder), and each result is written under
+version, the compiled kernels' sources and numba's version, and every source file of the
+package, :func:`~sgreward.sweep.taskfile.package_digest`: code edited anywhere runs every
+task again), and each result is written under
 ``DIR/tasks/<key>.json`` atomically as soon as it arrives, so a sweep that was killed
 resumes with the missing tasks only, and results never depend on the backend, the number
 of workers or the order in which tasks finished. ``DIR/sweep.json`` ties the folder to the
@@ -49,7 +50,13 @@ from sgreward.errors import ConfigError
 from sgreward.experiment.runner import ExperimentResult, RunResult, default_jobs, run_one
 from sgreward.experiment.settings import ExperimentSettings
 from sgreward.sweep.spec import Cell, SweepSpec
-from sgreward.sweep.taskfile import TaskFileError, decode_task, encode_task, read_task_file
+from sgreward.sweep.taskfile import (
+    TaskFileError,
+    decode_task,
+    encode_task,
+    package_digest,
+    read_task_file,
+)
 
 __all__ = ["BACKENDS", "SweepResult", "Task", "run_sweep", "run_task"]
 
@@ -125,6 +132,7 @@ def _cell_tasks(cell: Cell, seeds: tuple[int, ...]) -> list[Task]:
         "seed": 0,
         "version": __version__,
         "kernels": SOURCES_HASH,
+        "code": package_digest(),
     }
     sgr = sum(m.endswith("SGR") for m in base.methods)
     raw = any(s.predictor.units == "raw" and s.predictor.kind == "svr" for s in cell.config.sensors)

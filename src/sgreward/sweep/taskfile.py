@@ -11,10 +11,16 @@ them, which round-trip exactly). Nothing in a file is ever executed: it is parse
 and checked field by field against the task it should hold (its key, methods in order,
 seed and trials), every dtype from a short list and every shape against its data. A file
 that fails any check raises :class:`TaskFileError`; the sweep then runs the task again.
+
+A task's key (:func:`sgreward.sweep.run._cell_tasks`) hashes what it runs and the code
+that runs it: :func:`package_digest`, every source file of the installed package (its
+modules, maps and configs), so a result is never reused by other code, whichever module
+changed.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -32,7 +38,14 @@ from sgreward.experiment.runner import RunResult
 if TYPE_CHECKING:
     from sgreward.sweep.run import Task
 
-__all__ = ["FORMAT", "TaskFileError", "decode_task", "encode_task", "read_task_file"]
+__all__ = [
+    "FORMAT",
+    "TaskFileError",
+    "decode_task",
+    "encode_task",
+    "package_digest",
+    "read_task_file",
+]
 
 FORMAT = "sgreward-task/1"
 #: dtypes a task file may hold, by kind.
@@ -49,6 +62,40 @@ _RUN_KEYS = {
     "sensor_names",
 }
 _PROBE_KEYS = {"label", "rewards", "evaluations", "active"}
+
+
+#: The package's files that can change a result: its code, its maps and its configs.
+_SOURCE_SUFFIXES = (".py", ".txt", ".toml")
+
+
+def package_digest(root: str | None = None) -> str:
+    """SHA-256 of every source file of the package at ``root`` (default: this one, once).
+
+    The files' paths relative to the package, sorted, and their bytes; ``__pycache__``
+    is skipped. Part of every task key, so a change to any module (the experiment's
+    runner, its probes, a map, not only a compiled kernel) makes every task run again.
+    """
+    if root is None:
+        return _own_digest()
+    return _digest(Path(root))
+
+
+@functools.cache
+def _own_digest() -> str:
+    return _digest(Path(__file__).resolve().parents[1])
+
+
+def _digest(base: Path) -> str:
+    digest = hashlib.sha256()
+    files = sorted(
+        p
+        for p in base.rglob("*")
+        if p.suffix in _SOURCE_SUFFIXES and "__pycache__" not in p.parts and p.is_file()
+    )
+    for path in files:
+        digest.update(path.relative_to(base).as_posix().encode() + b"\0")
+        digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()
 
 
 class TaskFileError(SGRError):
