@@ -341,3 +341,48 @@ def fit_from_sums(
                 acc -= c[t] * c[t + lag]
             gram[i, j] = acc - n_pairs * shift[i] * shift[j]
     return _solve(gram, ridge, ref, shift, coef)
+
+
+@jit
+def refresh_history(
+    hist: NDArray[np.float64],
+    n: int,
+    lo: float,
+    span: float,
+    window: int,
+    sums: NDArray[np.float64],
+) -> None:
+    """:func:`refresh_sums` of the raw history ``hist[:n]`` scaled as ``(x - lo) / span``."""
+    scaled = np.empty(n)
+    for t in range(n):
+        scaled[t] = (hist[t] - lo) / span
+    refresh_sums(scaled, window, sums)
+
+
+@jit
+def extend_history(
+    hist: NDArray[np.float64],
+    n: int,
+    history: int,
+    lo: float,
+    span: float,
+    window: int,
+    x: NDArray[np.float64],
+    sums: NDArray[np.float64],
+) -> None:
+    """Update ``sums`` as the raw block ``x`` joins the raw history ``hist[:n]``.
+
+    Input by input (:func:`push_sums`), the oldest leaving (:func:`drop_sums`) once the
+    history holds ``history`` inputs.
+    """
+    stream = np.empty(n + x.shape[0])
+    for t in range(n):
+        stream[t] = (hist[t] - lo) / span
+    for t in range(x.shape[0]):
+        stream[n + t] = (x[t] - lo) / span
+    start = 0
+    for new in range(n, n + x.shape[0]):
+        if new - start == history:
+            drop_sums(stream, start, new, window, sums)
+            start += 1
+        push_sums(stream, start, new, window, sums)

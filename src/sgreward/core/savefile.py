@@ -39,9 +39,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sgreward.core.integration import Integration
+from sgreward.core.linear_solver import refresh_sums, sums_about
 from sgreward.core.predictors import PredictorSpec
 from sgreward.core.sensor import SensorSpec
-from sgreward.core.state import GeneratorState, exact_sums, rebuild_sums
+from sgreward.core.state import GeneratorState, keeps_sums, scaled_history
 from sgreward.errors import ConfigError, SavedStateError
 from sgreward.registry import INTEGRATIONS
 
@@ -407,11 +408,36 @@ def _check_values(a: dict[str, NDArray[Any]], fresh: GeneratorState, specs: Any)
                   f"{where}: gamma {gamma} is not the config's")  # fmt: skip
 
 
+def rebuild_sums(state: GeneratorState) -> None:
+    """Recompute every sensor's running sums from its history (a state saved without them)."""
+    for i, keeps in enumerate(keeps_sums(state)):
+        if keeps:
+            refresh_sums(scaled_history(state, i), int(state.ipar[i, 0]), state.lin[i])
+        state.lin_age[i] = 0
+
+
+def exact_sums(state: GeneratorState, i: int) -> tuple[NDArray[np.float64], float]:
+    """Sensor ``i``'s running sums recomputed exactly about its saved centre, and their size.
+
+    Returns:
+        ``(sums, size)``: the row ``state.lin[i]`` should hold within rounding (zeros for a
+        sensor that keeps none), and a scale for that rounding (``n (1 + max |c|)^2``).
+    """
+    exact = np.zeros(state.lin.shape[1])
+    if not keeps_sums(state)[i]:
+        return exact, 1.0
+    scaled = scaled_history(state, i)
+    ref = float(state.lin[i, 0])
+    sums_about(scaled, ref, int(state.ipar[i, 0]), exact)
+    peak = float(np.abs(scaled - ref).max()) if scaled.size else 0.0
+    return exact, max(1.0, scaled.size) * (1.0 + peak) ** 2
+
+
 def _check_sums(state: GeneratorState, specs: Any) -> None:
     """Raise :class:`_Bad` unless the running sums are the saved history's within rounding.
 
     A fit made from sums that are not its history's would be another fit: the sums must
-    agree with the exact ones (:func:`~sgreward.core.state.exact_sums`, centred on the
+    agree with the exact ones (:func:`exact_sums`, centred on the
     saved ``r``) to ``1e-9`` of the history's size.
     """
     for i, spec in enumerate(specs):

@@ -27,13 +27,7 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.indicators import NEUTRAL_EVALUATION
-from sgreward.core.linear_solver import (
-    drop_sums,
-    fit_from_sums,
-    push_sums,
-    refresh_sums,
-    sums_about,
-)
+from sgreward.core.linear_solver import extend_history, fit_from_sums, refresh_history
 from sgreward.core.predictors import (
     FIT_ON,
     KIND_CODES,
@@ -51,10 +45,10 @@ __all__ = [
     "GeneratorState",
     "begin_action",
     "begin_episode",
-    "exact_sums",
+    "keeps_sums",
     "new_state",
     "observe_block",
-    "rebuild_sums",
+    "scaled_history",
     "switches",
 ]
 
@@ -213,35 +207,18 @@ def with_capacity(state: GeneratorState, n_inputs: int) -> GeneratorState:
     return state._replace(scratch=np.zeros((2, max(need, 2 * state.scratch.shape[1]))))
 
 
-def _scaled_history(state: GeneratorState, i: int) -> FloatArray:
+def keeps_sums(state: GeneratorState) -> BoolArray:
+    """Which sensors keep running sums (linear predictors fitted on the history), ``(n,)``."""
+    kind, fit_on = state.ipar[:, _KIND], state.ipar[:, _FIT_ON]
+    keeps: BoolArray = (kind == KIND_LINEAR) & (fit_on != _FIT_ON_ACTION)
+    return keeps
+
+
+def scaled_history(state: GeneratorState, i: int) -> FloatArray:
+    """Sensor ``i``'s history as its predictor sees it, ``(x - lo) / span``, ``(hist_len,)``."""
     lo, span = float(state.par[i, _LO]), float(state.par[i, _SPAN])
     scaled: FloatArray = (state.hist[i, : state.hist_len[i]] - lo) / span
     return scaled
-
-
-def exact_sums(state: GeneratorState, i: int) -> tuple[FloatArray, float]:
-    """Sensor ``i``'s running sums recomputed exactly about its saved centre, and their size.
-
-    Returns:
-        ``(sums, size)``: the row ``state.lin[i]`` should hold within rounding (zeros for a
-        sensor that keeps none), and a scale for that rounding (``n (1 + max |c|)^2``).
-    """
-    exact = np.zeros(state.lin.shape[1])
-    if state.ipar[i, _KIND] != KIND_LINEAR or state.ipar[i, _FIT_ON] == _FIT_ON_ACTION:
-        return exact, 1.0
-    scaled = _scaled_history(state, i)
-    ref = float(state.lin[i, 0])
-    sums_about(scaled, ref, int(state.ipar[i, _WINDOW]), exact)
-    peak = float(np.abs(scaled - ref).max()) if scaled.size else 0.0
-    return exact, max(1.0, scaled.size) * (1.0 + peak) ** 2
-
-
-def rebuild_sums(state: GeneratorState) -> None:
-    """Recompute every sensor's running sums from its history (a state saved without them)."""
-    for i in range(state.par.shape[0]):
-        if state.ipar[i, _KIND] == KIND_LINEAR and state.ipar[i, _FIT_ON] != _FIT_ON_ACTION:
-            refresh_sums(_scaled_history(state, i), int(state.ipar[i, _WINDOW]), state.lin[i])
-        state.lin_age[i] = 0
 
 
 def switches(state: GeneratorState) -> KindSwitches:
@@ -317,46 +294,16 @@ def _incremental(st: GeneratorState, i: int) -> bool:
 
 @jit
 def _refresh_sums(st: GeneratorState, i: int) -> None:
-    """Recompute sensor ``i``'s running sums exactly when they are due.
+    """Recompute sensor ``i``'s running sums exactly, when due.
 
-    Due once as many inputs as the history holds (or ``H``) were added since the last
-    time, so rounding cannot build up.
+    Due once as many inputs as the history holds (or ``H``) came since the last time, so
+    that rounding cannot build up.
     """
     n = st.hist_len[i]
-    if not _tracks_sums(st, i) or (st.lin_age[i] < n and st.lin_age[i] < st.ipar[i, _HISTORY]):
-        return
-    lo, span = st.par[i, _LO], st.par[i, _SPAN]
-    scaled = np.empty(n)
-    for t in range(n):
-        scaled[t] = (st.hist[i, t] - lo) / span
-    refresh_sums(scaled, st.ipar[i, _WINDOW], st.lin[i])
-    st.lin_age[i] = 0
-
-
-@jit
-def _update_sums(
-    st: GeneratorState, i: int, x: NDArray[np.float64], stream: NDArray[np.float64]
-) -> None:
-    """Update sensor ``i``'s running sums as the block ``x`` joins its history.
-
-    Input by input, the oldest inputs leaving it as the new ones come; ``stream`` is work
-    space of ``n + len(x)`` inputs.
-    """
-    if not _tracks_sums(st, i):
-        return
-    n, history, window = st.hist_len[i], st.ipar[i, _HISTORY], st.ipar[i, _WINDOW]
-    lo, span = st.par[i, _LO], st.par[i, _SPAN]
-    for t in range(n):
-        stream[t] = (st.hist[i, t] - lo) / span
-    for t in range(x.shape[0]):
-        stream[n + t] = (x[t] - lo) / span
-    start = 0
-    for new in range(n, n + x.shape[0]):
-        if new - start == history:
-            drop_sums(stream, start, new, window, st.lin[i])
-            start += 1
-        push_sums(stream, start, new, window, st.lin[i])
-    st.lin_age[i] += x.shape[0]
+    if _tracks_sums(st, i) and (st.lin_age[i] >= n or st.lin_age[i] >= st.ipar[i, _HISTORY]):
+        lo, span = st.par[i, _LO], st.par[i, _SPAN]
+        refresh_history(st.hist[i], n, lo, span, st.ipar[i, _WINDOW], st.lin[i])
+        st.lin_age[i] = 0
 
 
 @jit
@@ -490,7 +437,6 @@ def observe_block(
     """
     n_in = rows.shape[1]
     prediction = st.scratch[0, :n_in]
-    sums_work = np.empty(st.hist.shape[1] + n_in)
     for i in range(rows.shape[0]):
         x = rows[i]
         low, high = st.par[i, _LOW], st.par[i, _HIGH]
@@ -525,7 +471,11 @@ def observe_block(
         st.total[i], st.inputs[i], st.m_e[i] = total, count, m_e
         st.delta[i], st.d[i] = delta, d
         st.active[i] = st.active[i] or active
-        _update_sums(st, i, x, sums_work)
+        if _tracks_sums(st, i):
+            lo, span = st.par[i, _LO], st.par[i, _SPAN]
+            hist_cap, w = st.ipar[i, _HISTORY], st.ipar[i, _WINDOW]
+            extend_history(st.hist[i], n, hist_cap, lo, span, w, x, st.lin[i])
+            st.lin_age[i] += n_in
         # the history becomes the last H inputs of (history, block)
         history = st.ipar[i, _HISTORY]
         keep = min(history, n + n_in)
