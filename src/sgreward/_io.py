@@ -425,8 +425,12 @@ def read_regular(path: str | os.PathLike[str], limit: int, hint: str) -> bytes:
         fd = os.open(path, flags)
     except OSError as exc:
         raise SensorInputError(f"{path}: cannot read it: {exc.strerror}; {hint}") from None
-    with open(fd, "rb") as fh:
+    try:
         _refuse_irregular(path, os.fstat(fd), hint, limit)
+    except BaseException:
+        os.close(fd)
+        raise
+    with open(fd, "rb") as fh:
         data = fh.read(limit + 1)
     if len(data) > limit:  # it grew since the check
         raise SensorInputError(f"{path}: more than {limit} bytes; {hint}")

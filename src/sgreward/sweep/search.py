@@ -324,8 +324,14 @@ def run_search(
     with folder_lock(out):
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         study = open_study(optuna, out, search_digest(spec), spec.source, spec.space, fresh)
-        _screen(optuna, spec, study, out, on_trial, backend)
-        return _report(spec, study, out, backend, on_trial)
+        try:
+            _screen(optuna, spec, study, out, on_trial, backend)
+            return _report(spec, study, out, backend, on_trial)
+        except Exception as exc:
+            if not type(exc).__module__.startswith("sqlalchemy"):
+                raise
+            detail = " ".join(str(exc).split())[:300]  # the study file failed mid-search
+            raise ConfigError(f"{out / 'study.sqlite3'}: the study failed: {detail}") from None
 
 
 def _screen(

@@ -62,6 +62,11 @@ def _one_line(exc: BaseException) -> str:
 def check_study_file(path: Path) -> None:
     """Refuse ``path`` unless it is absent, empty, or an Optuna database of this program.
 
+    Read with SQLite alone (read-only), so that Optuna, which creates missing tables,
+    never writes into a file that is refused: an Optuna database has all of
+    :data:`OPTUNA_TABLES` and no other, one row of ``version_info``, and no study but
+    :data:`STUDY_NAME`.
+
     Raises:
         ConfigError: Naming the file and what it is instead (a directory, not SQLite,
             damaged, another program's tables or studies).
@@ -89,16 +94,20 @@ def check_study_file(path: Path) -> None:
             tables = {
                 r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")
             }
-            studies = set()
-            if "studies" in tables:
+            studies, versions = set(), 1
+            if tables == OPTUNA_TABLES:
                 studies = {r[0] for r in con.execute("SELECT study_name FROM studies")}
+                versions = con.execute("SELECT count(*) FROM version_info").fetchone()[0]
         finally:
             con.close()
     except sqlite3.Error as exc:
         raise ConfigError(f"{path}: a damaged database: {_one_line(exc)}; {_AWAY}") from None
     foreign = sorted(tables - OPTUNA_TABLES)
-    if foreign or (tables and "studies" not in tables):
-        shown = ", ".join(foreign[:5]) or "no studies table"
+    lacking = sorted(OPTUNA_TABLES - tables) if tables else []
+    if foreign or lacking or versions != 1:  # Optuna would create or fill them: a write
+        shown = ", ".join(foreign[:5]) or f"no {', '.join(lacking[:3])} table"
+        if not foreign and not lacking:
+            shown = f"{versions} rows in version_info"
         raise ConfigError(
             f"{path}: an SQLite database that is not an Optuna study ({shown}); {_AWAY}",
             field="out",
