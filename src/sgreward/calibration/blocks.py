@@ -6,8 +6,11 @@ same thresholds fire more often on its later normal operation (SKAB: a temperatu
 leaves its first minutes' range). Before any evaluation, :func:`block_estimate` says what
 rate the log itself supports out of sample. The normal actions after the warm-up are cut
 into :data:`BLOCKS` contiguous time blocks; each block is held out in turn, every test's
-threshold is set again from the other blocks' per-action statistics at the same rate
-(:func:`~sgreward.calibration.tail.tail_quantile`, conservatively), and the held-out
+threshold is set again from the other blocks' per-action statistics at the same rate and
+in the way the calibration set it (:func:`~sgreward.calibration.tail.tail_quantile`: a
+conservative bound where the calibration had too few actions, else the empirical quantile
+or a generalized Pareto tail, fitted by the profile likelihood, from as few as
+:data:`~sgreward.calibration.tail.MIN_BOUND_ACTIONS` actions), and the held-out
 block's actions on which some test's statistic passes its threshold are counted:
 
 * magnitude (Eq. 1): the per-action maximum of the running mean ``mu`` (Eq. 2) against
@@ -18,7 +21,11 @@ block's actions on which some test's statistic passes its threshold are counted:
 This compares each statistic with its threshold, as the calibration sets the constants
 (Eq. 1's crossing at the threshold, ``E_P = 0.5`` at the error threshold), without
 running the generator again: Eq. 3's adaptation of the threshold is left out. The
-stated rate is the mean over the held-out blocks, with the largest beside it.
+estimate is the mean over the held-out blocks and the worst block's rate; the worst is
+the statement to hold a calibration to (SKAB, 34 files, 400 rows each: the realized rate
+on each file's later normal operation lay between 0.6 and 0.75 of the worst block's,
+averaged over the files, at every setting tried; the mean fell short by up to 2.9x where
+the thresholds were the conservative bound).
 """
 
 from __future__ import annotations
@@ -60,7 +67,7 @@ class BlockEstimate:
 
 
 def block_estimate(
-    statistics: Sequence[FloatArray],
+    statistics: Sequence[tuple[FloatArray, str]],
     rate: float,
     warmup: int = 0,
     blocks: int = BLOCKS,
@@ -69,7 +76,8 @@ def block_estimate(
 
     Args:
         statistics: Per test, its statistic per normal action, oriented so that the test
-            fires above its threshold (the running mean's minima negated for Eq. 1 below).
+            fires above its threshold (the running mean's minima negated for Eq. 1 below),
+            and how the calibration set its threshold (``"bound"``: conservatively).
         rate: Each test's rate (the Bonferroni share of the requested false-alarm rate).
         warmup: Leading actions left out (the calibration's warm-up).
         blocks: Number of contiguous time blocks.
@@ -80,7 +88,7 @@ def block_estimate(
     """
     if not statistics:
         return None
-    n = statistics[0].shape[0]
+    n = statistics[0][0].shape[0]
     index = np.arange(warmup, n)
     parts = [part for part in np.array_split(index, blocks) if part.size]
     if len(parts) < 2 or min(index.size - part.size for part in parts) < MIN_BOUND_ACTIONS:
@@ -92,8 +100,16 @@ def block_estimate(
         others = ~held
         others[:warmup] = False
         fired = np.zeros(part.size, dtype=bool)
-        for stat in statistics:
-            threshold = tail_quantile(stat[others], rate, "statistic", conservative=True).value
+        for stat, method in statistics:
+            tail = tail_quantile(
+                stat[others],
+                rate,
+                "statistic",
+                conservative=True,
+                fast=True,
+                least=None if method == "bound" else MIN_BOUND_ACTIONS,
+            )
+            threshold = tail.value
             fired |= stat[part] > threshold
         rates.append(float(fired.mean()))
         sizes.append(int(part.size))
@@ -101,16 +117,17 @@ def block_estimate(
     return BlockEstimate(tuple(rates), tuple(sizes), mean, max(rates))
 
 
-def statistics(sensors: Sequence[SensorCalibration]) -> list[FloatArray]:
-    """Per test that can fire, its per-action statistic, oriented to fire above."""
-    out: list[FloatArray] = []
+def statistics(sensors: Sequence[SensorCalibration]) -> list[tuple[FloatArray, str]]:
+    """Per test that can fire, its per-action statistic (oriented to fire above), its method."""
+    out: list[tuple[FloatArray, str]] = []
     for s in sensors:
         mu, err, zeros = s.maxima
+        methods = s.methods
         if s.direction != "below":
-            out.append(mu)
+            out.append((mu, methods["magnitude"]))
         if s.direction != "above" and s.mu_min is not None:
-            out.append(-s.mu_min)
-        out.append(err)
+            out.append((-s.mu_min, methods.get("magnitude_below", "bound")))
+        out.append((err, methods["predictability"]))
         if s.kind == "busy":
-            out.append(zeros)
+            out.append((zeros, methods["no_input"]))
     return out

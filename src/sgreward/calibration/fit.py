@@ -82,7 +82,7 @@ from sgreward._types import FloatArray
 from sgreward._validation import check_number, real_array
 from sgreward.calibration.blocks import BlockEstimate, block_estimate, statistics
 from sgreward.calibration.maxima import _errors_and_zeros, _measure
-from sgreward.calibration.tail import TailEstimate, tail_quantile
+from sgreward.calibration.tail import TailEstimate, TailFit
 from sgreward.calibration.thresholds import (
     DIRECTION_CHOICES,
     _Level,
@@ -298,6 +298,7 @@ def fit_calibration(
     directions: str | None = None,
     progress: Callable[[str], None] | None = None,
     small_log: str = "bound",
+    fast_tails: bool = False,
 ) -> Calibration:
     """Calibrate every sensor from normal operation; see the module docstring.
 
@@ -327,6 +328,9 @@ def fit_calibration(
             conservative empirical bound,
             :func:`sgreward.calibration.report.support` says what that means) or
             ``"refuse"``.
+        fast_tails: Fit the generalized Pareto tails by the profile likelihood
+            (:func:`sgreward.calibration.tail.gpd_fit`, the same maximum found in about
+            1/50 of the time) instead of scipy's generic fit.
 
     Raises:
         ConfigError: On too little data for the rate (``small_log="refuse"``, or fewer
@@ -346,7 +350,7 @@ def fit_calibration(
             f"{small_log!r}",
             field="small_log",
         )
-    cons = small_log == "bound"
+    cons = TailFit(small_log == "bound", bool(fast_tails))
     base = paper_config() if base is None else base
     templates = {spec.name: spec for spec in base.sensors}
     named = [_spec_for(s) for s in sensors]
@@ -366,7 +370,7 @@ def fit_calibration(
     err_max, zero_max = _errors_and_zeros(blocks, specs, base)
     say("prediction errors and zero runs over the log (Eqs. 4, 8)")
     error_tails = [
-        tail_quantile(e, p, f"prediction error of {spec.name!r}", cons)
+        cons.quantile(e, p, f"prediction error of {spec.name!r}")
         for spec, e in zip(specs, err_max, strict=True)
     ]
     replaced: list[float | None] = [None] * len(specs)

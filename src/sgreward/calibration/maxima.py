@@ -20,7 +20,7 @@ import numpy as np
 from scipy import signal
 
 from sgreward._types import FloatArray
-from sgreward.calibration.tail import TailEstimate, tail_quantile
+from sgreward.calibration.tail import DEFAULT_TAILS, TailEstimate, TailFit
 from sgreward.config import SGRConfig
 from sgreward.core.generator import RewardGenerator
 from sgreward.core.sensor import SensorSpec
@@ -50,7 +50,12 @@ class _Magnitude:
 
 
 def _magnitude(
-    blocks: list[FloatArray], j: int, p: float, name: str, beta: float, conservative: bool = False
+    blocks: list[FloatArray],
+    j: int,
+    p: float,
+    name: str,
+    beta: float,
+    tails: TailFit = DEFAULT_TAILS,
 ) -> _Magnitude:
     """Column ``j`` under Eqs. 1-3: the level, both tails of ``mu``, ``delta``'s range.
 
@@ -71,8 +76,8 @@ def _magnitude(
     level = float(np.concatenate([b[:, j] for b in blocks]).mean())
     # delta_t = delta_{t-1} + beta (mu_t - delta_{t-1}), from delta0 = m (a linear filter)
     delta, _ = signal.lfilter([beta], [1.0, beta - 1.0], mu, zi=[(1.0 - beta) * level])
-    theta = tail_quantile(maxima, p, f"running mean of {name!r}", conservative)
-    flipped = tail_quantile(-minima, p, f"running mean of {name!r} (below)", conservative)
+    theta = tails.quantile(maxima, p, f"running mean of {name!r}")
+    flipped = tails.quantile(-minima, p, f"running mean of {name!r} (below)")
     lower = dataclasses.replace(
         flipped, value=-flipped.value, bound=-flipped.bound, largest=-flipped.largest,
         fitted=None if flipped.fitted is None else -flipped.fitted,

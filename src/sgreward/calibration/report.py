@@ -180,9 +180,11 @@ def support(cal: Calibration) -> list[str]:
         b = cal.blocks
         lines.append(
             f"held out across {len(b.rates)} time blocks of the log, the tests fire on "
-            f"{b.rate:.2g} of normal actions (blocks: "
+            f"{b.rate:.2g} of normal actions on average and on {b.worst:.2g} in the worst "
+            "block (blocks: "
             + ", ".join(f"{r:.2g}" for r in b.rates)
-            + f"; requested {cal.false_alarm:g}): expect about this on later normal operation"
+            + f"; requested {cal.false_alarm:g}): expect up to {b.worst:.2g} on later normal "
+            "operation of a machine that drifts"
         )
     return lines
 

@@ -17,6 +17,14 @@ value at an empirical bound, the median of the maxima plus :data:`CAP_FACTOR` ti
 largest maximum's distance from it, and says which method it used
 (:class:`TailEstimate`: ``"empirical"``, ``"gpd"`` or ``"capped"``).
 
+The fit is scipy's generic maximum likelihood (Nelder-Mead over shape and scale, about 50 ms
+a fit). ``fast=True`` finds the same maximum by Grimshaw's profile likelihood (1993): with
+``theta = shape / scale`` the shape's estimate is ``mean(log1p(theta x))`` and the profile
+``-n (log(shape / theta) + shape + 1)`` is maximized over ``theta`` alone (a grid, then
+Brent), shapes below -1 (where the likelihood is unbounded) left out: about 1 ms a fit,
+quantiles within 1e-4 of scipy's on nine samples in ten (:mod:`sgreward.calibration.blocks`
+and ``fit_calibration(fast_tails=True)`` use it).
+
 A log too short for a rate (fewer than :func:`min_samples` maxima: at a rate of 1e-3 split
 over 28 tests, 1,400 actions) is refused by default. With ``conservative=True`` it gets the
 empirical bound itself instead (method ``"bound"``), at least :data:`MIN_BOUND_ACTIONS`
@@ -32,18 +40,21 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy import optimize, stats
 
 from sgreward._types import FloatArray
 from sgreward.errors import ConfigError
 
 __all__ = [
     "CAP_FACTOR",
+    "DEFAULT_TAILS",
     "EMPIRICAL_EXCEEDANCES",
     "MIN_BOUND_ACTIONS",
     "MIN_EXPECTED",
     "TAIL_METHODS",
     "TailEstimate",
+    "TailFit",
+    "gpd_fit",
     "min_samples",
     "tail_quantile",
     "upper_quantile",
@@ -87,6 +98,27 @@ class TailEstimate:
     largest: float
 
 
+@dataclass(frozen=True)
+class TailFit:
+    """How a calibration fits its tails (:func:`tail_quantile`'s options).
+
+    Attributes:
+        conservative: A log too short for the rate gets the empirical bound (``"bound"``).
+        fast: Fit the GPD by the profile likelihood (:func:`gpd_fit`).
+    """
+
+    conservative: bool = False
+    fast: bool = False
+
+    def quantile(self, maxima: FloatArray, p: float, what: str) -> TailEstimate:
+        """:func:`tail_quantile` with these options."""
+        return tail_quantile(maxima, p, what, self.conservative, self.fast)
+
+
+#: The paper-era default: refuse a too short log, scipy's fit.
+DEFAULT_TAILS = TailFit()
+
+
 def min_samples(p: float) -> int:
     """The fewest per-action maxima :func:`upper_quantile` accepts for a rate ``p``."""
     return max(2 * _MIN_TAIL, math.ceil(MIN_EXPECTED / p))
@@ -109,8 +141,56 @@ def upper_quantile(maxima: FloatArray, p: float, what: str = "statistic") -> flo
     return tail_quantile(maxima, p, what).value
 
 
+def _profile(theta: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Grimshaw's profile log-likelihood of a GPD at each ``theta``, and the shapes there."""
+    shape = np.log1p(theta[:, None] * x[None, :]).mean(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ll = -x.shape[0] * (np.log(shape / theta) + shape + 1.0)
+    return np.where(np.isfinite(ll) & (shape >= -1.0), ll, -np.inf), shape
+
+
+def gpd_fit(excess: FloatArray, fast: bool = False) -> tuple[float, float]:
+    """The maximum-likelihood ``(shape, scale)`` of a GPD (location 0) for the excesses.
+
+    ``fast``: by the profile likelihood over ``theta`` (the module docstring), else by
+    :meth:`scipy.stats.genpareto.fit`.
+    """
+    x = np.asarray(excess, dtype=np.float64)
+    if not fast:
+        with warnings.catch_warnings():  # the optimizer's own warnings on awkward samples
+            warnings.simplefilter("ignore")
+            shape, _, scale = stats.genpareto.fit(x, floc=0.0)
+        return float(shape), float(scale)
+    mean = float(x.mean())
+    grid = np.concatenate(
+        [-np.linspace(1e-6, 1.0 - 1e-6, 80) / x.max(), np.geomspace(1e-6, 1e3, 120) / mean]
+    )
+    ll, shapes = _profile(grid, x)
+    k = int(np.argmax(ll))
+    if ll[k] <= -x.shape[0] * (math.log(mean) + 1.0):  # the exponential (shape 0) is better
+        return 0.0, mean
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.shape[0] - 1)]
+    if lo < 0.0 < hi:  # keep theta's sign (the profile is undefined at 0)
+        lo, hi = (lo, grid[k]) if grid[k] < 0.0 else (grid[k], hi)
+    with warnings.catch_warnings():  # Brent's steps across -inf (outside the support)
+        warnings.simplefilter("ignore")
+        best = optimize.minimize_scalar(
+            lambda t: -float(_profile(np.array([t]), x)[0][0]),
+            bounds=(min(lo, hi), max(lo, hi)),
+            method="bounded",
+        )
+    ll_best, shape_best = _profile(np.array([best.x]), x)
+    theta, shape = (best.x, shape_best[0]) if ll_best[0] >= ll[k] else (grid[k], shapes[k])
+    return float(shape), float(shape / theta)
+
+
 def tail_quantile(
-    maxima: FloatArray, p: float, what: str = "statistic", conservative: bool = False
+    maxima: FloatArray,
+    p: float,
+    what: str = "statistic",
+    conservative: bool = False,
+    fast: bool = False,
+    least: int | None = None,
 ) -> TailEstimate:
     """The value a per-action maximum exceeds with probability ``p``, and how it was found.
 
@@ -121,6 +201,10 @@ def tail_quantile(
         conservative: Where there are too few maxima for ``p`` (but at least
             :data:`MIN_BOUND_ACTIONS`), return the empirical bound (method ``"bound"``)
             instead of refusing.
+        fast: Fit the tail by the profile likelihood (:func:`gpd_fit`).
+        least: The fewest maxima accepted, instead of :func:`min_samples` (the held-out
+            blocks of :mod:`sgreward.calibration.blocks` fit the tails a calibration fitted
+            from all of them).
 
     Returns:
         A :class:`TailEstimate`; its value is at least ``max(maxima)`` and at most the
@@ -132,16 +216,17 @@ def tail_quantile(
     """
     x = np.sort(np.asarray(maxima, dtype=np.float64))
     n = x.shape[0]
-    if conservative and MIN_BOUND_ACTIONS <= n < min_samples(p):
+    need = min_samples(p) if least is None else least
+    if conservative and MIN_BOUND_ACTIONS <= n < need:
         largest = float(x[-1])
         median = float(np.median(x))
         bound = median + CAP_FACTOR * (largest - median)
         return TailEstimate(max(bound, largest), "bound", None, bound, largest)
-    if n < min_samples(p):
+    if n < need:
         floor = f" (at least {MIN_BOUND_ACTIONS} for a conservative bound)" if conservative else ""
         raise ConfigError(
             f"too little normal data to set a false-alarm rate of {p:.2g} per action for "
-            f"the {what}: {n} actions, need at least {min_samples(p)}{floor}; record more "
+            f"the {what}: {n} actions, need at least {need}{floor}; record more "
             "normal operation or ask for a larger false_alarm",
             field="false_alarm",
         )
@@ -157,9 +242,7 @@ def tail_quantile(
     excess = x[n - k :] - u
     if excess.max() <= 0.0:  # the tail is flat (ties at the top): nothing to extrapolate
         return TailEstimate(largest, "empirical", None, bound, largest)
-    with warnings.catch_warnings():  # the optimizer's own warnings on awkward samples
-        warnings.simplefilter("ignore")
-        shape, _, scale = stats.genpareto.fit(excess, floc=0.0)
+    shape, scale = gpd_fit(excess, fast)
     q = float(u + stats.genpareto.ppf(1.0 - p * n / k, shape, loc=0.0, scale=scale))
     fitted = q if math.isfinite(q) else math.inf
     if fitted > bound:

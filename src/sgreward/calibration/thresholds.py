@@ -28,7 +28,7 @@ import numpy as np
 
 from sgreward._types import FloatArray
 from sgreward.calibration.maxima import _errors_and_zeros, _magnitude
-from sgreward.calibration.tail import TailEstimate, tail_quantile
+from sgreward.calibration.tail import DEFAULT_TAILS, TailEstimate, TailFit
 from sgreward.config import SGRConfig
 from sgreward.core.sensor import DIRECTIONS, SensorSpec
 from sgreward.errors import ConfigError
@@ -111,19 +111,19 @@ def magnitude_spec(
     base: SGRConfig,
     direction: str,
     p: float,
-    conservative: bool = False,
+    tails: TailFit = DEFAULT_TAILS,
 ) -> _Level:
     """Sensor ``j``'s range and Eq. 1's constants at the test rate ``p`` (Eqs. 1-3).
 
     ``max = 2 theta - delta_low`` puts Eq. 1's crossing at ``theta`` or above it (below:
     ``max >= 3 delta_high - 2 theta_below``; both: the larger), and ``N`` gives
     ``E_M(m) = 1 - p`` and ``E_M(max) = p``; a given range is kept, ``max`` raised if
-    needed; ``conservative``: a log too short for ``p`` gets the empirical bound
-    (:func:`~sgreward.calibration.tail.tail_quantile`).
+    needed; ``tails``: how the tails are fitted (a log too short for ``p`` may get the
+    empirical bound, :class:`~sgreward.calibration.tail.TailFit`).
     """
     name, given = named
     template = templates.get(name, base.sensors[0])
-    mag = _magnitude(blocks, j, p, name, template.beta, conservative)
+    mag = _magnitude(blocks, j, p, name, template.beta, tails)
     level, theta_tail, delta_low, mu_max = mag.level, mag.upper, mag.delta_low, mag.maxima
     theta = theta_tail.value
     low = float(min(0.0, data[:, j].min()))
@@ -169,7 +169,7 @@ def choose_predictors(
     error_tails: list[TailEstimate],
     p: float,
     base: SGRConfig,
-    conservative: bool = False,
+    tails: TailFit = DEFAULT_TAILS,
 ) -> tuple[list[SensorSpec], list[FloatArray], list[TailEstimate], list[float | None]]:
     """Where a sensor's predictor is the SVR, the linear AR one if its error tail is narrower.
 
@@ -193,7 +193,7 @@ def choose_predictors(
     ]
     err_linear, _ = _errors_and_zeros([block[:, svr] for block in blocks], linear, base)
     for j, spec_linear, err in zip(svr, linear, err_linear, strict=True):
-        linear_tail = tail_quantile(err, p, f"prediction error of {specs[j].name!r}", conservative)
+        linear_tail = tails.quantile(err, p, f"prediction error of {specs[j].name!r}")
         if linear_tail.value < error_tails[j].value:
             replaced[j] = error_tails[j].value
             specs[j], err_max[j], error_tails[j] = spec_linear, err, linear_tail
@@ -206,7 +206,7 @@ def finish_specs(
     errors: list[float],
     zero_max: list[FloatArray],
     p: float,
-    conservative: bool = False,
+    tails: TailFit = DEFAULT_TAILS,
 ) -> tuple[list[SensorSpec], list[float], list[float], list[TailEstimate | None]]:
     """Eq. 4's ``S`` and Eq. 7's ``k`` of every sensor.
 
@@ -227,7 +227,7 @@ def finish_specs(
         span = spec.max - spec.min
         error = max(errors[j], 1e-6 * span)
         if kinds[j] == "busy":
-            zero_tail = tail_quantile(zero_max[j], p, f"zero runs of {spec.name!r}", conservative)
+            zero_tail = tails.quantile(zero_max[j], p, f"zero runs of {spec.name!r}")
             zeros = max(zero_tail.value, float(zero_max[j].max())) + 1.0
             k = zeros / _LN2
             zero_tails.append(zero_tail)
