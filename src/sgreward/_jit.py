@@ -27,9 +27,11 @@ F = TypeVar("F", bound=Callable[..., Any])
 KERNEL_MODULES: tuple[str, ...] = (
     "_jit.py",
     "agents/qlearning.py",
+    "core/action.py",
     "core/indicators.py",
     "core/integration.py",
     "core/linear_solver.py",
+    "core/packed.py",
     "core/predictors.py",
     "core/rbf_kernel.py",
     "core/sensor.py",

@@ -241,12 +241,13 @@ class ReadingRules:
     """What both engines accept as sensor input, and how they read it (one shared path).
 
     Accepted: real numbers (integer or floating dtypes, Python ints and floats), finite,
-    in a block ``(n_inputs, n_sensors)``, a reading ``(n_sensors,)`` or a mapping
-    ``{name: values}``. Refused with :class:`~sgreward.errors.SensorInputError`, before any
-    state changes: NaN or inf, booleans, complex numbers, dates, strings and bytes, masked
-    arrays, unknown or missing sensors, wrong shapes, no inputs. A reading outside a
-    sensor's ``[min, max]`` is counted, and clipped to the range (``out_of_range =
-    "clip"``), refused (``"error"``) or kept, saturating only far beyond it (``"keep"``,
+    in a block ``(n_inputs, n_sensors)``, a reading ``(n_sensors,)`` (one input, also
+    where a block is asked for) or a mapping ``{name: values}``. Refused with
+    :class:`~sgreward.errors.SensorInputError`, before any state changes: NaN or inf,
+    booleans, complex numbers, dates, strings and bytes, masked arrays, unknown or missing
+    sensors, wrong shapes, no inputs. A reading outside a sensor's ``[min, max]`` is
+    counted, and clipped to the range (``out_of_range = "clip"``), refused (``"error"``)
+    or kept, saturating only far beyond it (``"keep"``,
     :attr:`~sgreward.core.sensor.SensorSpec.clip_bounds`).
 
     Attributes:
@@ -322,6 +323,17 @@ class ReadingRules:
             block = np.clip(block, self.low, self.high)
         return block, clipped
 
+    def table(self) -> FloatArray:
+        """The rules as the compiled kernels read them (:mod:`sgreward.core.action`).
+
+        Returns:
+            ``(n_sensors, 5)``: ``min, max, strict (1.0 or 0.0), low, high`` per sensor.
+        """
+        strict = self.strict.astype(np.float64)
+        return np.ascontiguousarray(
+            np.column_stack([self.lo, self.hi, strict, self.low, self.high])
+        )
+
     def _error(self, column: int, index: int | None, detail: str) -> SensorInputError:
         name = self.names[column]
         where = "" if index is None else f" input {index}"
@@ -351,7 +363,7 @@ class ReadingRules:
                     raise SensorInputError(
                         f"{label} must be one number, got shape {array.shape}", sensor=name
                     )
-                if not single and array.ndim != 1:
+                if not single and array.ndim > 1:  # 0-d: one input
                     raise SensorInputError(
                         f"{label} must be 1-D, got shape {array.shape}", sensor=name
                     )
@@ -370,6 +382,8 @@ class ReadingRules:
                     f"reading has shape {array.shape}, expected ({n},) for sensors "
                     f"{list(self.names)}"
                 )
+            return array.reshape(1, n)
+        if array.ndim == 1 and array.shape[0] == n:  # one reading: one input
             return array.reshape(1, n)
         if array.ndim != 2 or array.shape[1] != n:
             raise SensorInputError(

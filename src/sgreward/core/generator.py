@@ -45,25 +45,26 @@ from sgreward._validation import (
     config_error,
 )
 from sgreward.core import savefile
+from sgreward.core.action import begin_packed, evaluate_packed, observe_packed
 from sgreward.core.evaluation import ActionEvaluation, ActionTrace, SensorState
 from sgreward.core.integration import (
     Integration,
     LogarithmicIntegration,
+    integrate_row,
 )
+from sgreward.core.packed import pack
 from sgreward.core.sensor import TRACE_FIELDS, SensorSpec
 from sgreward.core.state import (
     DELTA_SCOPES,
     DELTA_UPDATES,
     GeneratorState,
-    begin_action,
     begin_episode,
     empty_trace,
     new_state,
-    observe_block,
     switches,
     with_capacity,
 )
-from sgreward.errors import ActionStateError, ConfigError
+from sgreward.errors import ActionStateError, ConfigError, SensorInputError
 from sgreward.registry import integration_class
 
 if TYPE_CHECKING:
@@ -127,11 +128,14 @@ class RewardGenerator:
             "RewardGenerator", delta_update, delta_scope, DELTA_UPDATES, DELTA_SCOPES
         )
         check_work("RewardGenerator", specs)
-        self.integration: Integration = integration or LogarithmicIntegration()
+        self.integration = integration or LogarithmicIntegration()
         self.specs = specs
         self.sensor_names = tuple(names)
         self._rules = ReadingRules.from_specs(specs)
-        self._state = self._new_state()
+        self._rule_table = self._rules.table()
+        self._no_trace = empty_trace(len(specs))
+        self._reach = max(s.predictor.window for s in specs)  # scratch beyond the inputs
+        self._set_state(self._new_state())
         self._switches = switches(self._state)  # what the kernels compile (the kinds in use)
         self._in_action = False
         self._clipped: IntArray = np.zeros(len(specs), dtype=np.int64)
@@ -153,6 +157,31 @@ class RewardGenerator:
             config.delta_update,
             config.delta_scope,
         )
+
+    @property
+    def integration(self) -> Integration:
+        """How sensor evaluations become one (Eqs. 13-17); may be replaced."""
+        return self._integration
+
+    @integration.setter
+    def integration(self, method: Integration) -> None:
+        self._integration = method
+        kernel = getattr(method, "kernel_params", None)  # the methods with a compiled kernel
+        self._method: int
+        self._params: FloatArray
+        self._method, self._params = kernel() if callable(kernel) else (-1, np.zeros(4))
+
+    def _set_state(self, state: GeneratorState) -> None:
+        """Keep ``state`` packed: its arrays become views of the buffers the kernels take."""
+        self._state, self._packed = pack(state)
+
+    def __getstate__(self) -> dict[str, object]:
+        """Pickle and deepcopy without the buffers (views would come back as copies)."""
+        return {k: v for k, v in self.__dict__.items() if k != "_packed"}
+
+    def __setstate__(self, data: dict[str, object]) -> None:
+        self.__dict__.update(data)
+        self._set_state(self._state)
 
     def _new_state(self) -> GeneratorState:
         return new_state(
@@ -188,27 +217,41 @@ class RewardGenerator:
         self._state = with_capacity(self._state, n_inputs)
 
     # ------------------------------------------------------------------ evaluation
-    def _step(self, block: FloatArray) -> None:
-        """Run the compiled step on a validated block ``(n_inputs, n_sensors)``."""
-        self._state = with_capacity(self._state, block.shape[0])
-        rows = np.ascontiguousarray(block.T)
-        if self._traces is None:
-            observe_block(self._state, rows, empty_trace(self.n_sensors), *self._switches)
-            return
-        trace = np.empty((self.n_sensors, len(TRACE_FIELDS), block.shape[0]))
-        observe_block(self._state, rows, trace, *self._switches)
-        self._traces.append(trace)
+    def _block(self, readings: SensorReadings, single: bool) -> FloatArray:
+        """The inputs as float64 ``(n_inputs, n_sensors)``.
 
-    def _result(self) -> ActionEvaluation:
+        A float64 array is passed on as it is (the kernels read and check it); anything
+        else goes through ``ReadingRules`` first (which raises on what it refuses).
+        """
+        n = self.n_sensors
+        if type(readings) is np.ndarray and readings.dtype == np.float64:
+            if readings.shape == (n,):
+                return readings.reshape(1, n)
+            if not single and readings.ndim == 2 and readings.shape[1] == n and readings.size:
+                return readings
+        return self._rules.check(readings, single=single)[0]
+
+    def _refused(self, readings: SensorReadings, single: bool) -> SensorInputError:
+        """The error for readings a kernel refused (``ReadingRules`` says which and why)."""
+        self._rules.check(readings, single=single)
+        return SensorInputError("a reading was refused, but ReadingRules accepts it (a bug)")
+
+    def _trace(self, n_inputs: int) -> FloatArray:
+        if self._traces is None:
+            return self._no_trace
+        trace = np.empty((self.n_sensors, len(TRACE_FIELDS), n_inputs))
+        self._traces.append(trace)
+        return trace
+
+    def _result(self, reward: float) -> ActionEvaluation:
         st = self._state
-        evaluations = st.m_e.copy()
-        active = st.active.copy()
-        reward = float(self.integration(evaluations, active))
+        if self._method < 0:  # an integration without a kernel
+            reward = float(self.integration(st.m_e.copy(), st.active.copy()))
         trace = ActionTrace.from_arrays(self._traces) if self._traces else None
         return ActionEvaluation(
             reward,
-            evaluations,
-            active,
+            st.m_e.copy(),
+            st.active.copy(),
             self.sensor_names,
             int(st.inputs[0]),
             self._clipped.copy(),
@@ -226,7 +269,7 @@ class RewardGenerator:
         """
         if self._in_action:
             raise ActionStateError("begin_action() called twice; call end_action() first")
-        begin_action(self._state, *self._switches)
+        begin_packed(*self._packed, self._state.scratch, *self._switches)
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces = [] if trace else None
         self._in_action = True
@@ -244,8 +287,19 @@ class RewardGenerator:
         """
         if not self._in_action:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
-        block, clipped = self._rules.check(readings, single=True)
-        self._step(block)
+        block = self._block(readings, single=True)
+        if block.shape[0] + self._reach > self._state.scratch.shape[1]:
+            self._state = with_capacity(self._state, block.shape[0])
+        clipped = np.empty(self.n_sensors, dtype=np.int64)
+        trace = self._trace(block.shape[0])
+        accepted = observe_packed(
+            *self._packed, self._state.scratch, block, self._rule_table, trace, clipped,
+            *self._switches,
+        )  # fmt: skip
+        if not accepted:
+            if self._traces:
+                self._traces.pop()
+            raise self._refused(readings, single=True)
         self._clipped += clipped
 
     def end_action(self) -> ActionEvaluation:
@@ -264,7 +318,13 @@ class RewardGenerator:
                 "end_action() called before any observe(); an action needs at least one "
                 "input (the action stays open)"
             )
-        result = self._result()
+        st = self._state
+        reward = (
+            integrate_row(self._method, self._params, st.m_e, st.active)
+            if self._method >= 0
+            else 0.0
+        )
+        result = self._result(reward)
         self._in_action = False
         self._traces = None
         return result
@@ -301,12 +361,20 @@ class RewardGenerator:
             raise ActionStateError(
                 "evaluate_action() called inside a streaming action; call end_action() first"
             )
-        data, clipped = self._rules.check(block, single=False)
-        begin_action(self._state, *self._switches)
+        data = self._block(block, single=False)
+        if data.shape[0] + self._reach > self._state.scratch.shape[1]:
+            self._state = with_capacity(self._state, data.shape[0])
         self._traces = [] if trace else None
-        self._step(data)
+        clipped = np.empty(self.n_sensors, dtype=np.int64)
+        accepted, reward = evaluate_packed(
+            *self._packed, self._state.scratch, data, self._rule_table,
+            self._trace(data.shape[0]), self._method, self._params, clipped, *self._switches,
+        )  # fmt: skip
+        if not accepted:
+            self._traces = None
+            raise self._refused(block, single=False)
         self._clipped = clipped
-        result = self._result()
+        result = self._result(reward)
         self._traces = None
         return result
 
@@ -326,7 +394,7 @@ class RewardGenerator:
 
     def reset(self) -> None:
         """Forget everything learned: thresholds, counters, histories, predictors."""
-        self._state = self._new_state()
+        self._set_state(self._new_state())
         self._in_action = False
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces = None
@@ -404,7 +472,7 @@ class RewardGenerator:
                 )
             except ConfigError as exc:
                 raise saved.error(savefile.META, str(exc)) from None
-            gen._state = saved.state(gen._state, gen.specs)
+            gen._set_state(saved.state(gen._state, gen.specs))
         return gen
 
     def state_dict(self) -> dict[str, dict[str, object]]:

@@ -319,8 +319,10 @@ def fit_from_sums(
     n = scaled.shape[0]
     n_pairs = n - window
     ref = sums[_REF]
-    c = np.empty(n)
+    c = np.empty(n)  # only its ends are read: the first and the last L inputs
     for t in range(n):
+        if t >= window and t < n_pairs:
+            continue
         c[t] = scaled[t] - ref
     shift = np.empty(window + 1)  # column i's sum of c: the history's less both ends
     for i in range(window + 1):
@@ -375,11 +377,12 @@ def extend_history(
     Input by input (:func:`push_sums`), the oldest leaving (:func:`drop_sums`) once the
     history holds ``history`` inputs.
     """
-    stream = np.empty(n + x.shape[0])
-    for t in range(n):
-        stream[t] = (hist[t] - lo) / span
-    for t in range(x.shape[0]):
-        stream[n + t] = (x[t] - lo) / span
+    size = n + x.shape[0]
+    stream = np.empty(size)  # scaled where a product reads it: near both ends
+    for t in range(size):
+        if t > window + x.shape[0] and t < n - window - 1:
+            continue
+        stream[t] = ((hist[t] if t < n else x[t - n]) - lo) / span
     start = 0
     for new in range(n, n + x.shape[0]):
         if new - start == history:

@@ -1,0 +1,192 @@
+"""One action in one compiled call: its inputs read and checked, Eqs. 1-12, Eqs. 13-17.
+
+The generator's batch and streaming APIs and the vector engine call these kernels, which
+call the generator step of :mod:`sgreward.core.state` and the integration of
+:mod:`sgreward.core.integration`: the same arithmetic as calling those one by one, without
+a Python round trip between them.
+
+Input is read with the rules of :class:`sgreward._validation.ReadingRules`, here as a table
+``rules (n_sensors, 5)`` = ``(min, max, strict, low, high)``: every input must be finite,
+an input outside ``[min, max]`` is counted, and refused where ``strict`` is 1, else
+saturated to ``[low, high]``. A kernel that finds a refused input returns before any state
+changes; the caller then asks ``ReadingRules`` for the message.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sgreward._jit import jit
+from sgreward._types import BoolArray, FloatArray, IntArray
+from sgreward.core.integration import integrate_row
+from sgreward.core.packed import unpack
+from sgreward.core.state import GeneratorState, begin_action, observe_block
+
+__all__ = [
+    "RULE_COLUMNS",
+    "begin_packed",
+    "evaluate_packed",
+    "evaluate_rows",
+    "observe_packed",
+    "observe_rows",
+    "read_rows",
+]
+
+#: The columns of the ``rules`` table.
+RULE_COLUMNS = ("min", "max", "strict", "low", "high")
+_MIN, _MAX, _STRICT, _LOW, _HIGH = range(5)
+
+
+@jit
+def read_rows(
+    block: NDArray[np.float64],
+    rules: NDArray[np.float64],
+    rows: NDArray[np.float64],
+    clipped: IntArray,
+) -> bool:
+    """Check ``block (n_inputs, n_sensors)`` and write it by sensor into ``rows``.
+
+    Args:
+        block: The inputs, any layout.
+        rules: The reading rules, ``(n_sensors, 5)`` (see the module).
+        rows: Output ``(n_sensors, n_inputs)``: the inputs, saturated.
+        clipped: Output ``(n_sensors,)``: inputs outside ``[min, max]`` per sensor.
+
+    Returns:
+        False if an input is refused (``rows`` and ``clipped`` are then undefined).
+    """
+    for j in range(block.shape[1]):
+        clipped[j] = 0
+    for t in range(block.shape[0]):
+        for j in range(block.shape[1]):
+            value = block[t, j]
+            if not math.isfinite(value):
+                return False
+            if value < rules[j, _MIN] or value > rules[j, _MAX]:
+                if rules[j, _STRICT] != 0.0:
+                    return False
+                clipped[j] += 1
+                value = min(max(value, rules[j, _LOW]), rules[j, _HIGH])
+            rows[j, t] = value
+    return True
+
+
+@jit
+def evaluate_rows(
+    st: GeneratorState,
+    block: NDArray[np.float64],
+    rules: NDArray[np.float64],
+    trace: FloatArray,
+    method: int,
+    params: FloatArray,
+    clipped: IntArray,
+    svr: bool | None,
+    linear: bool | None,
+) -> tuple[bool, float]:
+    """One whole action: read ``block``, start the action, Eqs. 1-12, then ``M*``.
+
+    Args:
+        st: The generator's state (changed in place, unless an input is refused).
+        block: The action's inputs, ``(n_inputs, n_sensors)``.
+        rules: The reading rules (see the module).
+        trace: Per-input traces ``(n_sensors, 9, n_inputs)``, or ``(n_sensors, 9, 0)``.
+        method: :data:`~sgreward.core.integration.INTEGRATION_CODES` of the integration,
+            or -1 for one without a kernel (``M*`` is then NaN: the caller integrates).
+        params: The integration's constants, ``(4,)``.
+        clipped: Output ``(n_sensors,)``: inputs outside ``[min, max]`` per sensor.
+        svr: The state's SVR switch (:func:`sgreward.core.state.switches`).
+        linear: Its linear switch.
+
+    Returns:
+        ``(accepted, M*)``: ``(False, nan)``, the state untouched, if an input is refused.
+    """
+    rows = np.empty((block.shape[1], block.shape[0]))
+    if not read_rows(block, rules, rows, clipped):
+        return False, math.nan
+    begin_action(st, svr, linear)
+    observe_block(st, rows, trace, svr, linear)
+    if method < 0:
+        return True, math.nan
+    return True, integrate_row(method, params, st.m_e, st.active)
+
+
+@jit
+def observe_rows(
+    st: GeneratorState,
+    block: NDArray[np.float64],
+    rules: NDArray[np.float64],
+    trace: FloatArray,
+    clipped: IntArray,
+    svr: bool | None,
+    linear: bool | None,
+) -> bool:
+    """Inputs of an open action (streaming): read ``block``, then Eqs. 1-12.
+
+    Returns:
+        False, the state untouched, if an input is refused.
+    """
+    rows = np.empty((block.shape[1], block.shape[0]))
+    if not read_rows(block, rules, rows, clipped):
+        return False
+    observe_block(st, rows, trace, svr, linear)
+    return True
+
+
+# ------------------------------------------------------------------ entry points
+# The same kernels on a packed state (:mod:`sgreward.core.packed`): what the generator
+# calls from Python, a state of 4 arrays and its scratch instead of 22 arrays.
+@jit
+def evaluate_packed(
+    floats: FloatArray,
+    ints: IntArray,
+    flags: BoolArray,
+    layout: IntArray,
+    scratch: FloatArray,
+    block: NDArray[np.float64],
+    rules: NDArray[np.float64],
+    trace: FloatArray,
+    method: int,
+    params: FloatArray,
+    clipped: IntArray,
+    svr: bool | None,
+    linear: bool | None,
+) -> tuple[bool, float]:
+    """:func:`evaluate_rows` on a packed state."""
+    st = unpack(floats, ints, flags, layout, scratch)
+    return evaluate_rows(st, block, rules, trace, method, params, clipped, svr, linear)
+
+
+@jit
+def observe_packed(
+    floats: FloatArray,
+    ints: IntArray,
+    flags: BoolArray,
+    layout: IntArray,
+    scratch: FloatArray,
+    block: NDArray[np.float64],
+    rules: NDArray[np.float64],
+    trace: FloatArray,
+    clipped: IntArray,
+    svr: bool | None,
+    linear: bool | None,
+) -> bool:
+    """:func:`observe_rows` on a packed state."""
+    st = unpack(floats, ints, flags, layout, scratch)
+    return observe_rows(st, block, rules, trace, clipped, svr, linear)
+
+
+@jit
+def begin_packed(
+    floats: FloatArray,
+    ints: IntArray,
+    flags: BoolArray,
+    layout: IntArray,
+    scratch: FloatArray,
+    svr: bool | None,
+    linear: bool | None,
+) -> None:
+    """:func:`sgreward.core.state.begin_action` on a packed state."""
+    begin_action(unpack(floats, ints, flags, layout, scratch), svr, linear)

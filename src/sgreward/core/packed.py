@@ -1,0 +1,121 @@
+"""A generator's state in three flat buffers, so that a compiled call receives it cheaply.
+
+numba unboxes each array of a :class:`~sgreward.core.state.GeneratorState` on every call
+from Python (about 0.2 us apiece, 4 us for its 22 arrays); :func:`pack` lays the arrays
+out in three buffers (float64, int64, bool) and returns the state as *views* of them, so
+that Python code and the kernels keep reading and writing the same memory, while a
+compiled entry point takes the buffers and rebuilds the views inside (:func:`unpack`).
+``scratch`` (work space that grows) stays an array of its own.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sgreward._jit import jit
+from sgreward._types import BoolArray, FloatArray, IntArray
+from sgreward.core.state import GeneratorState
+
+__all__ = ["PackedState", "pack", "unpack"]
+
+_BUFFERS = (np.float64, np.int64, np.bool_)
+T = TypeVar("T", bound=np.generic)
+
+
+class PackedState(NamedTuple):
+    """The buffers of a packed state, and where each field lies in them.
+
+    Attributes:
+        floats: The float64 fields, one after another.
+        ints: The int64 fields.
+        flags: The bool fields.
+        layout: ``(n_fields, 4)``: each field's offset in its buffer and its shape (up to
+            three dimensions, 1 where it has fewer), in ``GeneratorState`` order.
+    """
+
+    floats: FloatArray
+    ints: IntArray
+    flags: BoolArray
+    layout: IntArray
+
+
+def pack(state: GeneratorState) -> tuple[GeneratorState, PackedState]:
+    """Copy ``state`` into buffers; returns the state as views of them, and the buffers."""
+    fields = [f for f in state._fields if f != "scratch"]
+    layout = np.zeros((len(fields), 4), dtype=np.int64)
+    sizes = [0, 0, 0]
+    kinds = []
+    for k, name in enumerate(fields):
+        array = getattr(state, name)
+        kind = _BUFFERS.index(array.dtype.type)
+        kinds.append(kind)
+        layout[k, 0] = sizes[kind]
+        layout[k, 1 : 1 + array.ndim] = array.shape
+        layout[k, 1 + array.ndim :] = 1
+        sizes[kind] += array.size
+    buffers: list[NDArray[np.generic]] = [
+        np.empty(size, dtype=dtype) for size, dtype in zip(sizes, _BUFFERS, strict=True)
+    ]
+    views = {}
+    for k, name in enumerate(fields):
+        array = getattr(state, name)
+        start = int(layout[k, 0])
+        view = buffers[kinds[k]][start : start + array.size].reshape(array.shape)
+        view[...] = array
+        views[name] = view
+    floats, ints, flags = buffers
+    packed = PackedState(floats.view(np.float64), ints.view(np.int64), flags.view(np.bool_), layout)
+    return state._replace(**views), packed
+
+
+@jit(inline=True)
+def _v1(buf: NDArray[T], layout: IntArray, k: int) -> NDArray[T]:
+    start = layout[k, 0]
+    return buf[start : start + layout[k, 1]]
+
+
+@jit(inline=True)
+def _v2(buf: NDArray[T], layout: IntArray, k: int) -> NDArray[T]:
+    start, rows, cols = layout[k, 0], layout[k, 1], layout[k, 2]
+    return buf[start : start + rows * cols].reshape((rows, cols))
+
+
+@jit(inline=True)
+def _v3(buf: NDArray[T], layout: IntArray, k: int) -> NDArray[T]:
+    start, a, b, c = layout[k, 0], layout[k, 1], layout[k, 2], layout[k, 3]
+    return buf[start : start + a * b * c].reshape((a, b, c))
+
+
+@jit
+def unpack(
+    floats: FloatArray, ints: IntArray, flags: BoolArray, layout: IntArray, scratch: FloatArray
+) -> GeneratorState:
+    """The :class:`GeneratorState` whose arrays are views of the buffers (see :func:`pack`)."""
+    return GeneratorState(
+        _v2(floats, layout, 0),  # par
+        _v2(ints, layout, 1),  # ipar
+        _v1(floats, layout, 2),  # glob
+        _v2(floats, layout, 3),  # hist
+        _v1(ints, layout, 4),  # hist_len
+        _v1(floats, layout, 5),  # delta
+        _v1(floats, layout, 6),  # d
+        _v1(ints, layout, 7),  # slot
+        _v2(ints, layout, 8),  # cache_len
+        _v3(floats, layout, 9),  # cache_hist
+        _v3(floats, layout, 10),  # cache_scaled
+        _v3(floats, layout, 11),  # cache_coef
+        _v3(ints, layout, 12),  # cache_index
+        _v2(ints, layout, 13),  # cache_terms
+        _v3(floats, layout, 14),  # cache_b
+        _v1(ints, layout, 15),  # cache_next
+        _v1(floats, layout, 16),  # total
+        _v1(ints, layout, 17),  # inputs
+        _v1(floats, layout, 18),  # m_e
+        _v1(flags, layout, 19),  # active
+        _v2(floats, layout, 20),  # lin
+        _v1(ints, layout, 21),  # lin_age
+        scratch,
+    )
