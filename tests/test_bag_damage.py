@@ -149,7 +149,7 @@ def test_a_message_type_the_bag_does_not_define_is_one_line(tmp_path: Path) -> N
     text = refused(lambda: blocks(bag))
     assert "'/imu'" in text
     assert "my_msgs/msg/Unknown" in text
-    assert "does not define" in text
+    assert "is not defined in the bag" in text
     listed = {t.topic: t for t in inspect_bag(bag)}
     assert "not defined" in listed["/imu"].note
     assert listed["/imu"].fields == ()

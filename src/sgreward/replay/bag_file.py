@@ -45,6 +45,8 @@ _DETAIL = 300
 
 def one_line(exc: BaseException) -> str:
     """An exception's message on one line (whitespace collapsed), at most 300 characters."""
+    if isinstance(exc, MemoryError):  # a length field read as a size to allocate
+        return "a record's length is damaged (it is larger than memory)"
     text = " ".join(str(exc).split()) or type(exc).__name__
     return text if len(text) <= _DETAIL else text[: _DETAIL - 3] + "..."
 

@@ -329,10 +329,10 @@ def check_sources(
     for topic, msgtype in types.items():
         lacking = undefined_types(store, {msgtype}).get(msgtype)
         if lacking is not None:
+            what = msgtype if lacking == msgtype else f"{msgtype} uses {lacking}, which"
             raise SensorInputError(
-                f"{path}: topic {topic!r}: its message type {msgtype} uses {lacking}, which "
-                "the bag does not define and is no standard ROS 2 type (record the bag with "
-                "its message definitions)"
+                f"{path}: topic {topic!r}: its message type {what} is not defined in the bag "
+                "nor a standard ROS 2 type (record the bag with its message definitions)"
             )
     resolved = list(parts)
     for k, (s, sensor_parts) in enumerate(zip(sensors, parts, strict=True)):
