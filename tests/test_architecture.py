@@ -13,7 +13,6 @@ import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import sgreward
@@ -290,20 +289,6 @@ def test_deprecated_top_level_names_still_work():
     assert combine is home
 
 
-def test_deprecated_state_dict_warns_and_returns_the_learned_state():
-    gen = sgreward.make_generator(sgreward.paper_config())
-    gen.evaluate_action(np.tile([2.0, 20.0, 0.0], (100, 1)))
-    with pytest.warns(DeprecationWarning, match="learned_state"):
-        old = gen.state_dict()
-    new = gen.learned_state()
-    assert old.keys() == new.keys()
-    for name in new:
-        assert old[name].keys() == new[name].keys()
-        for key, value in new[name].items():
-            np.testing.assert_array_equal(old[name][key], value)
-
-
-@pytest.mark.slow
 def test_import_sgreward_registers_the_envs_without_mujoco_or_torch():
     code = (
         "import sys, sgreward, gymnasium\n"

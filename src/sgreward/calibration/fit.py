@@ -79,7 +79,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sgreward._types import FloatArray
-from sgreward._validation import check_number, real_array
+from sgreward._validation import check_number
 from sgreward.calibration.blocks import BlockEstimate, block_estimate, statistics
 from sgreward.calibration.maxima import _errors_and_zeros, _measure
 from sgreward.calibration.tail import TailEstimate, TailFit
@@ -94,6 +94,7 @@ from sgreward.calibration.thresholds import (
 from sgreward.calibration.thresholds import FLOOR_SHARE as FLOOR_SHARE
 from sgreward.config import SGRConfig, paper_config
 from sgreward.core.generator import RewardGenerator
+from sgreward.core.inputs import real_array
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.log import warming_up

@@ -183,8 +183,14 @@ def support(cal: Calibration) -> list[str]:
             f"{b.rate:.2g} of normal actions on average and on {b.worst:.2g} in the worst "
             "block (blocks: "
             + ", ".join(f"{r:.2g}" for r in b.rates)
-            + f"; requested {cal.false_alarm:g}): expect up to {b.worst:.2g} on later normal "
-            "operation of a machine that drifts"
+            + f"; requested {cal.false_alarm:g}): "
+            + (
+                f"expect up to {b.worst:.2g} on later normal operation of a machine that drifts"
+                if b.worst > 0
+                else f"no block fired, which says less than {3.0 / min(b.actions):.2g} (3/m, "
+                f"{min(b.actions)} actions a block), and nothing of a machine that drifts "
+                "further than the log"
+            )
         )
     return lines
 

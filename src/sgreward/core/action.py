@@ -5,7 +5,7 @@ call the generator step of :mod:`sgreward.core.state` and the integration of
 :mod:`sgreward.core.integration`: the same arithmetic as calling those one by one, without
 a Python round trip between them.
 
-Input is read with the rules of :class:`sgreward._validation.ReadingRules`, here as a table
+Input is read with the rules of :class:`sgreward.core.inputs.ReadingRules`, here as a table
 ``rules (n_sensors, 5)`` = ``(min, max, strict, low, high)``: every input must be finite,
 an input outside ``[min, max]`` is counted, and refused where ``strict`` is 1, else
 saturated to ``[low, high]``. A kernel that finds a refused input returns before any state

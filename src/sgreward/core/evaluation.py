@@ -17,7 +17,7 @@ from sgreward._types import FloatArray, IntArray
 from sgreward.core.sensor import TRACE_FIELDS, SensorSpec
 from sgreward.core.state import GeneratorState
 
-__all__ = ["ActionEvaluation", "ActionTrace", "SensorState"]
+__all__ = ["ActionEvaluation", "ActionTrace", "SensorState", "learned_state"]
 
 
 @dataclass(frozen=True)
@@ -121,3 +121,34 @@ class SensorState:
             f"SensorState({self.spec.name!r}, delta={self.delta:.6g}, d={self.d:.6g}, "
             f"history={int(self._state.hist_len[self._index])})"
         )
+
+
+def learned_state(st: GeneratorState, specs: Sequence[SensorSpec]) -> dict[str, dict[str, object]]:
+    """A snapshot of every sensor's learned state, keyed by sensor name.
+
+    Returns:
+        ``{name: {"delta", "d", "history", "predictor"}}``: the threshold (Eq. 3), the
+        no-input counter (Eq. 8), the last ``H`` inputs, and the current fit (its history,
+        coefficients, support vector indices, intercept and gamma; ``None`` before one).
+    """
+    out: dict[str, dict[str, object]] = {}
+    for i, spec in enumerate(specs):
+        slot = int(st.slot[i])
+        fit = (
+            None
+            if slot < 0
+            else {
+                "history": st.cache_hist[i, slot, : st.cache_len[i, slot]].copy(),
+                "coef": st.cache_coef[i, slot, : st.cache_terms[i, slot]].copy(),
+                "index": st.cache_index[i, slot, : st.cache_terms[i, slot]].copy(),
+                "intercept": float(st.cache_b[i, slot, 0]),
+                "gamma": float(st.cache_b[i, slot, 1]),
+            }
+        )
+        out[spec.name] = {
+            "delta": float(st.delta[i]),
+            "d": float(st.d[i]),
+            "history": st.hist[i, : st.hist_len[i]].copy(),
+            "predictor": fit,
+        }
+    return out

@@ -18,7 +18,7 @@ so they give identical numbers. ``result.reward`` is the evaluation for learning
 :class:`sgreward.gym.SGRReward` do it.
 
 Malformed input raises :class:`~sgreward.errors.SensorInputError` before any state is
-touched: input is validated (:class:`sgreward._validation.ReadingRules`) before the step
+touched: input is validated (:class:`sgreward.core.inputs.ReadingRules`) before the step
 runs, and the step cannot fail on validated input.
 """
 
@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -37,7 +36,6 @@ from numpy.typing import ArrayLike
 from sgreward._io import write_atomic
 from sgreward._types import FloatArray, IntArray
 from sgreward._validation import (
-    ReadingRules,
     check_name,
     check_number,
     check_threshold_reading,
@@ -46,7 +44,8 @@ from sgreward._validation import (
 )
 from sgreward.core import savefile
 from sgreward.core.action import begin_packed, evaluate_packed, observe_packed
-from sgreward.core.evaluation import ActionEvaluation, ActionTrace, SensorState
+from sgreward.core.evaluation import ActionEvaluation, ActionTrace, SensorState, learned_state
+from sgreward.core.inputs import ReadingRules
 from sgreward.core.integration import (
     Integration,
     LogarithmicIntegration,
@@ -337,7 +336,7 @@ class RewardGenerator:
 
         Returns:
             The block as float64, shape ``(n_inputs, n_sensors)`` in sensor order, clipped
-            to the sensors' ranges (:class:`sgreward._validation.ReadingRules`).
+            to the sensors' ranges (:class:`sgreward.core.inputs.ReadingRules`).
 
         Raises:
             SensorInputError: On input the generator refuses (see ``ReadingRules``).
@@ -475,43 +474,12 @@ class RewardGenerator:
             gen._set_state(saved.state(gen._state, gen.specs))
         return gen
 
-    def state_dict(self) -> dict[str, dict[str, object]]:
-        """Deprecated name of :meth:`learned_state` (a snapshot: there is no loader)."""
-        warnings.warn(
-            "RewardGenerator.state_dict() is deprecated: use learned_state() (a read-only "
-            "snapshot; save() and load() restore a generator)",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return self.learned_state()
-
     def learned_state(self) -> dict[str, dict[str, object]]:
         """A read-only snapshot of every sensor's learned state, keyed by sensor name.
 
         For inspection and tests; :meth:`save` and :meth:`load` restore a generator.
         """
-        st = self._state
-        out: dict[str, dict[str, object]] = {}
-        for i, spec in enumerate(self.specs):
-            slot = int(st.slot[i])
-            fit = (
-                None
-                if slot < 0
-                else {
-                    "history": st.cache_hist[i, slot, : st.cache_len[i, slot]].copy(),
-                    "coef": st.cache_coef[i, slot, : st.cache_terms[i, slot]].copy(),
-                    "index": st.cache_index[i, slot, : st.cache_terms[i, slot]].copy(),
-                    "intercept": float(st.cache_b[i, slot, 0]),
-                    "gamma": float(st.cache_b[i, slot, 1]),
-                }
-            )
-            out[spec.name] = {
-                "delta": float(st.delta[i]),
-                "d": float(st.d[i]),
-                "history": st.hist[i, : st.hist_len[i]].copy(),
-                "predictor": fit,
-            }
-        return out
+        return learned_state(self._state, self.specs)
 
     def __repr__(self) -> str:
         return (

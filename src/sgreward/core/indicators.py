@@ -25,7 +25,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from sgreward._jit import jit
 from sgreward._types import FloatArray
-from sgreward._validation import config_error, real_array
+from sgreward._validation import config_error
+from sgreward.core.inputs import real_array
 from sgreward.errors import SensorInputError
 
 __all__ = [

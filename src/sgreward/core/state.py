@@ -427,7 +427,7 @@ def observe_block(
     Args:
         st: The state (changed in place).
         rows: The inputs, one row per sensor: shape ``(n_sensors, n_inputs)``, finite
-            (as :class:`sgreward._validation.ReadingRules` makes them); ``n_inputs`` within
+            (as :class:`sgreward.core.inputs.ReadingRules` makes them); ``n_inputs`` within
             ``scratch``'s capacity. Values beyond a sensor's ``clip_bounds`` are clipped in
             place.
         trace: Per-input traces, shape ``(n_sensors, 9, n_inputs)``, or

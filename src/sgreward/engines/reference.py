@@ -21,8 +21,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from sgreward._validation import ReadingRules, check_threshold_reading
+from sgreward._validation import check_threshold_reading
 from sgreward.core.generator import ActionEvaluation
+from sgreward.core.inputs import ReadingRules
 from sgreward.core.predictors import MAX_SVR_ITERATIONS
 from sgreward.core.sensor import SensorSpec
 from sgreward.core.state import DELTA_SCOPES, DELTA_UPDATES
@@ -115,7 +116,7 @@ class ReferenceGenerator:
     """Literal per-input SGR with the streaming API of :class:`~sgreward.RewardGenerator`.
 
     It accepts and refuses exactly what the fast engine does (the same
-    :class:`~sgreward._validation.ReadingRules` and call-order rules), implements only the
+    :class:`~sgreward.core.inputs.ReadingRules` and call-order rules), implements only the
     paper's SVR predictor and refuses other predictor kinds.
 
     Args:
