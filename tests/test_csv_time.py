@@ -249,3 +249,47 @@ def test_support_says_what_a_short_log_can_show() -> None:
     assert cal.blocks is not None
     assert len(cal.blocks.rates) == 4
     assert sum(cal.blocks.actions) == n
+
+
+def test_small_log_refused_on_request_and_fast_tails(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = machine_log(tmp_path / "m.csv", 400)
+    base = ["calibrate", str(log), "--inputs-per-action", "5", "--false-alarm", "0.001",
+            "--no-plot"]  # fmt: skip
+    assert main([*base, "--out", str(tmp_path / "r" / "r.toml"), "--small-log", "refuse"]) == 2
+    assert "too little normal data" in capsys.readouterr().err
+    assert main([*base, "--out", str(tmp_path / "f" / "f.toml"), "--fast-tails"]) == 0
+    assert (tmp_path / "f" / "f.toml").exists()
+
+
+def test_time_column_read_by_calibrate_when_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = machine_log(tmp_path / "m.csv", 200)
+    lines = log.read_text().splitlines()
+    lines[50] = "soon" + lines[50][len("2020-03-09 10:15:22") :]
+    log.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "c" / "c.toml"
+    argv = ["calibrate", str(log), "--inputs-per-action", "5", "--false-alarm", "0.05",
+            "--out", str(out), "--no-plot"]  # fmt: skip
+    assert main(argv) == 0  # not named: left out as the time, not read
+    capsys.readouterr()
+    assert main([*argv, "--time-column", "datetime"]) == 2  # named: read as evaluate reads it
+    err = capsys.readouterr().err
+    assert "m.csv:51: column 'datetime': 'soon' is not a number of seconds nor a date" in err
+
+
+def test_evaluate_option_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = machine_log(tmp_path / "m.csv", 50)
+    config = tmp_path / "c.toml"
+    config.write_text(dump_config(linear_base()), encoding="utf-8")
+    argv = ["evaluate", str(log), "--config", str(config), "--inputs-per-action", "5",
+            "--out", str(tmp_path / "o")]  # fmt: skip
+    assert main([*argv, "--delimiter", "ab"]) == 2
+    assert "delimiter must be one character" in capsys.readouterr().err
+    assert main([*argv, "--state", str(tmp_path / "s.npz"), "--engine", "reference"]) == 2
+    assert "--state is a state of the fast engine" in capsys.readouterr().err
+    assert main(["evaluate", str(log), str(log), "--config", str(config),
+                 "--inputs-per-action", "5", "--out", str(tmp_path / "o2")]) == 2  # fmt: skip
+    assert "share the output folder" in capsys.readouterr().err

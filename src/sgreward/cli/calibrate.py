@@ -146,6 +146,12 @@ def add_calibrate_parser(
         "or refuse",
     )
     p.add_argument(
+        "--fast-tails",
+        action="store_true",
+        help="fit the generalized Pareto tails by the profile likelihood (the same maximum, "
+        "about 50x faster than scipy's generic fit; default: scipy's)",
+    )
+    p.add_argument(
         "--state",
         metavar="FILE.npz",
         help="also save the generator as it stands after the normal log (thresholds, "
@@ -317,6 +323,7 @@ def _fit(
             directions=args.directions,
             progress=lambda line: print(f"sgreward calibrate: {line}", file=sys.stderr),
             small_log=args.small_log,
+            fast_tails=args.fast_tails,
         )
     except ConfigError as exc:
         if "is constant" not in str(exc):
