@@ -139,7 +139,9 @@ def test_bad_arguments() -> None:
     with pytest.raises(ConfigError, match="mode must be 'add'"):
         SGRReward(gym.make(ENV_ID), paper_generator(), mode="multiply")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match=r"or make_generator\(config\)"):
-        SGRReward(gym.make(ENV_ID), paper_config())  # type: ignore[arg-type]
+        SGRReward(gym.make(ENV_ID), 3)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="weight"):
+        SGRReward(gym.make(ENV_ID), paper_generator(), weight=-1.0)
 
 
 def test_generator_state_persists_unless_reset() -> None:

@@ -28,6 +28,7 @@ from sgreward.core.state import GeneratorState, begin_action, observe_block
 __all__ = [
     "RULE_COLUMNS",
     "begin_packed",
+    "evaluate_envs",
     "evaluate_packed",
     "evaluate_rows",
     "observe_packed",
@@ -190,3 +191,65 @@ def begin_packed(
 ) -> None:
     """:func:`sgreward.core.state.begin_action` on a packed state."""
     begin_action(unpack(floats, ints, flags, layout, scratch), svr, linear)
+
+
+@jit
+def evaluate_envs(
+    floats: FloatArray,
+    ints: IntArray,
+    flags: BoolArray,
+    layouts: IntArray,
+    scratch: FloatArray,
+    blocks: NDArray[np.float64],
+    stepped: BoolArray,
+    rules: NDArray[np.float64],
+    methods: IntArray,
+    params: FloatArray,
+    out: FloatArray,
+    clipped: IntArray,
+    svr: bool | None,
+    linear: bool | None,
+) -> int:
+    """One action for each of several stacked generators (:func:`~.packed.stack`).
+
+    Every block is read and checked first: a refused input leaves all states untouched.
+
+    Args:
+        floats: The stacked buffers (:func:`sgreward.core.packed.stack`).
+        ints: Likewise.
+        flags: Likewise.
+        layouts: ``(n_envs, n_fields, 4)``: each state's layout in them.
+        scratch: Work space ``(n_envs, 2, cap)``.
+        blocks: The inputs, ``(n_envs, n_inputs, n_sensors)``.
+        stepped: Which envs to evaluate, ``(n_envs,)``.
+        rules: Each env's reading rules, ``(n_envs, n_sensors, 5)``.
+        methods: Each env's integration code (-1: none compiled; ``M*`` is then NaN).
+        params: Each env's integration constants, ``(n_envs, 4)``.
+        out: Output ``(n_envs, 1 + 2 n_sensors)``: ``M*``, then ``M_E`` and the active
+            flags (1.0 or 0.0) per sensor.
+        clipped: Output ``(n_envs, n_sensors)``: inputs outside ``[min, max]``.
+        svr: The SVR switch, over all envs.
+        linear: The linear switch, over all envs.
+
+    Returns:
+        -1, or the first env whose block holds a refused input.
+    """
+    n_envs, n_in, n_sensors = blocks.shape
+    rows = np.empty((n_envs, n_sensors, n_in))
+    for e in range(n_envs):
+        if stepped[e] and not read_rows(blocks[e], rules[e], rows[e], clipped[e]):
+            return e
+    trace = np.empty((n_sensors, 9, 0))
+    for e in range(n_envs):
+        if not stepped[e]:
+            continue
+        st = unpack(floats, ints, flags, layouts[e], scratch[e])
+        begin_action(st, svr, linear)
+        observe_block(st, rows[e], trace, svr, linear)
+        out[e, 0] = (
+            integrate_row(methods[e], params[e], st.m_e, st.active) if methods[e] >= 0 else math.nan
+        )
+        for j in range(n_sensors):
+            out[e, 1 + j] = st.m_e[j]
+            out[e, 1 + n_sensors + j] = 1.0 if st.active[j] else 0.0
+    return -1

@@ -10,7 +10,7 @@ compiled entry point takes the buffers and rebuilds the views inside (:func:`unp
 
 from __future__ import annotations
 
-from typing import NamedTuple, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,7 +19,7 @@ from sgreward._jit import jit
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.state import GeneratorState
 
-__all__ = ["PackedState", "pack", "unpack"]
+__all__ = ["PackedState", "pack", "stack", "unpack", "views"]
 
 _BUFFERS = (np.float64, np.int64, np.bool_)
 T = TypeVar("T", bound=np.generic)
@@ -36,39 +36,73 @@ class PackedState(NamedTuple):
             three dimensions, 1 where it has fewer), in ``GeneratorState`` order.
     """
 
-    floats: FloatArray
-    ints: IntArray
-    flags: BoolArray
+    floats: NDArray[Any]
+    ints: NDArray[Any]
+    flags: NDArray[Any]
     layout: IntArray
+
+
+def _kinds(state: GeneratorState) -> list[int]:
+    """The buffer (index of :data:`_BUFFERS`) of each field but ``scratch``."""
+    return [_BUFFERS.index(getattr(state, f).dtype.type) for f in state._fields[:-1]]
+
+
+def views(state: GeneratorState, packed: PackedState) -> GeneratorState:
+    """``state``'s fields as views of ``packed``'s buffers (its ``scratch`` kept)."""
+    buffers = (packed.floats, packed.ints, packed.flags)
+    out: dict[str, Any] = {}
+    for k, (name, kind) in enumerate(zip(state._fields[:-1], _kinds(state), strict=True)):
+        shape = getattr(state, name).shape
+        start = int(packed.layout[k, 0])
+        out[name] = buffers[kind][start : start + int(np.prod(shape))].reshape(shape)
+    return state._replace(**out)
 
 
 def pack(state: GeneratorState) -> tuple[GeneratorState, PackedState]:
     """Copy ``state`` into buffers; returns the state as views of them, and the buffers."""
-    fields = [f for f in state._fields if f != "scratch"]
+    fields = state._fields[:-1]  # all but scratch
     layout = np.zeros((len(fields), 4), dtype=np.int64)
     sizes = [0, 0, 0]
-    kinds = []
-    for k, name in enumerate(fields):
+    for k, (name, kind) in enumerate(zip(fields, _kinds(state), strict=True)):
         array = getattr(state, name)
-        kind = _BUFFERS.index(array.dtype.type)
-        kinds.append(kind)
         layout[k, 0] = sizes[kind]
         layout[k, 1 : 1 + array.ndim] = array.shape
         layout[k, 1 + array.ndim :] = 1
         sizes[kind] += array.size
-    buffers: list[NDArray[np.generic]] = [
-        np.empty(size, dtype=dtype) for size, dtype in zip(sizes, _BUFFERS, strict=True)
+    buffers: list[NDArray[Any]] = [
+        np.empty(n, dtype=t) for n, t in zip(sizes, _BUFFERS, strict=True)
     ]
-    views = {}
-    for k, name in enumerate(fields):
-        array = getattr(state, name)
-        start = int(layout[k, 0])
-        view = buffers[kinds[k]][start : start + array.size].reshape(array.shape)
-        view[...] = array
-        views[name] = view
     floats, ints, flags = buffers
-    packed = PackedState(floats.view(np.float64), ints.view(np.int64), flags.view(np.bool_), layout)
-    return state._replace(**views), packed
+    packed = PackedState(floats, ints, flags, layout)
+    out = views(state, packed)
+    for name in fields:
+        getattr(out, name)[...] = getattr(state, name)
+    return out, packed
+
+
+def stack(
+    states: list[GeneratorState], packs: list[PackedState]
+) -> tuple[PackedState, list[PackedState]]:
+    """Lay several packed states end to end in one set of buffers.
+
+    Returns:
+        ``(stacked, parts)``: the buffers with ``layout (n_states, n_fields, 4)`` (offsets
+        into the joint buffers), and each state's own :class:`PackedState` as slices of
+        them (writes through either reach the same memory).
+    """
+    kinds = np.array(_kinds(states[0]))
+    joint = [np.concatenate([p[b] for p in packs]) for b in range(3)]
+    layouts = np.stack([p.layout for p in packs]).copy()
+    parts: list[PackedState] = []
+    starts = [0, 0, 0]
+    for e, p in enumerate(packs):
+        layouts[e, :, 0] += np.array(starts)[kinds]
+        sizes = [p[b].shape[0] for b in range(3)]
+        slices = [joint[b][starts[b] : starts[b] + sizes[b]] for b in range(3)]
+        parts.append(PackedState(slices[0], slices[1], slices[2], p.layout))
+        starts = [a + n for a, n in zip(starts, sizes, strict=True)]
+    floats, ints, flags = joint
+    return PackedState(floats, ints, flags, layouts), parts
 
 
 @jit(inline=True)

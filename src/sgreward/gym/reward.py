@@ -24,27 +24,67 @@ sub-environments of a vector env in one call.
 from __future__ import annotations
 
 import dataclasses
+import warnings
+import weakref
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Literal, SupportsFloat
+from typing import Any, Literal, SupportsFloat, TypedDict
 
 import gymnasium as gym
 from gymnasium.envs.registration import EnvSpec
 
+from sgreward._validation import check_number
 from sgreward.config import SGRConfig, load_config, paper_config
-from sgreward.core.generator import ActionEvaluation
+from sgreward.core.generator import ActionEvaluation, RewardGenerator
 from sgreward.engines import SGRGenerator, make_generator
 from sgreward.errors import ConfigError, SensorInputError
 
-__all__ = ["REWARD_MODES", "Mode", "SGRReward", "SensorFn", "env_name", "make_sgr_env", "sgr_info"]
+__all__ = [
+    "REWARD_MODES",
+    "GeneratorLike",
+    "Mode",
+    "SGRInfo",
+    "SGRReward",
+    "SensorFn",
+    "env_name",
+    "make_sgr_env",
+    "resolve_generator",
+    "sgr_info",
+]
 
 SensorFn = Callable[[Any, dict[str, Any]], Any]
 """``sensors(obs, info) -> block``: extracts a step's sensor block, ``(n_inputs, n_sensors)``."""
 
-Mode = Literal["add", "replace"]
-REWARD_MODES: tuple[Mode, ...] = ("add", "replace")
-"""How the wrapped reward is made: ``"add"``: ``r = r_env + M*`` (Eqs. 30-31);
-``"replace"``: ``r = M*``. (Formerly ``MODES``, a deprecated alias: sweeps have modes too.)"""
+Mode = Literal["add", "replace", "cost"]
+REWARD_MODES: tuple[Mode, ...] = ("add", "replace", "cost")
+"""How the wrapped reward is made, with ``w`` the wrapper's ``weight``: ``"add"``:
+``r = r_env + w M*`` (Eqs. 30-31); ``"replace"``: ``r = w M*``; ``"cost"``: ``r = r_env``
+and ``info["cost"] = -w M*`` (>= 0, Safety-Gymnasium's convention for constrained RL).
+(Formerly ``MODES``, a deprecated alias: sweeps have modes too.)"""
+
+GeneratorLike = SGRGenerator | SGRConfig | Callable[[], SGRGenerator]
+"""A generator, a config to build one from, or a zero-argument factory of one."""
+
+#: The wrapper that uses each generator (by id), so that no two envs share one.
+_OWNERS: dict[int, weakref.ref[SGRReward]] = {}
+
+
+class SGRInfo(TypedDict):
+    """``info["sgr"]`` of a step (:func:`sgr_info`).
+
+    Attributes:
+        reward: ``M*`` (Eq. 17 or 14), before the wrapper's weight.
+        evaluations: ``M_E`` per sensor (Eq. 12).
+        active: Whether each sensor indicated danger in the step.
+        env_reward: The environment's own reward.
+        n_inputs: Inputs per sensor in the step.
+    """
+
+    reward: float
+    evaluations: dict[str, float]
+    active: dict[str, bool]
+    env_reward: float
+    n_inputs: int
 
 
 def __getattr__(name: str) -> Any:
@@ -62,15 +102,48 @@ def check_mode(owner: str, mode: object) -> Mode:
     """Validate a reward mode.
 
     Raises:
-        ConfigError: If ``mode`` is not ``"add"`` or ``"replace"``.
+        ConfigError: If ``mode`` is not one of :data:`REWARD_MODES`.
     """
-    if mode == "add":
-        return "add"
-    if mode == "replace":
-        return "replace"
+    for known in REWARD_MODES:
+        if mode == known:
+            return known
     raise ConfigError(
-        f"{owner}: mode must be 'add' (r_env + M*) or 'replace' (M*), got {mode!r}", field="mode"
+        f"{owner}: mode must be 'add' (r_env + w M*), 'replace' (w M*) or 'cost' (r_env, "
+        f"with info['cost'] = -w M*), got {mode!r}",
+        field="mode",
     )
+
+
+def check_weight(owner: str, weight: object) -> float:
+    """Validate the weight ``w`` of ``M*`` in the reward: a number in ``[0, 1e6]``.
+
+    Raises:
+        ConfigError: Otherwise.
+    """
+    return check_number(owner, "weight", weight, ge=0, le=1e6, why="the scale of SGR's term")
+
+
+def resolve_generator(owner: str, source: object) -> SGRGenerator:
+    """The generator ``source`` stands for.
+
+    A generator itself, one built from a config, or a factory's (a zero-argument
+    callable returning a generator).
+
+    Raises:
+        TypeError: If ``source`` is none of these, saying how to build one.
+    """
+    if isinstance(source, SGRConfig):
+        return make_generator(source)
+    if callable(source) and not isinstance(source, SGRGenerator):
+        try:
+            made = source()
+        except TypeError as exc:
+            raise TypeError(
+                f"{owner}: generator must be a generator, a config or a zero-argument "
+                f"factory; calling {source!r} raised {exc}"
+            ) from exc
+        return check_generator(owner, made)
+    return check_generator(owner, source)
 
 
 def check_generator(owner: str, generator: object) -> SGRGenerator:
@@ -94,9 +167,15 @@ def check_generator(owner: str, generator: object) -> SGRGenerator:
     return generator
 
 
-def combine_reward(mode: Mode, env_reward: float, sgr_reward: float) -> float:
-    """The wrapped reward: ``r_env + M*`` for ``"add"`` (Eqs. 30-31), ``M*`` for ``"replace"``."""
-    return env_reward + sgr_reward if mode == "add" else sgr_reward
+def combine_reward(mode: Mode, env_reward: float, sgr_term: float) -> float:
+    """The wrapped reward from ``sgr_term = w M*``.
+
+    ``r_env + w M*`` for ``"add"`` (Eqs. 30-31), ``w M*`` for ``"replace"``, ``r_env``
+    for ``"cost"``.
+    """
+    if mode == "add":
+        return env_reward + sgr_term
+    return sgr_term if mode == "replace" else env_reward
 
 
 def env_name(env: Any) -> str:
@@ -107,19 +186,13 @@ def env_name(env: Any) -> str:
     return f"{env_id} ({cls})" if env_id else cls
 
 
-def sgr_info(result: ActionEvaluation, env_reward: float) -> dict[str, Any]:
-    """The ``info["sgr"]`` entry for one evaluated step.
-
-    Returns:
-        ``{"reward": M*, "evaluations": {name: M_E}, "active": {name: bool},
-        "env_reward": r_env, "n_inputs": n}``: ``M*`` of Eq. 17 (or 14), ``M_E`` of
-        Eq. 12 per sensor.
-    """
+def sgr_info(result: ActionEvaluation, env_reward: float) -> SGRInfo:
+    """The ``info["sgr"]`` entry for one evaluated step (:class:`SGRInfo`)."""
     names = result.sensor_names
     return {
         "reward": float(result.reward),
         "evaluations": result.as_dict(),
-        "active": {n: bool(a) for n, a in zip(names, result.active, strict=True)},
+        "active": {n: bool(a) for n, a in zip(names, result.active.tolist(), strict=True)},
         "env_reward": float(env_reward),
         "n_inputs": int(result.n_inputs),
     }
@@ -129,16 +202,18 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
     """Self-generated reward for any environment that exposes its sensor readings.
 
     Each step runs ``generator.evaluate_action(block)`` on the step's sensor block and
-    returns ``r_{t+1} = r_env + M*`` (``mode="add"``: Eq. 31 with the logarithmic
-    integration, Eq. 30 with the weighted average, ``r_env`` playing ``r_EX`` of Eq. 29)
-    or ``M*`` alone (``mode="replace"``). ``info["sgr"]`` holds ``"reward"`` (``M*``),
-    ``"evaluations"`` (``{name: M_E}``, Eq. 12), ``"active"`` (``{name: bool}``),
-    ``"env_reward"`` and ``"n_inputs"``; the last :class:`~sgreward.ActionEvaluation` is
-    kept in :attr:`last_result`.
+    returns ``r_env + w M*`` (``mode="add"``: Eq. 31 with the logarithmic integration,
+    Eq. 30 with the weighted average, ``r_env`` playing ``r_EX`` of Eq. 29), ``w M*`` alone
+    (``"replace"``), or ``r_env`` with ``info["cost"] = -w M*`` (``"cost"``). The info
+    gets ``"reward_sgr"`` (``w M*``) and ``"reward_env"`` beside ``info["sgr"]``
+    (:class:`SGRInfo`); the last :class:`~sgreward.ActionEvaluation` is kept in
+    :attr:`last_result`.
 
-    The generator's learned state (thresholds, histories, predictors) persists across
-    episodes by default, as a robot keeps learning what is normal. Episodes are then not
-    reproducible from the env seed alone; pass ``reset_generator=True`` for that.
+    One generator per environment: a generator already used by another live
+    ``SGRReward`` is copied (with a warning), so envs never share learned state, in a
+    ``DummyVecEnv`` as in a ``SubprocVecEnv``. The learned state persists across episodes
+    by default, as a robot keeps learning what is normal; ``reset_generator=True`` forgets
+    it at every ``reset``.
 
     The wrapper pickles when its env, generator and ``sensors`` callable do (a module-level
     function or a :func:`functools.partial` of one, not a lambda).
@@ -146,29 +221,34 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
     Args:
         env: The environment. By default each step's ``info["sensors"]`` must hold the
             block of sensor inputs of that step, shape ``(n_inputs, n_sensors)`` in the
-            generator's sensor order (or a ``{name: (n_inputs,)}`` mapping).
-        generator: The SGR generator (one per environment: it carries state), a
-            :class:`~sgreward.RewardGenerator` or any :class:`~sgreward.SGRGenerator`.
+            generator's sensor order, a reading ``(n_sensors,)`` (one input), or a
+            ``{name: values}`` mapping.
+        generator: An SGR generator (a :class:`~sgreward.RewardGenerator` or any
+            :class:`~sgreward.SGRGenerator`), a config to build one from, or a
+            zero-argument factory of one (:data:`GeneratorLike`).
         sensors: Optional ``sensors(obs, info) -> block`` to extract the block instead.
-        mode: ``"add"`` returns ``r_env + M*``; ``"replace"`` returns ``M*``.
+        mode: One of :data:`REWARD_MODES`.
         reset_generator: Forget the generator's learned state at every ``reset``.
+        weight: ``w``, the scale of ``M*`` in the reward, in ``[0, 1e6]``.
 
     Raises:
-        ConfigError: On an unknown mode.
-        TypeError: If ``generator`` is not an SGR generator (:class:`~sgreward.SGRGenerator`).
+        ConfigError: On an unknown mode or a weight out of range.
+        TypeError: If ``generator`` is not one of the above.
     """
 
     def __init__(
         self,
         env: gym.Env[Any, Any],
-        generator: SGRGenerator,
+        generator: GeneratorLike,
         sensors: SensorFn | None = None,
         mode: Mode = "add",
         reset_generator: bool = False,
+        weight: float = 1.0,
     ):
         owner = f"SGRReward on {env_name(env)}"
         self.mode: Mode = check_mode(owner, mode)
-        self.generator = check_generator(owner, generator)
+        self.weight = check_weight(owner, weight)
+        gen = resolve_generator(owner, generator)
         if sensors is not None and not callable(sensors):
             raise TypeError(f"{owner}: sensors must be None or a callable (obs, info) -> block")
         # Recorded (deep-copied: the generator as it is now) so that env.spec can remake
@@ -179,13 +259,66 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
             sensors=sensors,
             mode=mode,
             reset_generator=reset_generator,
+            weight=weight,
         )
         gym.Wrapper.__init__(self, env)
+        self.generator = self._own(owner, gen)
         self.sensors = sensors
         self.reset_generator = bool(reset_generator)
         self.last_result: ActionEvaluation | None = None
         self._step = 0
         self._episode = 0
+
+    def _own(self, owner: str, gen: SGRGenerator) -> SGRGenerator:
+        """``gen``, or a copy of it if another live wrapper uses it (one per env)."""
+        holder = _OWNERS.get(id(gen))
+        other = holder() if holder is not None else None
+        if other is not None and other is not self and other.generator is gen:
+            warnings.warn(
+                f"{owner}: this generator is already used by another SGRReward; this env "
+                "gets a copy of it (pass a config or a factory to give each env its own)",
+                UserWarning,
+                stacklevel=3,
+            )
+            gen = gen.copy()
+        _OWNERS[id(gen)] = weakref.ref(self)
+        return gen
+
+    def __setstate__(self, data: dict[str, Any]) -> None:
+        self.__dict__.update(data)
+        _OWNERS[id(self.generator)] = weakref.ref(self)
+
+    def freeze(self) -> None:
+        """Freeze the generator (evaluation mode, :meth:`RewardGenerator.freeze`).
+
+        Reachable through a vector env: ``venv.env_method("freeze")`` (SB3) or
+        ``envs.call("freeze")`` (Gymnasium).
+        """
+        self.generator.freeze()  # type: ignore[attr-defined]
+
+    def unfreeze(self) -> None:
+        """Let the generator learn again (:meth:`RewardGenerator.unfreeze`)."""
+        self.generator.unfreeze()  # type: ignore[attr-defined]
+
+    def save_generator(self, path: str | Path) -> None:
+        """Save the generator's learned state to ``path`` (:meth:`RewardGenerator.save`)."""
+        self.generator.save(path)  # type: ignore[attr-defined]
+
+    def load_generator(self, path: str | Path) -> None:
+        """Replace the generator with the one saved at ``path``.
+
+        Raises:
+            ConfigError: If the file's sensors are not this generator's.
+        """
+        loaded = RewardGenerator.load(path)
+        if loaded.sensor_names != self.generator.sensor_names:
+            raise ConfigError(
+                f"{self._where()}: {path} holds sensors {list(loaded.sensor_names)}, this "
+                f"env's generator has {list(self.generator.sensor_names)}",
+                field="sensors",
+            )
+        self.generator = loaded
+        _OWNERS[id(loaded)] = weakref.ref(self)
 
     @property
     def spec(self) -> EnvSpec | None:  # type: ignore[override]  # gymnasium's is read-only too
@@ -200,7 +333,10 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
         ours = spec.additional_wrappers[-1]
         if not ours.kwargs or ours.kwargs.get("generator") is None:
             return spec
-        kwargs = {**ours.kwargs, "generator": ours.kwargs["generator"].copy()}
+        source = ours.kwargs["generator"]
+        if not isinstance(source, SGRGenerator):  # a config or a factory: remade as given
+            return spec
+        kwargs = {**ours.kwargs, "generator": source.copy()}
         wrappers = (*spec.additional_wrappers[:-1], dataclasses.replace(ours, kwargs=kwargs))
         return dataclasses.replace(spec, additional_wrappers=wrappers)
 
@@ -249,7 +385,7 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
         return info["sensors"]
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the environment and replace or augment its reward with SGR's (Eqs. 30-31).
+        """Step the environment and add SGR's reward to it (Eqs. 30-31), or as the mode says.
 
         Raises:
             SensorInputError: If the step's block is missing or malformed; the message
@@ -266,10 +402,14 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
             ) from exc
         self.last_result = result
         r_env = float(env_reward)
-        reward = combine_reward(self.mode, r_env, result.reward)
+        term = self.weight * result.reward
         info = dict(info)
         info["sgr"] = sgr_info(result, r_env)
-        return obs, reward, terminated, truncated, info
+        info["reward_sgr"] = term
+        info["reward_env"] = r_env
+        if self.mode == "cost":
+            info["cost"] = -term
+        return obs, combine_reward(self.mode, r_env, term), terminated, truncated, info
 
 
 def make_sgr_env(
@@ -277,8 +417,10 @@ def make_sgr_env(
     config: SGRConfig | str | Path | None = None,
     *,
     integration: str | None = None,
+    sensors: SensorFn | None = None,
     mode: Mode = "add",
     reset_generator: bool = False,
+    weight: float = 1.0,
     engine: str = "fast",
     **env_kwargs: Any,
 ) -> SGRReward:
@@ -295,8 +437,10 @@ def make_sgr_env(
         config: An :class:`~sgreward.SGRConfig`, a path to a TOML config, or ``None`` for
             the paper's configuration.
         integration: ``"logarithmic"`` or ``"weighted_average"`` to override the config's.
+        sensors: ``sensors(obs, info) -> block``, see :class:`SGRReward`.
         mode: See :class:`SGRReward`.
         reset_generator: See :class:`SGRReward`.
+        weight: See :class:`SGRReward`.
         engine: ``"fast"`` or ``"reference"``, see :func:`sgreward.make_generator`.
         **env_kwargs: Passed to :func:`gymnasium.make`.
 
@@ -318,5 +462,10 @@ def make_sgr_env(
         )
     generator = make_generator(cfg, integration, engine)
     return SGRReward(
-        gym.make(env_id, **env_kwargs), generator, mode=mode, reset_generator=reset_generator
+        gym.make(env_id, **env_kwargs),
+        generator,
+        sensors=sensors,
+        mode=mode,
+        reset_generator=reset_generator,
+        weight=weight,
     )

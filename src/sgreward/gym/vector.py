@@ -39,54 +39,52 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from numpy.typing import NDArray
 
 from sgreward._types import BoolArray, FloatArray
+from sgreward.config import SGRConfig
 from sgreward.core.generator import ActionEvaluation
-from sgreward.engines import SGRGenerator
+from sgreward.core.stacked import StackedGenerators
+from sgreward.engines import SGRGenerator, make_generator
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.gym.reward import Mode, check_generator, check_mode, combine_reward, env_name
+from sgreward.gym.reward import (
+    Mode,
+    SensorFn,
+    check_generator,
+    check_mode,
+    check_weight,
+    env_name,
+)
 
-__all__ = ["GeneratorSource", "SGRVectorReward", "batch_sgr_info"]
+__all__ = ["GeneratorSource", "SGRVectorReward", "batch_info", "batch_sgr_info"]
 
 
-GeneratorSource = Sequence[SGRGenerator] | Callable[[], SGRGenerator]
-"""One generator per sub-environment, or a factory called ``num_envs`` times."""
+GeneratorSource = Sequence[SGRGenerator] | Callable[[], SGRGenerator] | SGRConfig
+"""One generator per sub-environment, a factory called ``num_envs`` times, or a config."""
 
 
-def batch_sgr_info(
-    results: Sequence[ActionEvaluation | None],
+def batch_info(
+    sgr: FloatArray,
+    evaluations: FloatArray,
+    active: BoolArray,
     env_rewards: FloatArray,
+    n_inputs: NDArray[np.int64],
+    mask: BoolArray,
     sensor_names: Sequence[str],
 ) -> dict[str, Any]:
-    """Batch per-env evaluations into ``info["sgr"]`` as a vector env batches infos.
+    """``info["sgr"]`` for a vector step, as a vector env batches infos.
 
     The layout is the one :class:`~gymnasium.vector.SyncVectorEnv` gives to the
     ``info["sgr"]`` of :class:`~sgreward.gym.reward.SGRReward` sub-environments: every leaf
     is an array of shape ``(num_envs,)`` next to a boolean mask under ``"_" + key``.
 
     Args:
-        results: One entry per sub-environment; ``None`` where SGR was skipped.
-        env_rewards: The environments' own rewards, shape ``(num_envs,)``.
+        sgr: ``M*`` per env, ``(num_envs,)``.
+        evaluations: ``M_E``, ``(num_envs, n_sensors)``.
+        active: Active flags, ``(num_envs, n_sensors)``.
+        env_rewards: The environments' own rewards, ``(num_envs,)``.
+        n_inputs: Inputs per sensor, ``(num_envs,)``.
+        mask: Which envs were evaluated (the others' entries are 0).
         sensor_names: The sensors' names, in column order.
-
-    Returns:
-        ``{"reward", "evaluations": {name, "_"+name}, "active": {...}, "env_reward",
-        "n_inputs"}`` with masks.
     """
-    n = len(results)
-    mask = np.array([r is not None for r in results], dtype=np.bool_)
-    reward = np.zeros(n, dtype=np.float64)
-    env_reward = np.zeros(n, dtype=np.float64)
-    n_inputs = np.zeros(n, dtype=np.int64)
-    evaluations = {name: np.zeros(n, dtype=np.float64) for name in sensor_names}
-    active = {name: np.zeros(n, dtype=np.bool_) for name in sensor_names}
-    for i, res in enumerate(results):
-        if res is None:
-            continue
-        reward[i] = res.reward
-        env_reward[i] = env_rewards[i]
-        n_inputs[i] = res.n_inputs
-        for j, name in enumerate(sensor_names):
-            evaluations[name][i] = res.evaluations[j]
-            active[name][i] = bool(res.active[j])
+    keep = mask.astype(np.float64)
 
     def masked(values: Mapping[str, Any]) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -95,15 +93,32 @@ def batch_sgr_info(
             out[f"_{key}"] = mask.copy()
         return out
 
+    names = list(sensor_names)
     return masked(
         {
-            "reward": reward,
-            "evaluations": masked(evaluations),
-            "active": masked(active),
-            "env_reward": env_reward,
-            "n_inputs": n_inputs,
+            "reward": np.where(mask, sgr, 0.0),
+            "evaluations": masked({n: evaluations[:, j] * keep for j, n in enumerate(names)}),
+            "active": masked({n: active[:, j] & mask for j, n in enumerate(names)}),
+            "env_reward": np.where(mask, env_rewards, 0.0),
+            "n_inputs": np.where(mask, n_inputs, 0),
         }
     )
+
+
+def batch_sgr_info(
+    results: Sequence[ActionEvaluation | None],
+    env_rewards: FloatArray,
+    sensor_names: Sequence[str],
+) -> dict[str, Any]:
+    """:func:`batch_info` from per-env results (``None`` where SGR was skipped)."""
+    n, width = len(results), len(sensor_names)
+    mask = np.array([r is not None for r in results], dtype=np.bool_)
+    sgr, ev = np.zeros(n), np.zeros((n, width))
+    act, n_in = np.zeros((n, width), dtype=np.bool_), np.zeros(n, dtype=np.int64)
+    for i, res in enumerate(results):
+        if res is not None:
+            sgr[i], ev[i], act[i], n_in[i] = res.reward, res.evaluations, res.active, res.n_inputs
+    return batch_info(sgr, ev, act, np.asarray(env_rewards, float), n_in, mask, sensor_names)
 
 
 class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
@@ -113,14 +128,20 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
         env: A vector env whose sub-environments put their step's block, shape
             ``(n_inputs, n_sensors)``, in ``info[key]`` (batched by the vector env).
         generators: One generator (:class:`~sgreward.RewardGenerator` or another
-            :class:`~sgreward.SGRGenerator`) per sub-environment, or a
-            zero-argument factory called ``num_envs`` times. Generators must be distinct
-            objects (each carries the learned state of its own sub-environment) and share
-            their sensor names.
-        mode: ``"add"`` returns ``r_env + M*`` (Eqs. 30-31); ``"replace"`` returns ``M*``.
+            :class:`~sgreward.SGRGenerator`) per sub-environment, a zero-argument factory
+            called ``num_envs`` times, or a config (one generator each). Generators must be
+            distinct objects (each carries the learned state of its own sub-environment)
+            and share their sensor names. :class:`~sgreward.RewardGenerator` objects are
+            evaluated together in one compiled call per vector step
+            (:class:`~sgreward.core.stacked.StackedGenerators`).
+        sensors: Optional ``sensors(obs, infos) -> blocks`` on the batched ``obs`` and
+            ``infos``: ``(num_envs, n_inputs, n_sensors)``, or ``(num_envs, n_sensors)``
+            (one input each), instead of ``infos[key]``.
+        mode: One of :data:`~sgreward.gym.reward.REWARD_MODES`.
         reset_generator: Forget a sub-environment's learned state whenever it resets
             (autoreset included).
         key: The info key of the blocks.
+        weight: ``w``, the scale of ``M*`` (see :class:`~sgreward.gym.SGRReward`).
 
     Raises:
         ConfigError: On an unknown mode, a wrong number of generators, a generator shared
@@ -132,14 +153,23 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
         self,
         env: VectorEnv[Any, Any, Any],
         generators: GeneratorSource,
+        sensors: SensorFn | None = None,
         mode: Mode = "add",
         reset_generator: bool = False,
         key: str = "sensors",
+        weight: float = 1.0,
     ):
         super().__init__(env)
         owner = f"SGRVectorReward on {self._name()}"
         self.mode: Mode = check_mode(owner, mode)
+        self.weight = check_weight(owner, weight)
+        if sensors is not None and not callable(sensors):
+            raise TypeError(f"{owner}: sensors must be None or a callable (obs, infos) -> blocks")
+        self.sensors = sensors
         n = self.num_envs
+        if isinstance(generators, SGRConfig):
+            config = generators
+            generators = [make_generator(config) for _ in range(n)]
         if isinstance(generators, SGRGenerator):
             raise ConfigError(
                 f"{owner}: pass one generator per sub-environment ({n}) or a factory, e.g. "
@@ -169,14 +199,42 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
                 )
         self.reset_generator = bool(reset_generator)
         self.key = key
+        self._stack = (
+            StackedGenerators(self.generators)  # type: ignore[arg-type]
+            if StackedGenerators.supports(self.generators)
+            else None
+        )
         mode_value = self.env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         self.autoreset_mode = (
             mode_value if isinstance(mode_value, AutoresetMode) else AutoresetMode(mode_value)
         )
-        self.last_results: list[ActionEvaluation | None] = [None] * n
+        self._last: list[ActionEvaluation | None] = [None] * n
+        self._last_batch: tuple[FloatArray, NDArray[np.int64], BoolArray, int] | None = None
         self._autoreset: BoolArray = np.zeros(n, dtype=np.bool_)
         self._episode_steps: NDArray[np.int64] = np.zeros(n, dtype=np.int64)
         self._vector_steps = 0
+
+    @property
+    def last_results(self) -> list[ActionEvaluation | None]:
+        """Each sub-environment's last :class:`~sgreward.ActionEvaluation`.
+
+        ``None`` before its first step of an episode.
+        """
+        self._settle()
+        return self._last
+
+    def _settle(self) -> None:
+        """Turn the last batched step's arrays into per-env results (on demand only)."""
+        if self._last_batch is None:
+            return
+        out, clipped, mask, n_in = self._last_batch
+        self._last_batch = None
+        width = len(self.sensor_names)
+        for i in np.flatnonzero(mask):
+            self._last[i] = ActionEvaluation(
+                float(out[i, 0]), out[i, 1 : 1 + width].copy(), out[i, 1 + width :] > 0.5,
+                self.sensor_names, n_in, clipped[i].copy(),
+            )  # fmt: skip
 
     def _name(self) -> str:
         base = self.env.unwrapped
@@ -212,7 +270,8 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
     def _restart(self, i: int) -> None:
         self._autoreset[i] = False
         self._episode_steps[i] = 0
-        self.last_results[i] = None
+        self._settle()
+        self._last[i] = None
         if self.reset_generator:
             self.generators[i].reset()
         else:
@@ -297,14 +356,99 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
                 results[i] = res
         return rewards, results
 
+    def _user_blocks(self, obs: Any, infos: Mapping[str, Any]) -> Any:
+        """The blocks the ``sensors`` callable makes of the batched ``obs`` and ``infos``."""
+        assert self.sensors is not None
+        try:
+            blocks = self.sensors(obs, dict(infos))
+        except Exception as exc:  # the user's function: say where it failed
+            raise SensorInputError(
+                f"SGRVectorReward on {self._name()}: vector step {self._vector_steps}: "
+                f"sensors(obs, infos) raised {type(exc).__name__}: {exc}"
+            ) from exc
+        array = np.asarray(blocks) if isinstance(blocks, np.ndarray | list | tuple) else blocks
+        if isinstance(array, np.ndarray) and array.ndim == 2:
+            array = array[:, None, :]  # one input per env
+        return array
+
+    def _fast_blocks(self, obs: Any, infos: Mapping[str, Any], stepped: BoolArray) -> Any:
+        """The step's blocks as one float64 ``(num_envs, n_inputs, n_sensors)`` array.
+
+        ``None`` where they are not one such array: the per-env path reads them.
+        """
+        if self.sensors is not None:
+            batch = self._user_blocks(obs, infos)
+        elif self.autoreset_mode == AutoresetMode.SAME_STEP and "final_info" in infos:
+            return None
+        else:
+            batch = infos.get(self.key)
+            present = infos.get(f"_{self.key}")
+            if present is None or not np.asarray(present, bool)[stepped].all():
+                return None
+            if isinstance(batch, np.ndarray) and batch.ndim == 2:
+                batch = batch[:, None, :]
+        width = len(self.sensor_names)
+        ok = isinstance(batch, np.ndarray) and batch.dtype == np.float64 and batch.ndim == 3
+        if not ok or batch.shape[0] != self.num_envs or batch.shape[2] != width:
+            return None
+        return batch if batch.shape[1] else None
+
+    def _evaluate_stacked(
+        self, batch: FloatArray, stepped: BoolArray
+    ) -> tuple[FloatArray, FloatArray, BoolArray, NDArray[np.int64]]:
+        """All stepped envs in one compiled call: ``(M*, M_E, active, n_inputs)``."""
+        assert self._stack is not None
+        refused, out, clipped = self._stack.evaluate(batch, stepped)
+        if refused >= 0:  # the generator's own rules word the error
+            self._evaluate_batch([batch[i] if i == refused else None for i in range(self.num_envs)])
+            raise SensorInputError(f"{self._where(refused)}: a reading was refused (a bug)")
+        width = len(self.sensor_names)
+        sgr = out[:, 0].copy()
+        for i in np.flatnonzero(stepped & np.isnan(sgr)):  # an integration without a kernel
+            gen = self.generators[i]
+            sgr[i] = float(gen.integration(out[i, 1 : 1 + width], out[i, 1 + width :] > 0.5))  # type: ignore[attr-defined]
+            out[i, 0] = sgr[i]
+        self._last_batch = (out, clipped, stepped.copy(), int(batch.shape[1]))
+        n_in = np.full(self.num_envs, batch.shape[1], dtype=np.int64)
+        return sgr, out[:, 1 : 1 + width], out[:, 1 + width :] > 0.5, n_in
+
+    def _evaluate(
+        self, obs: Any, infos: Mapping[str, Any], stepped: BoolArray
+    ) -> tuple[FloatArray, FloatArray, BoolArray, NDArray[np.int64]]:
+        """``(M*, M_E, active, n_inputs)`` of every env that stepped (zeros elsewhere)."""
+        batch = self._fast_blocks(obs, infos, stepped) if self._stack is not None else None
+        if batch is not None:
+            return self._evaluate_stacked(batch, stepped)
+        self._settle()
+        if self.sensors is not None:
+            blocks_all = self._user_blocks(obs, infos)
+            blocks = [blocks_all[i] if stepped[i] else None for i in range(self.num_envs)]
+        else:
+            blocks = self._blocks(infos, stepped)
+        _, results = self._evaluate_batch(blocks)
+        n, width = self.num_envs, len(self.sensor_names)
+        sgr, ev = np.zeros(n), np.zeros((n, width))
+        act, n_in = np.zeros((n, width), dtype=np.bool_), np.zeros(n, dtype=np.int64)
+        for i, res in enumerate(results):
+            if res is not None:
+                self._last[i] = res
+                sgr[i], ev[i], act[i], n_in[i] = (
+                    res.reward,
+                    res.evaluations,
+                    res.active,
+                    res.n_inputs,
+                )
+        return sgr, ev, act, n_in
+
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
-        """Step all sub-environments and add (or substitute) SGR's reward (Eqs. 30-31).
+        """Step all sub-environments and add SGR's reward (Eqs. 30-31), or as the mode says.
 
         Returns:
             The vector env's ``(obs, rewards, terminations, truncations, infos)`` with
-            ``rewards`` (float64, ``(num_envs,)``) from SGR and ``infos["sgr"]`` /
-            ``infos["_sgr"]`` as :func:`batch_sgr_info` lays them out (absent when no
-            sub-environment was evaluated).
+            ``rewards`` (float64, ``(num_envs,)``) from SGR, ``infos["sgr"]`` /
+            ``infos["_sgr"]`` as :func:`batch_info` lays them out, and
+            ``infos["reward_sgr"]`` (``w M*``), ``infos["reward_env"]`` and, in ``"cost"``
+            mode, ``infos["cost"]`` (``-w M*``), each ``(num_envs,)``.
 
         Raises:
             SensorInputError: If a sub-env that stepped has no block or a malformed one.
@@ -318,16 +462,21 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
             for k in np.flatnonzero(self._autoreset):
                 self._restart(int(k))
         self._episode_steps[stepped] += 1
-        sgr, results = self._evaluate_batch(self._blocks(infos, stepped))
-        rewards = r_env.copy() if self.mode == "add" else np.zeros(self.num_envs)
-        for i, res in enumerate(results):
-            if res is not None:
-                rewards[i] = combine_reward(self.mode, float(r_env[i]), float(sgr[i]))
-                self.last_results[i] = res
-        if any(res is not None for res in results):
+        sgr, ev, act, n_in = self._evaluate(obs, infos, stepped)
+        term = np.where(stepped, self.weight * sgr, 0.0)
+        if self.mode == "add":
+            rewards = r_env + term
+        elif self.mode == "replace":
+            rewards = np.where(stepped, term, 0.0)
+        else:
+            rewards = r_env.copy()
+        if stepped.any():
             infos = dict(infos)
-            infos["sgr"] = batch_sgr_info(results, r_env, self.sensor_names)
-            infos["_sgr"] = np.array([res is not None for res in results], dtype=np.bool_)
+            infos["sgr"] = batch_info(sgr, ev, act, r_env, n_in, stepped, self.sensor_names)
+            infos["_sgr"] = stepped.copy()
+            infos["reward_sgr"], infos["reward_env"] = term, r_env
+            if self.mode == "cost":
+                infos["cost"] = -term
         done = np.asarray(terminations, dtype=np.bool_) | np.asarray(truncations, dtype=np.bool_)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._autoreset = done

@@ -1,0 +1,95 @@
+"""Several generators evaluated in one compiled call: the engine of a vector env.
+
+:class:`StackedGenerators` lays the packed states of ``n`` :class:`RewardGenerator` end to
+end in one set of buffers (:func:`sgreward.core.packed.stack`) and re-points each
+generator at its slice, so every generator stays usable on its own (``save``, ``freeze``,
+``evaluate_action``...) while one call of :func:`sgreward.core.action.evaluate_envs`
+evaluates all of them. A generator whose state was replaced since (``reset``, ``load``)
+is noticed, and the stack rebuilt. The numbers are those of each generator's own
+``evaluate_action``, bit for bit (the same kernels on the same state).
+
+This module is the generator's friend: it reads and sets the generator's packed state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from sgreward._types import BoolArray, FloatArray, IntArray
+from sgreward.core.action import evaluate_envs
+from sgreward.core.generator import RewardGenerator
+from sgreward.core.packed import PackedState, stack, views
+
+__all__ = ["StackedGenerators"]
+
+
+class StackedGenerators:
+    """``n`` generators of the same sensors, evaluated together.
+
+    Args:
+        generators: Distinct :class:`RewardGenerator` objects with the same sensor names.
+    """
+
+    def __init__(self, generators: Sequence[RewardGenerator]):
+        self.generators = list(generators)
+        self._parts: list[PackedState] = []
+        self._stacked: PackedState | None = None
+        self._scratch = np.zeros((len(self.generators), 2, 0))
+
+    @staticmethod
+    def supports(generators: Sequence[object]) -> bool:
+        """Whether the generators can be stacked (all of them :class:`RewardGenerator`)."""
+        return all(type(g) is RewardGenerator for g in generators)
+
+    def _current(self) -> bool:
+        if len(self._parts) != len(self.generators):
+            return False
+        return all(g._packed is p for g, p in zip(self.generators, self._parts, strict=True))
+
+    def _restack(self) -> None:
+        gens = self.generators
+        self._stacked, self._parts = stack([g._state for g in gens], [g._packed for g in gens])
+        for g, part in zip(gens, self._parts, strict=True):
+            g._state, g._packed = views(g._state, part), part
+        self._rules = np.stack([g._rule_table for g in gens])
+        self._methods = np.array([g._method for g in gens], dtype=np.int64)
+        self._params = np.stack([g._params for g in gens])
+        kinds = [g._switches for g in gens]
+        self._switches = (
+            True if any(k[0] for k in kinds) else None,
+            True if any(k[1] for k in kinds) else None,
+        )
+
+    def evaluate(
+        self, blocks: FloatArray, stepped: BoolArray
+    ) -> tuple[int, FloatArray, IntArray]:
+        """One action for each env where ``stepped``.
+
+        Args:
+            blocks: ``(n_envs, n_inputs, n_sensors)`` float64.
+            stepped: ``(n_envs,)``: which envs to evaluate.
+
+        Returns:
+            ``(refused, out, clipped)``: -1 or the first env whose block holds a refused
+            input (nothing changed then; ask that generator's ``check_block`` why),
+            ``out (n_envs, 1 + 2 n_sensors)`` (``M*``, ``M_E``, active flags; ``M*`` NaN
+            for an integration without a kernel) and the out-of-range counts.
+        """
+        if not self._current() or any(
+            g._method != m for g, m in zip(self.generators, self._methods, strict=True)
+        ):
+            self._restack()
+        n_envs, n_in, n_sensors = blocks.shape
+        need = n_in + max(g._reach for g in self.generators)
+        if self._scratch.shape[2] < need:
+            self._scratch = np.zeros((n_envs, 2, need))
+        out = np.empty((n_envs, 1 + 2 * n_sensors))
+        clipped = np.zeros((n_envs, n_sensors), dtype=np.int64)
+        assert self._stacked is not None
+        refused = evaluate_envs(
+            *self._stacked, self._scratch, blocks, stepped, self._rules, self._methods,
+            self._params, out, clipped, *self._switches,
+        )  # fmt: skip
+        return int(refused), out, clipped
