@@ -192,6 +192,8 @@ def test_exclude_and_constant_column_hint(
             "--out", str(out), "--no-plot", "--sensors", "Current", "anomaly"]  # fmt: skip
     assert main(argv) == 2
     assert "--exclude NAME" in capsys.readouterr().err
+    assert main([*argv, "--exclude", "anomoly"]) == 2
+    assert "--exclude ['anomoly']: not columns of" in capsys.readouterr().err
     assert main([*argv, "--exclude", "anomaly"]) == 0
     summary = json.loads((out.parent / "calibration.json").read_text())
     assert [s["name"] for s in summary["sensors"]] == ["Current"]

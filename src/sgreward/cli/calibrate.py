@@ -196,6 +196,12 @@ def _csv_sensors(args: argparse.Namespace, log: Path, skip: set[str]) -> tuple[l
     date and time, is left out as the time (not read: as ``evaluate`` without one).
     """
     header = read_header(log, args.delimiter)
+    unknown = [c for c in args.exclude if c not in header.names]
+    if unknown:
+        raise ConfigError(
+            f"--exclude {unknown}: not columns of {log} (its header: {header.names})",
+            field="exclude",
+        )
     if args.time_column is None and not args.sensors:
         stamped = [c for c in header.stamp_columns() if c not in skip]
         found = TIME_COLUMN if TIME_COLUMN in header.names else next(iter(stamped), None)
