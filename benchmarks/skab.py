@@ -32,7 +32,8 @@ files; ``stated_mean``: the blocks' mean), in %, and whether the realized FAR ca
 of it.
 
 Usage: ``python benchmarks/skab.py --data DIR --out OUT [--files N] [--settings NAME ...]
-[--figure docs/images/skab.png]``; writes ``OUT/skab.json`` and the FAR-against-MAR figure.
+[--figure docs/images/skab.png]``; writes ``OUT/skab.json``, ``OUT/skab_files.csv`` (a row
+per setting and file: its FAR, stated rate and seconds) and the FAR-against-MAR figure.
 """
 
 from __future__ import annotations
@@ -429,6 +430,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "rule": choose.__doc__.splitlines()[0] if choose.__doc__ else "",
     }
     (args.out / "skab.json").write_text(json.dumps(summary, indent=1) + "\n")
+    with (args.out / "skab_files.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(["setting", "file", "far", "stated_worst_block", "seconds"])
+        for row in rows:
+            for f in row["files"]:
+                writer.writerow([row["setting"], f["file"], f["far"], f["stated_worst_block"],
+                                 f["seconds"]])  # fmt: skip
     if not args.no_figure:
         figure(rows, chosen, args.figure)
     print(f"chosen by the rule: {chosen} -> {args.out / 'skab.json'}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
 import sys
@@ -94,4 +95,11 @@ def test_benchmark_on_two_files(tmp_path: Path, capsys: pytest.CaptureFixture[st
     for name in ("Isolation forest", "T-squared"):
         assert 0.0 <= summary["checks"][name]["far"] <= 100.0
     assert (tmp_path / "skab.png").stat().st_size > 0
+    with (tmp_path / "skab_files.csv").open(newline="") as fh:
+        per_file = list(csv.DictReader(fh))
+    assert [(r["setting"], r["file"]) for r in per_file] == [
+        (setting, "valve1/0"),
+        (setting, "valve1/1"),
+    ]
+    assert [float(r["far"]) for r in per_file] == [f["far"] for f in row["files"]]
     assert setting in capsys.readouterr().out
