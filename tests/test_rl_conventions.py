@@ -260,3 +260,17 @@ def test_async_vector_factories_accept_partial_of_make_sgr_env() -> None:
     _, _, _, _, infos = envs.step(np.array([1, 1]))
     np.testing.assert_array_equal(infos["sgr"]["n_inputs"], [1, 1])
     envs.close()
+
+
+def test_calibrate_takes_directions_and_picks_the_linear_predictor_for_one_input_actions() -> None:
+    rng = np.random.default_rng(2)
+    normal = np.column_stack([1.2 + 0.02 * rng.standard_normal(600), rng.uniform(0, 1, 600)])
+    config = sgreward.calibrate(
+        normal, ["height", "speed"], false_alarm=0.01, inputs_per_action=1, directions="below"
+    )
+    assert [s.direction for s in config.sensors] == ["below", "below"]
+    assert [s.predictor.kind for s in config.sensors] == ["linear", "linear"]
+    blocks = sgreward.calibrate(normal, ["height", "speed"], false_alarm=0.01, inputs_per_action=5)
+    assert {s.predictor.kind for s in blocks.sensors} <= {"svr", "linear"}  # chosen by the tails
+    with pytest.raises(sgreward.ConfigError, match="predictor must be one of"):
+        sgreward.calibrate(normal, ["height", "speed"], inputs_per_action=1, predictor="lstm")

@@ -79,7 +79,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sgreward._types import FloatArray
-from sgreward._validation import check_number
+from sgreward._validation import check_choice, check_number
 from sgreward.calibration.blocks import BlockEstimate, block_estimate, statistics
 from sgreward.calibration.maxima import _errors_and_zeros, _measure
 from sgreward.calibration.tail import TailEstimate, TailFit
@@ -95,6 +95,7 @@ from sgreward.calibration.thresholds import FLOOR_SHARE as FLOOR_SHARE
 from sgreward.config import SGRConfig, paper_config
 from sgreward.core.generator import RewardGenerator
 from sgreward.core.inputs import real_array
+from sgreward.core.predictors import PREDICTORS
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.log import warming_up
@@ -461,7 +462,26 @@ def calibrate(
     inputs_per_action: int | None = None,
     base: SGRConfig | None = None,
     choose_predictor: bool = True,
+    directions: str | None = None,
+    predictor: str = "auto",
+    small_log: str = "bound",
+    fast_tails: bool = False,
 ) -> SGRConfig:
-    """The SGR config :func:`fit_calibration` sets from normal operation (same arguments)."""
-    cal = fit_calibration(normal, sensors, false_alarm, inputs_per_action, base, choose_predictor)
+    """The SGR config :func:`fit_calibration` sets from normal operation.
+
+    The arguments are :func:`fit_calibration`'s, and ``predictor``: ``"auto"`` takes the
+    linear predictor where an action is one input (an RL step: the SVR, refit at every
+    action, costs several times the simulator's step there, and its calibration about
+    five times the linear one's), else ``base``'s; ``"svr"``, ``"linear"`` or ``"last"``
+    sets every sensor's.
+    """
+    kind = check_choice("calibrate", "predictor", predictor, ("auto", *PREDICTORS))
+    if kind == "auto" and inputs_per_action == 1:
+        kind = "linear"
+    if kind != "auto":
+        base = (base or paper_config()).with_predictor(kind=kind)
+    cal = fit_calibration(
+        normal, sensors, false_alarm, inputs_per_action, base, choose_predictor, directions,
+        small_log=small_log, fast_tails=fast_tails,
+    )  # fmt: skip
     return cal.config
