@@ -295,3 +295,19 @@ def test_evaluate_option_errors(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert main(["evaluate", str(log), str(log), "--config", str(config),
                  "--inputs-per-action", "5", "--out", str(tmp_path / "o2")]) == 2  # fmt: skip
     assert "share the output folder" in capsys.readouterr().err
+
+
+def test_a_decimal_comma_is_named(tmp_path: Path) -> None:
+    log = tmp_path / "eu.csv"
+    log.write_text("Current;Pressure\n1,5;0,25\n", encoding="utf-8")
+    gen = RewardGenerator.from_config(
+        fit_calibration(
+            [np.random.default_rng(k).normal(1, 0.1, (5, 2)) for k in range(40)],
+            list(SENSORS),
+            false_alarm=0.05,
+            base=linear_base(),
+        ).config
+    )
+    with pytest.raises(SensorInputError, match=r"eu\.csv:2: column 'Current': '1,5' is not a "
+                       r"number: a decimal comma \(write '1\.5'\)"):  # fmt: skip
+        list(evaluate_log(log, gen, inputs_per_action=1))

@@ -29,6 +29,7 @@ from sgreward.replay.actions import _BadRow
 #: A number as a log may hold it: ASCII digits only (``float()`` would also take ``1_0``
 #: and other scripts' digits, which a sensor log never means).
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+_DECIMAL_COMMA = re.compile(r"[+-]?\d+,\d+", re.ASCII)
 _SPECIAL = re.compile(r"[+-]?(?:nan|inf|infinity)", re.ASCII | re.IGNORECASE)
 #: What undecodable bytes become (surrogate escapes), so they can be found in a row.
 _ESCAPED = re.compile("[\udc80-\udcff]")
@@ -138,6 +139,8 @@ def cell_number(path: Path, row: list[str], j: int, name: str, line: int) -> flo
             what = "empty cell"
         elif _SPECIAL.fullmatch(cell):
             what = f"{cell!r} is not a finite number"
+        elif _DECIMAL_COMMA.fullmatch(cell):
+            what = f"{cell!r} is not a number: a decimal comma (write {cell.replace(',', '.')!r})"
         else:
             what = f"{cell!r} is not a number (plain decimal digits, '.', 'e' and a sign)"
         raise _BadRow(f"{path}:{line}: column {name!r}: {what}", name)
