@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import sgreward
 from conftest import EXAMPLES, load_example
 from sgreward.cli import main
 
@@ -97,6 +98,26 @@ def test_r3_thresholds_main_prints_every_reading() -> None:
         list(r) for r in load_example("r3_thresholds").READINGS
     ]
     assert all(line.endswith(("R3 holds", "R3 fails")) for line in rows)
+
+
+@pytest.mark.slow
+def test_hopper_calibrates_trains_checkpoints_and_resumes(tmp_path: Path) -> None:
+    """examples/hopper_sgr.py at a tiny budget: 2 SubprocVecEnv workers, 128 + 128 steps."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("stable_baselines3")
+    example = load_example("hopper_sgr")
+    example.main(
+        ["--normal", "300", "--false-alarm", "0.05", "--steps", "128", "--envs", "2",
+         "--n-steps", "32", "--out", str(tmp_path)]
+    )  # fmt: skip
+    assert (tmp_path / "ppo_128_steps.zip").is_file()
+    assert (tmp_path / "ppo_vecnormalize_128_steps.pkl").is_file()
+    assert sorted(p.name for p in (tmp_path / "ppo_sgr_128_steps").iterdir()) == [
+        "generator_0.npz",
+        "generator_1.npz",
+    ]
+    config = sgreward.load_config(tmp_path / "hopper.toml")
+    assert [s.predictor.kind for s in config.sensors] == ["linear"] * 4
 
 
 def test_sb3_not_imported_by_sgreward() -> None:

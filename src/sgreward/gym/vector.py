@@ -270,7 +270,8 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
     def _restart(self, i: int) -> None:
         self._autoreset[i] = False
         self._episode_steps[i] = 0
-        self._settle()
+        if self._last_batch is not None:  # its last result is forgotten, not built
+            self._last_batch[2][i] = False
         self._last[i] = None
         if self.reset_generator:
             self.generators[i].reset()
