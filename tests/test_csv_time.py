@@ -17,7 +17,7 @@ from sgreward import ConfigError, RewardGenerator, SensorInputError, dump_config
 from sgreward.calibration import fit_calibration
 from sgreward.calibration.report import support
 from sgreward.cli import main
-from sgreward.replay import evaluate_log
+from sgreward.replay import LogReplay, evaluate_log
 from sgreward.replay.csv_text import cell_time, check_delimiter, detect_delimiter, parse_stamp
 from sgreward.replay.log import read_header
 
@@ -164,6 +164,15 @@ def test_calibrate_leaves_out_time_and_labels_then_evaluate_starts_warm(
     assert sum(int(r["warming_up"]) for r in rows["warm"]) == 0
     assert rows["warm"][-1]["alarm"] == "1"  # the spike at row 95
     assert float(rows["warm"][0]["t_start"]) == START.timestamp() + 0.5
+    assert "why" not in rows["warm"][0]
+    # --why: the spike is the current's; Eq. 1 (E_M) or Eq. 4 (E_P) fell below 0.5
+    why = tmp_path / "why"
+    assert main([*ev, "--out", str(why), "--state", str(state), "--why"]) == 0
+    explained = list(csv.DictReader((why / "actions.csv").open()))
+    assert [r["alarm"] for r in explained] == [r["alarm"] for r in rows["warm"]]
+    assert explained[-1]["why"].startswith("Current: E_")
+    assert all(r["why"] == "" for r in explained if r["alarm"] == "0")
+    assert main([*ev, "--out", str(why), "--why", "--engine", "reference"]) == 2
 
 
 def test_state_must_match_the_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -311,3 +320,21 @@ def test_a_decimal_comma_is_named(tmp_path: Path) -> None:
     with pytest.raises(SensorInputError, match=r"eu\.csv:2: column 'Current': '1,5' is not a "
                        r"number: a decimal comma \(write '1\.5'\)"):  # fmt: skip
         list(evaluate_log(log, gen, inputs_per_action=1))
+
+
+def test_why_is_the_same_for_a_streamed_action(tmp_path: Path) -> None:
+    log = machine_log(tmp_path / "m.csv", 120, spike=True)
+    cal = fit_calibration(
+        [np.random.default_rng(k).normal((1.3, 0.5), (0.05, 0.2), (5, 2)) for k in range(60)],
+        list(SENSORS),
+        false_alarm=0.05,
+        base=linear_base(),
+    )
+    out = []
+    for chunk in (10_000, 7):  # one block per action, or input by input past 7 rows
+        assert cal.generator is not None
+        replay = LogReplay(log, cal.generator.copy(), inputs_per_action=30, chunk_rows=chunk)
+        replay.explain = True
+        out.append([(r.why, r.result.reward) for r in replay])
+    assert out[0] == out[1]
+    assert any(why for why, _ in out[0])

@@ -89,6 +89,12 @@ def add_evaluate_parser(
     p.add_argument(
         "--skip-bad", action="store_true", help="skip malformed rows (bag: messages), count them"
     )
+    p.add_argument(
+        "--why",
+        action="store_true",
+        help="add a column 'why' to actions.csv: per sensor that indicated danger, the "
+        "indicators below 0.5 (E_M Eq. 1, E_P Eq. 4, E_T Eq. 7); fast engine only",
+    )
     p.add_argument("--no-plot", action="store_true", help="do not draw evaluations.png")
     p.set_defaults(func=run_evaluate)
     return p
@@ -180,6 +186,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
         raise ConfigError("LOG '-' (standard input) cannot be one of several logs", field="log")
     config = load_config(args.config)
     check_engine(config, args.engine)
+    if args.why and args.engine != "fast":
+        raise ConfigError("--why reads the fast engine's per-input traces: use --engine fast")
     start = starting_generator(config, args.integration, args.engine, args.state)
     if len(logs) == 1:
         out = Path(args.out) if args.out else Path.cwd() / f"{_stem(logs[0])}-sgr"
@@ -279,6 +287,7 @@ def _evaluate_one(
                 time_column=args.time_column,
                 delimiter=args.delimiter,
             )
+        replay.explain = bool(args.why)
         summary = write_replay(replay, out, config, plot=not args.no_plot)
     what = "messages" if bag else "rows"
     if summary["skipped"]:

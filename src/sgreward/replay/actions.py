@@ -7,7 +7,9 @@ action in the paper) or by runs of equal labels (:meth:`_ActionReplay._actions`)
 action is evaluated by a :class:`~sgreward.RewardGenerator` (Eqs. 1-17) whose state carries
 over from action to action, in one block or, for a very long action, input by input
 through the streaming API (:class:`_Action`), and recorded as an :class:`ActionRecord`
-with the sensors that were warming up (:func:`warming_up`, Eq. 5's history) during it.
+with the sensors that were warming up (:func:`warming_up`, Eq. 5's history) during it,
+and, when asked (``explain``), which indicators of each dangerous sensor fell below 0.5
+(:attr:`ActionRecord.why`: Eq. 1's ``E_M``, Eq. 4's ``E_P``, Eq. 7's ``E_T``).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from typing import Any, Self
 import numpy as np
 
 from sgreward._types import FloatArray
-from sgreward.core.generator import ActionEvaluation
+from sgreward.core.generator import ActionEvaluation, RewardGenerator
 from sgreward.core.sensor import SensorSpec
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
@@ -67,6 +69,8 @@ class ActionRecord:
         t_end: The time column's value at the last row.
         warming_up: Per sensor, whether it was warming up during the action
             (:func:`warming_up`); empty where the generator does not show its sensors.
+        why: With ``explain``: per sensor that indicated danger, the indicators that fell
+            below 0.5 at some input (``"Temperature: E_M; Current: E_M E_P"``); else "".
     """
 
     index: int
@@ -78,6 +82,7 @@ class ActionRecord:
     t_start: float | None = None
     t_end: float | None = None
     warming_up: tuple[bool, ...] = ()
+    why: str = ""
 
     @property
     def reward(self) -> float:
@@ -139,11 +144,31 @@ class _BadRow(Exception):
         self.column = column
 
 
+#: The indicators :attr:`ActionRecord.why` names, with the trace field of each.
+_INDICATORS = (("E_M", "e_m"), ("E_P", "e_p"), ("E_T", "e_t"))
+
+
+def explain(result: ActionEvaluation, names: tuple[str, ...]) -> str:
+    """Per sensor active in a traced evaluation, the indicators below 0.5 (Eqs. 1, 4, 7)."""
+    trace = result.trace
+    if trace is None:
+        return ""
+    parts = []
+    for j, name in enumerate(names):
+        if not result.active[j]:
+            continue
+        fired = [label for label, key in _INDICATORS if (getattr(trace, key)[:, j] < 0.5).any()]
+        parts.append(f"{name}: {' '.join(fired)}")
+    return "; ".join(parts)
+
+
 class _Action:
     """The rows of the action being read: a buffer, or an open streaming action."""
 
-    def __init__(self, generator: SGRGenerator, chunk_rows: int):
+    def __init__(self, generator: SGRGenerator, chunk_rows: int, trace: bool = False):
         self.generator = generator
+        # traces (explain): the fast engine's generator only
+        self.traced = generator if trace and isinstance(generator, RewardGenerator) else None
         self.chunk_rows = chunk_rows
         self.rows: list[list[float]] = []
         self.streaming = False
@@ -168,7 +193,10 @@ class _Action:
         self.rows.append(values)
         if len(self.rows) >= self.chunk_rows:
             # A very long action: feed it input by input (same numbers, constant memory).
-            self.generator.begin_action()
+            if self.traced is not None:
+                self.traced.begin_action(trace=True)
+            else:
+                self.generator.begin_action()
             self.streaming = True
             for row in self.rows:
                 self.generator.observe(row)
@@ -178,7 +206,10 @@ class _Action:
         """The action's evaluation (Eqs. 1-17): the buffered block, or the stream's end."""
         if self.streaming:
             return self.generator.end_action()
-        return self.generator.evaluate_action(np.array(self.rows, dtype=np.float64))
+        block = np.array(self.rows, dtype=np.float64)
+        if self.traced is not None:
+            return self.traced.evaluate_action(block, trace=True)
+        return self.generator.evaluate_action(block)
 
 
 class _ActionReplay(Iterator[ActionRecord]):
@@ -221,6 +252,9 @@ class _ActionReplay(Iterator[ActionRecord]):
 
     #: Whether the plot's times count from the first input (a bag's epoch stamps).
     relative_time = False
+    #: Whether each record says which indicators fired (:attr:`ActionRecord.why`; the
+    #: fast engine only: per-input traces).
+    explain = False
 
     def source_summary(self) -> dict[str, Any]:
         """What the source adds to ``summary.json`` (a CSV log: nothing)."""
@@ -260,6 +294,7 @@ class _ActionReplay(Iterator[ActionRecord]):
             t_start=action.t_start,
             t_end=action.t_end,
             warming_up=warming,
+            why=explain(result, self.generator.sensor_names) if self.explain else "",
         )
         self.actions += 1
         return record
@@ -288,7 +323,7 @@ class _ActionReplay(Iterator[ActionRecord]):
 
     def _run(self) -> Generator[ActionRecord, None, None]:
         """The replay: the grouped rows fed to the generator, one record per action."""
-        action = _Action(self.generator, self.chunk_rows)
+        action = _Action(self.generator, self.chunk_rows, self.explain)
         for kind, item in self._actions():
             if kind == "row":
                 values, line, t, label = item
@@ -296,7 +331,7 @@ class _ActionReplay(Iterator[ActionRecord]):
                 action.add(values, line, t)
             else:
                 yield self._record(action)
-                action = _Action(self.generator, self.chunk_rows)
+                action = _Action(self.generator, self.chunk_rows, self.explain)
 
     def blocks(self) -> Generator[tuple[FloatArray, int, int], None, None]:
         """The log's actions as raw blocks, without evaluating them.

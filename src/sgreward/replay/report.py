@@ -150,7 +150,8 @@ def write_replay(
     Writes ``actions.csv`` (``index, first_line, last_line, n_inputs`` [, ``action``]
     [, ``t_start, t_end``], ``reward``, ``M_E_<sensor>``..., ``active_<sensor>``... as 0/1,
     ``warming_up`` (some sensor warms up, :func:`~sgreward.replay.log.warming_up`) and
-    ``alarm`` (a sensor that does not warm up indicates danger), both 0/1),
+    ``alarm`` (a sensor that does not warm up indicates danger), both 0/1, and with
+    ``replay.explain`` ``why``: the indicators of each dangerous sensor below 0.5),
     ``evaluations.png`` (unless ``plot`` is false), ``config.toml`` and ``summary.json``.
     Nothing is renamed into place unless the whole log was evaluated.
 
@@ -249,6 +250,8 @@ def _write_actions(replay: LogReplay, writer: Any, samples: _Downsampler, bar: A
         head += ["t_start", "t_end"]
     head += ["reward", *(f"M_E_{n}" for n in names), *(f"active_{n}" for n in names)]
     head += ["warming_up", "alarm"]
+    if replay.explain:
+        head.append("why")
     writer.writerow(head)
     seen = 0
     counts = _Counts()
@@ -263,6 +266,8 @@ def _write_actions(replay: LogReplay, writer: Any, samples: _Downsampler, bar: A
         row += [repr(float(v)) for v in res.evaluations]
         row += [int(bool(a)) for a in res.active]
         row += [int(rec.warming), int(rec.alarm)]
+        if replay.explain:
+            row.append(rec.why)
         writer.writerow(row)
         counts.alarms += rec.alarm
         counts.warming += rec.warming
