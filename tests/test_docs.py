@@ -60,3 +60,17 @@ def test_readme_links_into_the_docs_resolve() -> None:
     assert len(links) >= 8
     for link in links:
         assert (ROOT / link).exists(), link
+
+
+def test_the_config_block_of_using_md_shows_the_shipped_defaults() -> None:
+    """Every value of docs/using.md's TOML block is paper.toml's (its first sensor's)."""
+    import tomllib
+
+    text = (DOCS / "using.md").read_text(encoding="utf-8")
+    block = re.search(r"```toml\n(.*?)```", text, re.S)
+    assert block is not None
+    shown = tomllib.loads(block.group(1))
+    shipped = tomllib.loads((ROOT / "src/sgreward/configs/paper.toml").read_text())
+    shipped["sensor"] = shipped["sensor"][:1]
+    shown["sensor"][0].pop("out_of_range")  # the default, shown for its comment
+    assert shown == shipped
