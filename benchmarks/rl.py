@@ -117,7 +117,7 @@ def env_rows(config: sgreward.SGRConfig, repeats: int, steps: int) -> list[dict[
         "Hopper-v5 + SGRReward, linear": SGRReward(gym.make("Hopper-v5"), config, hopper_sensors),
         "Hopper-v5 + SGRReward, SVR": SGRReward(gym.make("Hopper-v5"), svr, hopper_sensors),
     }
-    actions = dict.fromkeys(envs, hopper_actions)
+    actions: dict[str, np.ndarray] = dict.fromkeys(envs, hopper_actions)
     grid_actions = rng.integers(0, 4, steps // 10)
     envs["PathGrid-v0"] = gym.make("sgreward/PathGrid-v0")
     envs["PathGrid-v0 + SGRReward, paper"] = SGRReward(

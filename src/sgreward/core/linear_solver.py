@@ -320,9 +320,9 @@ def fit_from_sums(
     n_pairs = n - window
     ref = sums[_REF]
     c = np.empty(n)  # only its ends are read: the first and the last L inputs
-    for t in range(n):
-        if t >= window and t < n_pairs:
-            continue
+    for t in range(min(window, n)):
+        c[t] = scaled[t] - ref
+    for t in range(max(n_pairs, window), n):
         c[t] = scaled[t] - ref
     shift = np.empty(window + 1)  # column i's sum of c: the history's less both ends
     for i in range(window + 1):
