@@ -81,7 +81,35 @@ class ActionEvaluation:
 
     def as_dict(self) -> dict[str, float]:
         """``{sensor name: M_E}``."""
-        return {n: float(v) for n, v in zip(self.sensor_names, self.evaluations, strict=True)}
+        return dict(zip(self.sensor_names, self.evaluations.tolist(), strict=True))
+
+    @classmethod
+    def of_fresh_arrays(
+        cls,
+        reward: float,
+        evaluations: FloatArray,
+        active: NDArray[np.bool_],
+        sensor_names: tuple[str, ...],
+        n_inputs: int,
+        clipped: IntArray,
+        trace: ActionTrace | None = None,
+    ) -> ActionEvaluation:
+        """The evaluation of arrays no one else holds.
+
+        Made without a frozen dataclass's ``__init__`` (about 1 us less: an RL step makes
+        one each); the fields are those of the constructor.
+        """
+        made = object.__new__(cls)
+        made.__dict__.update(
+            reward=reward,
+            evaluations=evaluations,
+            active=active,
+            sensor_names=sensor_names,
+            n_inputs=n_inputs,
+            clipped=clipped,
+            trace=trace,
+        )
+        return made
 
 
 class SensorState:

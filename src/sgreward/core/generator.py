@@ -242,18 +242,19 @@ class RewardGenerator:
         self._traces.append(trace)
         return trace
 
-    def _result(self, reward: float) -> ActionEvaluation:
+    def _result(self, reward: float, clipped: IntArray | None = None) -> ActionEvaluation:
+        """The action's evaluation; ``clipped`` a fresh array, or a copy of the action's."""
         st = self._state
         if self._method < 0:  # an integration without a kernel
             reward = float(self.integration(st.m_e.copy(), st.active.copy()))
         trace = ActionTrace.from_arrays(self._traces) if self._traces else None
-        return ActionEvaluation(
+        return ActionEvaluation.of_fresh_arrays(
             reward,
             st.m_e.copy(),
             st.active.copy(),
             self.sensor_names,
             int(st.inputs[0]),
-            self._clipped.copy(),
+            self._clipped.copy() if clipped is None else clipped,
             trace,
         )
 
@@ -364,16 +365,17 @@ class RewardGenerator:
         if data.shape[0] + self._reach > self._state.scratch.shape[1]:
             self._state = with_capacity(self._state, data.shape[0])
         self._traces = [] if trace else None
-        clipped = np.empty(self.n_sensors, dtype=np.int64)
+        clipped = np.empty(len(self.specs), dtype=np.int64)
         accepted, reward = evaluate_packed(
             *self._packed, self._state.scratch, data, self._rule_table,
-            self._trace(data.shape[0]), self._method, self._params, clipped, *self._switches,
+            self._trace(data.shape[0]) if trace else self._no_trace, self._method, self._params,
+            clipped, *self._switches,
         )  # fmt: skip
         if not accepted:
             self._traces = None
             raise self._refused(block, single=False)
         self._clipped = clipped
-        result = self._result(reward)
+        result = self._result(reward, clipped)  # begin_action makes the next one afresh
         self._traces = None
         return result
 

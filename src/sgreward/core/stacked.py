@@ -62,9 +62,7 @@ class StackedGenerators:
             True if any(k[1] for k in kinds) else None,
         )
 
-    def evaluate(
-        self, blocks: FloatArray, stepped: BoolArray
-    ) -> tuple[int, FloatArray, IntArray]:
+    def evaluate(self, blocks: FloatArray, stepped: BoolArray) -> tuple[int, FloatArray, IntArray]:
         """One action for each env where ``stepped``.
 
         Args:

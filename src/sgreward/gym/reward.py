@@ -192,7 +192,7 @@ def sgr_info(result: ActionEvaluation, env_reward: float) -> SGRInfo:
     return {
         "reward": float(result.reward),
         "evaluations": result.as_dict(),
-        "active": {n: bool(a) for n, a in zip(names, result.active.tolist(), strict=True)},
+        "active": dict(zip(names, result.active.tolist(), strict=True)),
         "env_reward": float(env_reward),
         "n_inputs": int(result.n_inputs),
     }
