@@ -4,13 +4,14 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip --disable-pip-version-check -q
 OUT    ?= results
+SKAB   ?= ../shared/datasets/skab
 # Every version of the test environment, as it passed (make lock refreshes it); empty: the
 # newest releases (make test-latest).
 LOCK   ?= requirements/test-lock.txt
 CONSTRAIN := $(if $(LOCK),-c $(LOCK))
 EXTRAS := test,sb3,mujoco,dask,optuna,docs,ros
 
-.PHONY: help install test test-fast test-latest lock lint typecheck pytest reproduce search bench sweeps paper-calibrated ant-config demo-ant clean
+.PHONY: help install test test-fast test-latest lock lint typecheck pytest reproduce search bench bench-rl skab sweeps paper-calibrated ant-config demo-ant clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -67,8 +68,15 @@ reproduce: $(VENV)/.installed  ## the paper's experiment, 10 seeds, at the defau
 search: $(VENV)/.installed-test  ## the search of the readings on Optuna (about an hour)
 	$(BIN)/sgreward search configs/searches/readings.toml --out $(OUT)/search
 
-bench: $(VENV)/.installed-test  ## benchmarks against the reference implementation
+bench: $(VENV)/.installed-test  ## benchmarks against the reference implementation, then SGR as an RL reward
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/rl.py --out $(OUT)/bench
+
+bench-rl: $(VENV)/.installed-test  ## SGR's cost beside Hopper-v5, PathGrid and the SensorAnt, as ratios (~3 min)
+	$(BIN)/python benchmarks/rl.py --out $(OUT)/bench
+
+skab: $(VENV)/.installed  ## calibration on the Skoltech Anomaly Benchmark (SKAB=DIR, a checkout of it)
+	$(BIN)/python benchmarks/skab.py --data $(SKAB) --out $(OUT)/skab
 
 sweeps: $(VENV)/.installed-test  ## the sensitivity, reconstruction and restarting-threshold studies (hours)
 	$(BIN)/sgreward sweep configs/sweeps/sensitivity.toml --out $(OUT)/sensitivity
