@@ -18,12 +18,16 @@ environment's module, nor MuJoCo, is imported until one is made).
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 import warnings
 from typing import TYPE_CHECKING, Any
 
 from sgreward import _envs_registration  # registers the Gymnasium ids
 
-__version__ = "0.3.0"
+try:  # the one version source is the package metadata (pyproject.toml)
+    __version__ = importlib.metadata.version("sgreward")
+except importlib.metadata.PackageNotFoundError:  # pragma: no cover - run from a bare source tree
+    __version__ = "0+unknown"
 
 #: The public API: name -> the module that defines it (``None``: a subpackage).
 _API: dict[str, str | None] = {

@@ -1,4 +1,4 @@
-"""The test environment is pinned: the CI tools exactly, every other package by the lock."""
+"""Packaging: the test environment pinned (the CI tools exactly, the rest by the lock), one version."""
 
 from __future__ import annotations
 
@@ -42,3 +42,14 @@ def test_the_lock_writer_reports_each_change() -> None:
         "c: (none) -> 3.0",
     ]
     assert write_lock.changes(new, new) == []
+
+
+def test_one_version_source_the_package_metadata() -> None:
+    import importlib.metadata
+
+    import sgreward
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert sgreward.__version__ == importlib.metadata.version("sgreward") == project["version"]
+    changelog = (ROOT / "CHANGELOG.md").read_text()
+    assert f"## [{project['version']}]" in changelog
