@@ -1,4 +1,4 @@
-"""Packaging: the test environment pinned (the CI tools exactly, the rest by the lock), one version."""
+"""Packaging: the test environment pinned (CI tools exactly, the rest by the lock), one version."""
 
 from __future__ import annotations
 
