@@ -34,9 +34,13 @@ from test_fuzz import COUNTS, REFUSED, SEED, Outcome
 pytest.importorskip("rosbags")
 pytest.importorskip("optuna")
 
-#: Bags and studies per run (the acceptance asks for at least 500 and 100).
-BAG_CASES = 520
-STUDY_CASES = 120
+#: Cases per family, and how many of them must hold a changed file (at least 500 bags and
+#: 100 studies whose bytes differ from the ones written).
+BAG_CASES = 560
+STUDY_CASES = 130
+MIN_MUTATED = {"bags": 500, "studies": 100}
+#: Cases whose file differs from the one written, per family (counted in the child).
+MUTATED = {"bags": 0, "studies": 0}
 #: Seconds a case may take before it counts as a hang.
 CASE_SECONDS = 20
 #: Peak memory of a family's process, kB (ru_maxrss): 1 GB.
@@ -79,7 +83,13 @@ def _run_family(family: str, tmp: str) -> dict[str, Any]:
             out.failures[-1] += f" [{', '.join(_WHAT)}]"
             _WHAT.clear()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return {"cases": out.cases, "refused": out.refused, "failures": out.failures, "rss": rss}
+    return {
+        "cases": out.cases,
+        "mutated": MUTATED[family],
+        "refused": out.refused,
+        "failures": out.failures,
+        "rss": rss,
+    }
 
 
 def _in_child(family: str, tmp: Path) -> dict[str, Any]:
@@ -90,10 +100,15 @@ def _in_child(family: str, tmp: Path) -> dict[str, Any]:
 
 def _check(family: str, name: str, found: dict[str, Any]) -> None:
     COUNTS[name] = found["cases"]
+    print(
+        f"{family}: {found['cases']} cases, {found['mutated']} mutated, "
+        f"{found['refused']} refused, peak {found['rss'] // 1024} MB"
+    )
     assert not found["failures"], f"{len(found['failures'])} failures: {found['failures'][:5]}"
     share = found["refused"] / found["cases"]
     assert 0.05 < share < 0.95, f"{family}: {share:.0%} of the cases refused"
     assert found["rss"] < MAX_RSS_KB, f"peak memory {found['rss'] / 1024:.0f} MB"
+    assert found["mutated"] >= MIN_MUTATED[family], found["mutated"]
 
 
 # ----------------------------------------------------------------------------- bags
@@ -228,6 +243,7 @@ def _bag_case(rng: np.random.Generator, base: dict[str, Path], tmp: Path, k: int
     metadata_ok = target == data or (base[storage] / "metadata.yaml").read_bytes() == (
         (bag / "metadata.yaml").read_bytes() if (bag / "metadata.yaml").is_file() else b""
     )
+    MUTATED["bags"] += not (unchanged and metadata_ok)
     try:
         return _read_case(rng, target, storage, unchanged and metadata_ok, base[storage])
     except SGRError as exc:
@@ -364,18 +380,20 @@ def _study_case(
     out = tmp / f"study{k}"
     shutil.copytree(base, out)
     path = out / "study.sqlite3"
-    roll = int(rng.integers(5))
-    if roll == 0:
-        raw = bytearray(path.read_bytes())
+    written = path.read_bytes()
+    roll = int(rng.integers(10))
+    if roll < 3:
+        raw = bytearray(written)
         _mutate_bytes(rng, raw)
         path.write_bytes(bytes(raw))
-    elif roll in (1, 2):
+    elif roll < 7:
         with contextlib.closing(sqlite3.connect(path)) as con, con:
             con.execute(_SQL[int(rng.integers(len(_SQL)))])
-    elif roll == 3:
+    elif roll < 9:
         _replace(rng, path)
     # else: the study as written, which must be accepted
     before = path.read_bytes() if path.is_file() and not path.is_symlink() else None
+    MUTATED["studies"] += before != written
     try:
         study = open_study(optuna, out, digest, spec.source, spec.space, False)
     except SGRError as exc:
