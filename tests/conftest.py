@@ -9,10 +9,13 @@ before any test runs (:func:`pytest_sessionstart`), so no test's time includes c
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib.util
 import os
+import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -132,3 +135,19 @@ def linear_base() -> sgreward.SGRConfig:
 @pytest.fixture
 def paper_config() -> sgreward.SGRConfig:
     return sgreward.paper_config()
+
+
+@contextlib.contextmanager
+def within(seconds: int, what: str = "a hang") -> Iterator[None]:
+    """Fail (instead of hanging the suite) if the block takes longer than ``seconds``."""
+
+    def expire(signum: int, frame: Any) -> None:
+        raise AssertionError(f"still running after {seconds} s ({what})")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)

@@ -8,11 +8,9 @@ definitions that clash with the standard ones or fan out to millions of fields.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import signal
 import struct
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,27 +24,12 @@ rosbags = pytest.importorskip("rosbags")
 from rosbags.rosbag2 import Writer  # noqa: E402
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
+from conftest import within  # noqa: E402
 from sgreward.replay.bag import BagReading, BagSensor, inspect_bag, read_bag_blocks  # noqa: E402
 from sgreward.replay.bag_schema import MAX_FIELDS_VISITED  # noqa: E402
 from test_bag import STAMPED, STORAGES, TS, write_bag  # noqa: E402
 
 ROWS = np.random.default_rng(34).uniform(0.0, 5.0, (400, 3))
-
-
-@contextlib.contextmanager
-def within(seconds: int) -> Iterator[None]:
-    """Fail (instead of hanging the suite) if the block takes longer than ``seconds``."""
-
-    def expire(signum: int, frame: Any) -> None:
-        raise AssertionError(f"still running after {seconds} s (a hang)")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 def blocks(path: Path, **options: Any) -> tuple[list[np.ndarray], Any]:

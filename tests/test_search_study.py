@@ -9,17 +9,16 @@ from __future__ import annotations
 
 import contextlib
 import math
-import signal
 import sqlite3
 import subprocess
 import sys
 import textwrap
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from conftest import within as _within
 from sgreward import ConfigError
 from sgreward.cli import main
 from sgreward.experiment.fidelity import RESULTS
@@ -49,20 +48,9 @@ delta_scope = ["run", "episode"]
 OTHER = TOY.replace('delta_scope = ["run", "episode"]', "gamma_e = [0.01, 0.02]")
 
 
-@contextlib.contextmanager
-def within(seconds: int) -> Iterator[None]:
-    """Fail instead of hanging if the block takes longer than ``seconds``."""
-
-    def expire(signum: int, frame: Any) -> None:
-        raise AssertionError(f"still running after {seconds} s (a loop that never ends)")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
+def within(seconds: int) -> contextlib.AbstractContextManager[None]:
+    """:func:`conftest.within`, for a loop that might never end."""
+    return _within(seconds, "a loop that never ends")
 
 
 def _file(tmp_path: Path, name: str, text: str) -> Path:
