@@ -37,11 +37,14 @@ lint: $(VENV)/.installed-test  ## ruff lint and format check
 typecheck: $(VENV)/.installed-test  ## mypy --strict on the package, its examples and benchmarks
 	$(BIN)/mypy
 
-pytest: $(VENV)/.installed-test  ## the test suite alone
-	$(BIN)/python -m pytest -q
+# Both cores, a test file per worker (a file's module-level checks see all of its tests).
+XDIST  := -n 2 --dist loadfile
 
-test-fast: $(VENV)/.installed-test  ## the inner loop: pytest without the slow (subprocess, cold-compile) tests
-	$(BIN)/python -m pytest -q -m "not slow"
+pytest: $(VENV)/.installed-test  ## the test suite alone, on both cores
+	$(BIN)/python -m pytest -q $(XDIST)
+
+test-fast: $(VENV)/.installed-test  ## the inner loop: pytest without the slow (subprocess, cold-compile, wheel) tests
+	$(BIN)/python -m pytest -q $(XDIST) -m "not slow"
 
 test: lint typecheck docs pytest  ## everything CI runs: ruff, mypy, the docs, pytest
 
