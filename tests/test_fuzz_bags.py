@@ -68,6 +68,20 @@ def _one_line(exc: SGRError, names: tuple[str, ...]) -> object:
     return REFUSED
 
 
+def _peak_rss_kb() -> int:
+    """This process's peak resident memory, kB: ``VmHWM``, which an ``exec`` resets.
+
+    ``ru_maxrss`` is no measure here: Linux carries it across ``exec``, so a child spawned
+    from a large pytest worker (under pytest-xdist, 1.2 GB) reports the worker's peak.
+    """
+    try:
+        status = Path("/proc/self/status").read_text()
+    except OSError:  # not Linux: the best there is
+        return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    line = next(row for row in status.splitlines() if row.startswith("VmHWM:"))
+    return int(line.split()[1])
+
+
 def _run_family(family: str, tmp: str) -> dict[str, Any]:
     """Run one family in this (child) process: its counts, failures and peak memory."""
     out = Outcome(family)
@@ -82,7 +96,7 @@ def _run_family(family: str, tmp: str) -> dict[str, Any]:
         if out.failures and not out.failures[-1].endswith("]"):
             out.failures[-1] += f" [{', '.join(_WHAT)}]"
             _WHAT.clear()
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    rss = _peak_rss_kb()
     return {
         "cases": out.cases,
         "mutated": MUTATED[family],
