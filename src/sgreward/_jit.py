@@ -92,7 +92,8 @@ def _announce_compiling() -> None:
 
     print(
         "sgreward: compiling the numba kernels this call needs (once per install and "
-        "machine: about 15 s for a first action, 25 s for a first reproduction; later runs "
+        "machine: 20-35 s for a first action, 30-35 s for a first reproduction on 2 cores, "
+        "as benchmarks/rl.py and make bench measure them; later runs "
         "load them from numba's cache; `sgreward compile` builds all of them)",
         file=sys.stderr,
         flush=True,
