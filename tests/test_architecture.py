@@ -9,7 +9,6 @@ import re
 import shutil
 import subprocess
 import sys
-import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -110,19 +109,41 @@ def test_one_array_alias_and_no_matplotlib_backend_switch():
         assert "matplotlib.use(" not in text, path
 
 
-@pytest.mark.parametrize(
-    ("old", "new"),
-    [("wrappers", "gym.reward"), ("vector", "gym.vector"), ("reference", "testing.reference")],
+OLD_MODULES = (
+    "wrappers",
+    "vector",
+    "reference",
+    "testing.reference",
+    "core.rbf",
+    "core.svr",
+    "core.svr_fit",
 )
-def test_old_module_paths_still_work_with_a_deprecation_warning(old, new):
-    sys.modules.pop(f"sgreward.{old}", None)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        shim = importlib.import_module(f"sgreward.{old}")
-    assert any(issubclass(w.category, DeprecationWarning) for w in caught)
-    target = importlib.import_module(f"sgreward.{new}")
-    for name in target.__all__:
-        assert getattr(shim, name) is getattr(target, name)
+OLD_NAMES = (
+    "DEFAULT_GAMMA_E", "ENGINES", "Integration", "Predictor", "SensorState", "combine",
+    "magnitude", "no_input", "predictability",
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("old", OLD_MODULES)
+def test_the_deprecated_module_paths_are_gone(old: str) -> None:
+    """0.4 removed 0.3's aliases (nothing was released; CHANGELOG.md lists the renames)."""
+    assert not (PACKAGE / (old.replace(".", "/") + ".py")).exists()
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module(f"sgreward.{old}")
+
+
+def test_the_deprecated_names_are_gone() -> None:
+    for name in OLD_NAMES:
+        with pytest.raises(AttributeError):
+            getattr(sgreward, name)
+    from sgreward.experiment import settings as exp_settings
+    from sgreward.gym import reward
+
+    assert not hasattr(exp_settings, "Readings")
+    assert not hasattr(reward, "MODES")
+    assert not hasattr(sgreward.RewardGenerator, "state_dict")
+    for path in PACKAGE.rglob("*.py"):
+        assert "DeprecationWarning" not in path.read_text(), path
 
 
 _PROBE = """
@@ -173,8 +194,8 @@ def test_no_module_of_testing_is_imported_by_the_package():
     modules = _modules()
     offenders = []
     for name, path in modules.items():
-        if name.startswith("sgreward.testing") or name == "sgreward.reference":
-            continue  # the package's testing aids themselves, and the deprecated shim
+        if name.startswith("sgreward.testing"):
+            continue  # the package's testing aids themselves
         text = path.read_text()
         if re.search(r"^\s*(from|import) sgreward\.testing\b", text, re.M):
             offenders.append(name)
@@ -279,14 +300,6 @@ def test_user_code_type_checks_against_the_public_api_under_mypy_strict(tmp_path
     cmd = [sys.executable, "-m", "mypy", "--config-file", config, "--cache-dir", cache, str(user)]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
     assert done.returncode == 0, done.stdout + done.stderr
-
-
-def test_deprecated_top_level_names_still_work():
-    with pytest.warns(DeprecationWarning, match="sgreward.combine"):
-        combine = sgreward.combine  # type: ignore[attr-defined]
-    from sgreward.core.indicators import combine as home
-
-    assert combine is home
 
 
 def test_import_sgreward_registers_the_envs_without_mujoco_or_torch():

@@ -10,8 +10,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sgreward import combine, magnitude, no_input, predictability
-from sgreward.core.indicators import combine_with_count
+from sgreward.core.indicators import (
+    combine,
+    combine_with_count,
+    magnitude,
+    no_input,
+    predictability,
+)
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
 anyfloat = st.floats(allow_nan=False)

@@ -19,7 +19,6 @@ from sgreward import ConfigError, RewardGenerator, SensorSpec, dump_config, pape
 from sgreward.cli import main
 from sgreward.config import config_from_dict
 from sgreward.engines import SGRGenerator, make_generator
-from sgreward.experiment import settings as exp_settings
 from sgreward.experiment.settings import (
     Interpretation,
     experiment_config,
@@ -104,12 +103,6 @@ def test_the_default_readings_are_the_shipped_paper_toml_ones():
     _, shipped = experiment_config()
     assert Interpretation() == shipped
     assert readings_from_dict(None) == shipped  # a config without an [experiment] table
-
-
-def test_readings_old_name_is_a_deprecated_alias():
-    with pytest.warns(DeprecationWarning, match="Interpretation"):
-        old = exp_settings.Readings  # type: ignore[attr-defined]
-    assert old is Interpretation
 
 
 def test_the_engines_satisfy_the_protocol():

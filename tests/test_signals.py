@@ -166,3 +166,26 @@ def test_workers_die_with_a_killed_parent_and_stale_temp_files_are_removed(tmp_p
     assert done.returncode == 0, done.stderr
     assert _temp_files(out) == []
     assert (out / "summary.json").exists()
+
+
+def test_a_signal_during_loky_start_up_is_the_signal_not_loky_s_error(monkeypatch):
+    """A signal landing while loky starts its manager thread made loky's own abort raise
+    RuntimeError ("cannot join thread before it is started"), a traceback and exit 1; the
+    pool raises the signal's exception instead (seen once under pytest-xdist's load)."""
+    import joblib
+
+    from sgreward import _pool
+
+    class Racing:
+        def __init__(self, **options):
+            pass
+
+        def __call__(self, calls):
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt:
+                raise RuntimeError("cannot join thread before it is started") from None
+
+    monkeypatch.setattr(joblib, "Parallel", Racing)
+    with pytest.raises(KeyboardInterrupt):
+        list(_pool.map_unordered(abs, [1, 2], jobs=2))

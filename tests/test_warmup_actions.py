@@ -16,7 +16,7 @@ from sgreward.calibration import fit_calibration
 from sgreward.calibration.fit import warmup_actions
 from sgreward.cli import main
 from sgreward.replay import evaluate_log
-from sgreward.replay.log import warming_up
+from sgreward.replay.actions import warming_up
 from sgreward.testing.synthetic import SYNTHETIC_SENSORS, SyntheticRobot
 
 

@@ -57,19 +57,6 @@ _API: dict[str, str | None] = {
     "envs": None,
 }
 
-#: Names that were public before 0.4, still reachable here with a DeprecationWarning.
-_DEPRECATED: dict[str, str] = {
-    "DEFAULT_GAMMA_E": "sgreward.core.generator",
-    "ENGINES": "sgreward.engines",
-    "Integration": "sgreward.core.integration",
-    "Predictor": "sgreward.core.predictors",
-    "SensorState": "sgreward.core.generator",
-    "combine": "sgreward.core.indicators",
-    "magnitude": "sgreward.core.indicators",
-    "no_input": "sgreward.core.indicators",
-    "predictability": "sgreward.core.indicators",
-}
-
 #: Where each public name lives (generated from :data:`_API`).
 _EXPORTS: dict[str, str] = {name: mod for name, mod in _API.items() if mod is not None}
 __all__ = sorted(["__version__", *_API])
@@ -80,13 +67,6 @@ def __getattr__(name: str) -> Any:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
     elif name in _API:
         value = importlib.import_module(f"sgreward.{name}")
-    elif name in _DEPRECATED:
-        warnings.warn(
-            f"sgreward.{name} is deprecated; import it from {_DEPRECATED[name]}",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return getattr(importlib.import_module(_DEPRECATED[name]), name)
     else:
         raise AttributeError(f"module 'sgreward' has no attribute {name!r}")
     globals()[name] = value

@@ -81,4 +81,12 @@ def map_unordered(
         )
     else:
         options["n_jobs"] = -1
-    yield from Parallel(**options)(delayed(fn)(item) for item in items)
+    try:
+        yield from Parallel(**options)(delayed(fn)(item) for item in items)
+    except RuntimeError as exc:
+        # A signal that lands while loky starts its manager thread makes loky's own abort
+        # fail ("cannot join thread before it is started"): the signal is what happened.
+        cause = exc.__context__
+        if isinstance(cause, BaseException) and not isinstance(cause, Exception):
+            raise cause from None
+        raise

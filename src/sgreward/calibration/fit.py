@@ -98,7 +98,7 @@ from sgreward.core.inputs import real_array
 from sgreward.core.predictors import PREDICTORS
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.replay.log import warming_up
+from sgreward.replay.actions import warming_up
 
 __all__ = [
     "INDICATORS",

@@ -8,7 +8,6 @@ file once and returns both. The table's fields are declared in
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -47,9 +46,6 @@ PAPER_BRANCHES: tuple[str, ...] = ("((3,b),up)", "((5,b),down)", "((3,f),up)", "
 class Interpretation:
     """How the experiment reads what the paper leaves open (the ``[experiment]`` table).
 
-    (Formerly ``Readings``, a name kept as a deprecated alias; not to be confused with the
-    sensor readings a generator takes.)
-
     The SGR-side readings live in the SGR config: ``gamma_e`` (Eq. 12), Eq. 3's
     ``delta_update`` and ``delta_scope``, the predictor's fields. The field defaults are the
     package's default readings, those of the shipped ``configs/paper.toml`` (a test keeps
@@ -80,10 +76,10 @@ class Interpretation:
         for name in _READING_FIELDS:
             choices = reading_choices(name)
             if choices is not None:
-                check_choice("Readings", name, getattr(self, name), choices)
+                check_choice("Interpretation", name, getattr(self, name), choices)
         if not isinstance(self.map, str) or not self.map.strip():
             raise config_error(
-                "Readings", "map", f"map must be a map name or file, got {self.map!r}"
+                "Interpretation", "map", f"map must be a map name or file, got {self.map!r}"
             )
 
 
@@ -91,17 +87,6 @@ _READING_FIELDS = tuple(READINGS)
 assert tuple(f.name for f in fields(Interpretation)) == _READING_FIELDS, "registry.READINGS"
 #: What the trial's action limit is to Q-learning (:attr:`Interpretation.truncation`).
 TRUNCATIONS: tuple[str, ...] = ("bootstrap", "terminal")
-
-
-def __getattr__(name: str) -> Any:
-    if name == "Readings":  # deprecated alias (a name that collided with sensor readings)
-        warnings.warn(
-            "sgreward.experiment.settings.Readings is deprecated; use Interpretation",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return Interpretation
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def readings_from_dict(data: object) -> Interpretation:

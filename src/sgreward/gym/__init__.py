@@ -5,8 +5,6 @@
   :class:`gymnasium.vector.VectorEnv` in one call.
 """
 
-from typing import Any
-
 from sgreward.gym.reward import REWARD_MODES, SGRReward, make_sgr_env, sgr_info
 from sgreward.gym.vector import SGRVectorReward, batch_sgr_info
 
@@ -18,11 +16,3 @@ __all__ = [
     "make_sgr_env",
     "sgr_info",
 ]
-
-
-def __getattr__(name: str) -> Any:
-    if name == "MODES":  # deprecated alias of REWARD_MODES
-        from sgreward.gym import reward
-
-        return reward.MODES
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -59,8 +59,7 @@ Mode = Literal["add", "replace", "cost"]
 REWARD_MODES: tuple[Mode, ...] = ("add", "replace", "cost")
 """How the wrapped reward is made, with ``w`` the wrapper's ``weight``: ``"add"``:
 ``r = r_env + w M*`` (Eqs. 30-31); ``"replace"``: ``r = w M*``; ``"cost"``: ``r = r_env``
-and ``info["cost"] = -w M*`` (>= 0, Safety-Gymnasium's convention for constrained RL).
-(Formerly ``MODES``, a deprecated alias: sweeps have modes too.)"""
+and ``info["cost"] = -w M*`` (>= 0, Safety-Gymnasium's convention for constrained RL)."""
 
 GeneratorLike = SGRGenerator | SGRConfig | Callable[[], SGRGenerator]
 """A generator, a config to build one from, or a zero-argument factory of one."""
@@ -85,17 +84,6 @@ class SGRInfo(TypedDict):
     active: dict[str, bool]
     env_reward: float
     n_inputs: int
-
-
-def __getattr__(name: str) -> Any:
-    if name == "MODES":
-        import warnings
-
-        warnings.warn(
-            f"{__name__}.MODES is deprecated; use REWARD_MODES", DeprecationWarning, stacklevel=2
-        )
-        return REWARD_MODES
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def check_mode(owner: str, mode: object) -> Mode:

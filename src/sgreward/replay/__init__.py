@@ -8,6 +8,7 @@
 * :mod:`sgreward.replay.report`: writing the results (``actions.csv``, a plot, a summary).
 """
 
-from sgreward.replay.log import ActionRecord, LogReplay, evaluate_log
+from sgreward.replay.actions import ActionRecord
+from sgreward.replay.log import LogReplay, evaluate_log
 
 __all__ = ["ActionRecord", "LogReplay", "evaluate_log"]

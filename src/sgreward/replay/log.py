@@ -33,8 +33,8 @@ sensor's indicators then judge from missing history, and its danger is never cou
 an alarm (:attr:`ActionRecord.alarm`).
 
 This module reads the rows (:class:`LogReplay`); grouping them into actions, evaluating
-and recording them is :mod:`sgreward.replay.actions` (:class:`ActionRecord` and
-:func:`warming_up` are re-exported here). The command line ``sgreward evaluate`` is
+and recording them is :mod:`sgreward.replay.actions` (:class:`ActionRecord`,
+:func:`warming_up`). The command line ``sgreward evaluate`` is
 :mod:`sgreward.replay.report`.
 """
 
@@ -51,8 +51,8 @@ from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.actions import CHUNK_ROWS as CHUNK_ROWS
 from sgreward.replay.actions import MAX_SKIPPED_EXAMPLES as MAX_SKIPPED_EXAMPLES
-from sgreward.replay.actions import ActionRecord, _ActionReplay, check_inputs_per_action, warming_up
 from sgreward.replay.actions import _Action as _Action
+from sgreward.replay.actions import _ActionReplay, check_inputs_per_action
 from sgreward.replay.actions import _BadRow as _BadRow
 from sgreward.replay.actions import _Row as _Row
 from sgreward.replay.actions import _sensor_specs as _sensor_specs
@@ -71,14 +71,7 @@ from sgreward.replay.csv_text import (
     undecodable,
 )
 
-__all__ = [
-    "ActionRecord",
-    "LogReplay",
-    "evaluate_log",
-    "read_blocks",
-    "read_header",
-    "warming_up",
-]
+__all__ = ["LogReplay", "evaluate_log", "read_blocks", "read_header"]
 
 
 class _Columns(NamedTuple):
