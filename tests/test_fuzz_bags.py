@@ -18,7 +18,6 @@ import multiprocessing
 import os
 import resource
 import shutil
-import signal
 import sqlite3
 import struct
 from collections.abc import Callable, Iterator
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from conftest import within
 from sgreward.errors import SGRError
 from test_fuzz import COUNTS, REFUSED, SEED, Outcome
 
@@ -45,20 +45,6 @@ MUTATED = {"bags": 0, "studies": 0}
 CASE_SECONDS = 20
 #: Peak memory of a family's process, kB (ru_maxrss): 1 GB.
 MAX_RSS_KB = 1 << 20
-
-
-@contextlib.contextmanager
-def _alarm(seconds: int) -> Iterator[None]:
-    def expire(signum: int, frame: Any) -> None:
-        raise AssertionError(f"still running after {seconds} s (a hang)")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 def _one_line(exc: SGRError, names: tuple[str, ...]) -> object:
@@ -89,7 +75,7 @@ def _run_family(family: str, tmp: str) -> dict[str, Any]:
     for description, run in cases(Path(tmp)):
 
         def guarded(run: Callable[[], object] = run) -> object:
-            with _alarm(CASE_SECONDS):
+            with within(CASE_SECONDS):
                 return run()
 
         out.case(description, guarded)

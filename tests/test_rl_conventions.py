@@ -111,18 +111,23 @@ def test_sb3_make_vec_env_with_one_generator_gives_each_sub_env_its_own() -> Non
     assert all((h == histories[0]).all() for h in histories)  # each learned once per step
 
 
-def test_sb3_freeze_save_and_load_every_workers_generator(tmp_path: Path) -> None:
+def sb3_vec_env(n_envs: int) -> Any:
+    """SB3's make_vec_env of PathGrid in SGRReward, each sub-env a generator of the config."""
     from stable_baselines3.common.env_util import make_vec_env
 
-    from sgreward.sb3 import freeze_generators, load_generators, save_generators
-
-    venv = make_vec_env(
+    return make_vec_env(
         ENV_ID,
-        n_envs=2,
+        n_envs=n_envs,
         env_kwargs=ANSI,
         wrapper_class=SGRReward,
         wrapper_kwargs={"generator": paper_config()},
     )
+
+
+def test_sb3_freeze_save_and_load_every_workers_generator(tmp_path: Path) -> None:
+    from sgreward.sb3 import freeze_generators, load_generators, save_generators
+
+    venv = sb3_vec_env(2)
     venv.reset()
     for _ in range(3):
         venv.step(np.array([1, 3]))
@@ -144,17 +149,10 @@ def test_sb3_freeze_save_and_load_every_workers_generator(tmp_path: Path) -> Non
 
 def test_sb3_checkpoint_callback_saves_the_generators_beside_the_model(tmp_path: Path) -> None:
     from stable_baselines3 import PPO
-    from stable_baselines3.common.env_util import make_vec_env
 
     from sgreward.sb3 import SGRCheckpointCallback, load_generators
 
-    venv = make_vec_env(
-        ENV_ID,
-        n_envs=2,
-        env_kwargs=ANSI,
-        wrapper_class=SGRReward,
-        wrapper_kwargs={"generator": paper_config()},
-    )
+    venv = sb3_vec_env(2)
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=1, seed=0)
     callback = SGRCheckpointCallback(save_freq=8, save_path=str(tmp_path), name_prefix="ppo")
     model.learn(32, callback=callback)

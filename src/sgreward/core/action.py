@@ -26,7 +26,6 @@ from sgreward.core.packed import unpack
 from sgreward.core.state import GeneratorState, begin_action, observe_block
 
 __all__ = [
-    "RULE_COLUMNS",
     "begin_packed",
     "evaluate_envs",
     "evaluate_packed",
@@ -36,8 +35,6 @@ __all__ = [
     "read_rows",
 ]
 
-#: The columns of the ``rules`` table.
-RULE_COLUMNS = ("min", "max", "strict", "low", "high")
 _MIN, _MAX, _STRICT, _LOW, _HIGH = range(5)
 
 

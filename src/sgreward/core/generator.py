@@ -213,7 +213,8 @@ class RewardGenerator:
         The batch and streaming APIs do this themselves; call it before driving
         :attr:`state` with the compiled step directly (as the experiment loop does).
         """
-        self._state = with_capacity(self._state, n_inputs)
+        if n_inputs + self._reach > self._state.scratch.shape[1]:  # else: room enough
+            self._state = with_capacity(self._state, n_inputs)
 
     # ------------------------------------------------------------------ evaluation
     def _block(self, readings: SensorReadings, single: bool) -> FloatArray:
@@ -288,8 +289,7 @@ class RewardGenerator:
         if not self._in_action:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
         block = self._block(readings, single=True)
-        if block.shape[0] + self._reach > self._state.scratch.shape[1]:
-            self._state = with_capacity(self._state, block.shape[0])
+        self.prepare(block.shape[0])
         clipped = np.empty(self.n_sensors, dtype=np.int64)
         trace = self._trace(block.shape[0])
         accepted = observe_packed(
@@ -362,14 +362,12 @@ class RewardGenerator:
                 "evaluate_action() called inside a streaming action; call end_action() first"
             )
         data = self._block(block, single=False)
-        if data.shape[0] + self._reach > self._state.scratch.shape[1]:
-            self._state = with_capacity(self._state, data.shape[0])
+        self.prepare(data.shape[0])
         self._traces = [] if trace else None
         clipped = np.empty(len(self.specs), dtype=np.int64)
         accepted, reward = evaluate_packed(
             *self._packed, self._state.scratch, data, self._rule_table,
-            self._trace(data.shape[0]) if trace else self._no_trace, self._method, self._params,
-            clipped, *self._switches,
+            self._trace(data.shape[0]), self._method, self._params, clipped, *self._switches,
         )  # fmt: skip
         if not accepted:
             self._traces = None

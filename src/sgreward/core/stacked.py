@@ -56,6 +56,7 @@ class StackedGenerators:
         self._rules = np.stack([g._rule_table for g in gens])
         self._methods = np.array([g._method for g in gens], dtype=np.int64)
         self._params = np.stack([g._params for g in gens])
+        self._reach = max(g._reach for g in gens)  # scratch beyond the inputs
         kinds = [g._switches for g in gens]
         self._switches = (
             True if any(k[0] for k in kinds) else None,
@@ -80,7 +81,7 @@ class StackedGenerators:
         ):
             self._restack()
         n_envs, n_in, n_sensors = blocks.shape
-        need = n_in + max(g._reach for g in self.generators)
+        need = n_in + self._reach
         if self._scratch.shape[2] < need:
             self._scratch = np.zeros((n_envs, 2, need))
         out = np.empty((n_envs, 1 + 2 * n_sensors))

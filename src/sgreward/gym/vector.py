@@ -105,19 +105,27 @@ def batch_info(
     )
 
 
+def result_arrays(
+    results: Sequence[ActionEvaluation | None], width: int
+) -> tuple[FloatArray, FloatArray, BoolArray, NDArray[np.int64]]:
+    """``(M*, M_E, active, n_inputs)`` of per-env results, zeros where one is ``None``."""
+    n = len(results)
+    sgr, ev = np.zeros(n), np.zeros((n, width))
+    act, n_in = np.zeros((n, width), dtype=np.bool_), np.zeros(n, dtype=np.int64)
+    for i, res in enumerate(results):
+        if res is not None:
+            sgr[i], ev[i], act[i], n_in[i] = res.reward, res.evaluations, res.active, res.n_inputs
+    return sgr, ev, act, n_in
+
+
 def batch_sgr_info(
     results: Sequence[ActionEvaluation | None],
     env_rewards: FloatArray,
     sensor_names: Sequence[str],
 ) -> dict[str, Any]:
     """:func:`batch_info` from per-env results (``None`` where SGR was skipped)."""
-    n, width = len(results), len(sensor_names)
     mask = np.array([r is not None for r in results], dtype=np.bool_)
-    sgr, ev = np.zeros(n), np.zeros((n, width))
-    act, n_in = np.zeros((n, width), dtype=np.bool_), np.zeros(n, dtype=np.int64)
-    for i, res in enumerate(results):
-        if res is not None:
-            sgr[i], ev[i], act[i], n_in[i] = res.reward, res.evaluations, res.active, res.n_inputs
+    sgr, ev, act, n_in = result_arrays(results, len(sensor_names))
     return batch_info(sgr, ev, act, np.asarray(env_rewards, float), n_in, mask, sensor_names)
 
 
@@ -427,19 +435,10 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
         else:
             blocks = self._blocks(infos, stepped)
         _, results = self._evaluate_batch(blocks)
-        n, width = self.num_envs, len(self.sensor_names)
-        sgr, ev = np.zeros(n), np.zeros((n, width))
-        act, n_in = np.zeros((n, width), dtype=np.bool_), np.zeros(n, dtype=np.int64)
         for i, res in enumerate(results):
             if res is not None:
                 self._last[i] = res
-                sgr[i], ev[i], act[i], n_in[i] = (
-                    res.reward,
-                    res.evaluations,
-                    res.active,
-                    res.n_inputs,
-                )
-        return sgr, ev, act, n_in
+        return result_arrays(results, len(self.sensor_names))
 
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
         """Step all sub-environments and add SGR's reward (Eqs. 30-31), or as the mode says.
