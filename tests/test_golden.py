@@ -60,3 +60,16 @@ def test_linear_rewards_are_0_3_0s_to_rounding(integration: str, key: str) -> No
     np.testing.assert_allclose(ours, golden, rtol=0, atol=1e-12)
     assert ((ours == 0) == (golden == 0)).all()  # the same actions rated dangerous
     np.testing.assert_array_equal(replay("linear", integration, streaming=True), ours)
+
+
+LINEAR_0_4 = np.load(DATA / "golden_linear_0_4.npz")
+
+
+@pytest.mark.parametrize(
+    ("integration", "key"),
+    [("logarithmic", "rewards_linear"), ("weighted_average", "rewards_linear_weighted")],
+)
+def test_linear_rewards_are_the_running_sums_engines_bit_for_bit(integration: str, key: str):
+    """The linear rewards of 0.4's running-sums engine, recorded at 6d675a9 (before the
+    allocation-free kernels): every later speed-up must give them bit for bit."""
+    np.testing.assert_array_equal(replay("linear", integration), LINEAR_0_4[key])

@@ -12,6 +12,7 @@ from sgreward.core.linear_solver import (
     drop_sums,
     fit_from_sums,
     fit_linear,
+    fit_work,
     push_sums,
     refresh_sums,
 )
@@ -84,7 +85,8 @@ def test_running_sums_fit_as_the_direct_fit(window: int, extra: int, values: lis
     if kept.shape[0] <= window:
         return
     a_sums, a_direct = np.zeros(window), np.zeros(window)
-    b_sums = fit_from_sums(kept, window, 1e-3, sums, a_sums)
+    work = np.full(fit_work(kept.shape[0], window) + 3, np.nan)  # no entry read unwritten
+    b_sums = fit_from_sums(kept, window, 1e-3, sums, a_sums, work)
     b_direct = fit_linear(kept, window, 1e-3, a_direct)
     np.testing.assert_allclose(
         predictions(kept, window, a_sums, b_sums),

@@ -4,6 +4,9 @@
 (before the 0.4 speed work); ``tests/test_golden.py`` checks today's engine against it.
 Re-running this script records the *current* engine's numbers, so only do it deliberately.
 
+``golden_linear_0_4.npz`` holds the linear rewards of 0.4's running-sums engine as it was at
+6d675a9 (the allocation-free kernels after it must give them bit for bit).
+
 Four sensors (a Hopper-like height, tilt, joint speed and forward speed), 400 actions: the
 first 300 of one input each (an RL step), then 100 of 1-6 inputs; random walks with bursts
 of danger so that every indicator moves.

@@ -35,16 +35,19 @@ _CHOLESKY_TOL = 1e-10
 
 @jit
 def _cholesky_solve(
-    gram: NDArray[np.float64], rhs: NDArray[np.float64], out: NDArray[np.float64]
+    gram: NDArray[np.float64],
+    rhs: NDArray[np.float64],
+    out: NDArray[np.float64],
+    chol: NDArray[np.float64],
 ) -> bool:
     """Solve ``gram x = rhs`` (symmetric, the upper triangle used) into ``out``.
 
-    Returns False, leaving ``out`` undefined, where a pivot is not clearly positive
+    ``chol`` ``(L, L)`` is work space (its lower triangle gets the factor). Returns False,
+    leaving ``out`` undefined, where a pivot is not clearly positive
     (``<= 1e-10 * L * max(diag)``): the matrix is singular or too close to it for
     Cholesky, and :func:`_min_norm_solve` takes over.
     """
     size = rhs.shape[0]
-    chol = np.zeros((size, size))
     top = 0.0
     for j in range(size):
         top = max(top, abs(gram[j, j]))
@@ -143,19 +146,22 @@ def _solve(
     centre: float,
     shift: NDArray[np.float64],
     coef: NDArray[np.float64],
+    work: NDArray[np.float64],
 ) -> float:
     """Solve the ridge system, ``coef[:L]`` <- ``a``; returns ``b``.
 
     ``gram`` ``(L, L + 1)``: the centred Gram matrix's upper triangle, then ``X_c^T y_c``;
-    the pair columns' means are ``centre + shift`` (``shift[L]``: y's).
+    the pair columns' means are ``centre + shift`` (``shift[L]``: y's). ``work``: at least
+    ``L + L^2`` entries of work space.
     """
     window = gram.shape[0]
-    rhs = np.empty(window)
+    rhs = work[:window]
+    chol = work[window : window + window * window].reshape((window, window))
     for i in range(window):
         gram[i, i] += ridge
         rhs[i] = gram[i, window]
     a = coef[:window]
-    if not _cholesky_solve(gram, rhs, a):
+    if not _cholesky_solve(gram, rhs, a, chol):
         _min_norm_solve(gram, rhs, a)
     intercept = float(centre + shift[window])  # mean(y) - mean(X)^T a
     for i in range(window):
@@ -236,7 +242,7 @@ def fit_linear(
                 gram[i, i + lag] = run - n_pairs * shift[i] * shift[i + lag]
             if i < last:
                 run += c[i + n_pairs] * c[i + n_pairs + lag] - c[i] * c[i + lag]
-    return _solve(gram, ridge, centre, shift, coef)
+    return _solve(gram, ridge, centre, shift, coef, np.empty(window + window * window))
 
 
 # ---------------------------------------------------------------------- running sums
@@ -272,19 +278,53 @@ def refresh_sums(scaled: NDArray[np.float64], window: int, sums: NDArray[np.floa
     sums_about(scaled, _sum(scaled, n) / n if n else 0.0, window, sums)
 
 
+@jit(inline=True)
+def _at(
+    hist: NDArray[np.float64], n: int, x: NDArray[np.float64], t: int, lo: float, span: float
+) -> float:
+    """Entry ``t`` of the raw stream ``(hist[:n], x)``, scaled as ``(v - lo) / span``."""
+    raw: float = hist[t] if t < n else x[t - n]
+    return (raw - lo) / span
+
+
+@jit(inline=True)
+def _push(
+    hist: NDArray[np.float64], n: int, x: NDArray[np.float64], lo: float, span: float,
+    start: int, new: int, window: int, sums: NDArray[np.float64],
+) -> None:  # fmt: skip
+    """:func:`push_sums` on the stream ``(hist[:n], x)`` scaled as ``(v - lo) / span``."""
+    ref = sums[_REF]
+    joined = _at(hist, n, x, new, lo, span) - ref
+    for lag in range(window + 1):
+        partner = new - lag
+        if partner < start:
+            break
+        sums[_LAGS + lag] += joined * (_at(hist, n, x, partner, lo, span) - ref)
+    sums[_SUM] += joined
+
+
+@jit(inline=True)
+def _drop(
+    hist: NDArray[np.float64], n: int, x: NDArray[np.float64], lo: float, span: float,
+    start: int, end: int, window: int, sums: NDArray[np.float64],
+) -> None:  # fmt: skip
+    """:func:`drop_sums` on the stream ``(hist[:n], x)`` scaled as ``(v - lo) / span``."""
+    ref = sums[_REF]
+    left = _at(hist, n, x, start, lo, span) - ref
+    for lag in range(window + 1):
+        partner = start + lag
+        if partner >= end:
+            break
+        sums[_LAGS + lag] -= left * (_at(hist, n, x, partner, lo, span) - ref)
+    sums[_SUM] -= left
+
+
 @jit
 def push_sums(
     stream: NDArray[np.float64], start: int, new: int, window: int, sums: NDArray[np.float64]
 ) -> None:
     """Update ``sums`` as ``stream[new]`` joins the history ``stream[start:new]`` (scaled)."""
-    ref = sums[_REF]
-    joined = stream[new] - ref
-    for lag in range(window + 1):
-        partner = new - lag
-        if partner < start:
-            break
-        sums[_LAGS + lag] += joined * (stream[partner] - ref)
-    sums[_SUM] += joined
+    _push(stream, stream.shape[0], stream[:0], 0.0, 1.0, start, new, window, sums)
 
 
 @jit
@@ -292,14 +332,13 @@ def drop_sums(
     stream: NDArray[np.float64], start: int, end: int, window: int, sums: NDArray[np.float64]
 ) -> None:
     """Update ``sums`` as ``stream[start]`` leaves the history ``stream[start:end]``."""
-    ref = sums[_REF]
-    left = stream[start] - ref
-    for lag in range(window + 1):
-        partner = start + lag
-        if partner >= end:
-            break
-        sums[_LAGS + lag] -= left * (stream[partner] - ref)
-    sums[_SUM] -= left
+    _drop(stream, stream.shape[0], stream[:0], 0.0, 1.0, start, end, window, sums)
+
+
+@jit(inline=True)
+def fit_work(n: int, window: int) -> int:
+    """Entries of work space :func:`fit_from_sums` needs for ``n`` inputs and ``L``."""
+    return n + 2 * window * window + 3 * window + 1
 
 
 @jit
@@ -309,22 +348,24 @@ def fit_from_sums(
     ridge: float,
     sums: NDArray[np.float64],
     coef: NDArray[np.float64],
+    work: NDArray[np.float64],
 ) -> float:
     """:func:`fit_linear` on the history ``scaled`` ``(n,)`` from its running sums.
 
     Each pair column's sums are the history's, less the ``O(L)`` products at its two ends:
     ``O(L^3)`` work instead of ``O(n L)``. The same system and solver as :func:`fit_linear`;
-    the Gram matrix differs from it by rounding only.
+    the Gram matrix differs from it by rounding only. ``work``: at least
+    :func:`fit_work` entries of work space (nothing is allocated).
     """
     n = scaled.shape[0]
     n_pairs = n - window
     ref = sums[_REF]
-    c = np.empty(n)  # only its ends are read: the first and the last L inputs
+    c = work[:n]  # only its ends are read: the first and the last L inputs
     for t in range(min(window, n)):
         c[t] = scaled[t] - ref
     for t in range(max(n_pairs, window), n):
         c[t] = scaled[t] - ref
-    shift = np.empty(window + 1)  # column i's sum of c: the history's less both ends
+    shift = work[n : n + window + 1]  # column i's sum of c: the history's less both ends
     for i in range(window + 1):
         acc = sums[_SUM]
         for t in range(i):
@@ -332,7 +373,8 @@ def fit_from_sums(
         for t in range(i + n_pairs, n):
             acc -= c[t]
         shift[i] = acc / n_pairs
-    gram = np.empty((window, window + 1))
+    start = n + window + 1
+    gram = work[start : start + window * (window + 1)].reshape((window, window + 1))
     for i in range(window):
         for j in range(i, window + 1):
             lag = j - i
@@ -342,7 +384,7 @@ def fit_from_sums(
             for t in range(i + n_pairs, n - lag):  # and after its last
                 acc -= c[t] * c[t + lag]
             gram[i, j] = acc - n_pairs * shift[i] * shift[j]
-    return _solve(gram, ridge, ref, shift, coef)
+    return _solve(gram, ridge, ref, shift, coef, work[start + window * (window + 1) :])
 
 
 @jit
@@ -377,15 +419,9 @@ def extend_history(
     Input by input (:func:`push_sums`), the oldest leaving (:func:`drop_sums`) once the
     history holds ``history`` inputs.
     """
-    size = n + x.shape[0]
-    stream = np.empty(size)  # scaled where a product reads it: near both ends
-    for t in range(size):
-        if t > window + x.shape[0] and t < n - window - 1:
-            continue
-        stream[t] = ((hist[t] if t < n else x[t - n]) - lo) / span
     start = 0
     for new in range(n, n + x.shape[0]):
         if new - start == history:
-            drop_sums(stream, start, new, window, sums)
+            _drop(hist, n, x, lo, span, start, new, window, sums)
             start += 1
-        push_sums(stream, start, new, window, sums)
+        _push(hist, n, x, lo, span, start, new, window, sums)

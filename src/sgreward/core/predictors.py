@@ -198,7 +198,17 @@ def predict_stream(
     n_windows = stream.shape[0] - window + 1
     if n_windows <= 0:
         return
-    # windows unlike the one before; the others copy its prediction (the same operations)
+    if kind != _SVR:  # a window's own operations, nothing allocated (the RL step's path)
+        for i in range(n_windows):
+            if kind == _LAST:
+                out[first + i] = lo + span * ((stream[i + window - 1] - lo) / span)
+                continue
+            acc = 0.0  # a^T w
+            for col in range(window):
+                acc += coef[col] * ((stream[i + col] - lo) / span)
+            out[first + i] = lo + span * (acc + intercept)
+        return
+    # SVR: windows unlike the one before; the others copy its prediction (the same operations)
     distinct = np.empty(n_windows, dtype=np.int64)
     repeat = np.zeros(n_windows, dtype=np.bool_)
     m = 0
@@ -217,7 +227,7 @@ def predict_stream(
     scaled = np.empty(stream.shape[0])
     for t in range(stream.shape[0]):
         scaled[t] = (stream[t] - lo) / span
-    values = np.empty(m)
+    values = np.zeros(m)
     if svr is not None:  # noqa: SIM102  (numba prunes this branch only when nested)
         if kind == _SVR:  # sum_q alpha_q exp(-gamma |w - sv_q|^2), in sample order
             svt = np.empty((window, n_terms))  # the support vectors by column
@@ -226,16 +236,7 @@ def predict_stream(
                     svt[col, q] = support[index[q] + col]
             rbf_expansion(scaled, distinct[:m], window, svt, coef, gamma, values)
     for k in range(m):
-        i = distinct[k]
-        if kind == _LAST:
-            out[first + i] = lo + span * scaled[i + window - 1]
-            continue
-        if kind == _LINEAR:  # a^T w
-            acc = 0.0
-            for col in range(window):
-                acc += coef[col] * scaled[i + col]
-            values[k] = acc
-        out[first + i] = lo + span * (values[k] + intercept)
+        out[first + distinct[k]] = lo + span * (values[k] + intercept)
     for i in range(1, n_windows):
         if repeat[i]:
             out[first + i] = out[first + i - 1]

@@ -21,6 +21,7 @@ from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.action import evaluate_envs
 from sgreward.core.generator import RewardGenerator
 from sgreward.core.packed import PackedState, stack, views
+from sgreward.core.state import scratch_width
 
 __all__ = ["StackedGenerators"]
 
@@ -57,6 +58,7 @@ class StackedGenerators:
         self._methods = np.array([g._method for g in gens], dtype=np.int64)
         self._params = np.stack([g._params for g in gens])
         self._reach = max(g._reach for g in gens)  # scratch beyond the inputs
+        self._fit_width = max(scratch_width(g._state.ipar, 0) for g in gens)  # a fit's
         kinds = [g._switches for g in gens]
         self._switches = (
             True if any(k[0] for k in kinds) else None,
@@ -81,7 +83,7 @@ class StackedGenerators:
         ):
             self._restack()
         n_envs, n_in, n_sensors = blocks.shape
-        need = n_in + self._reach
+        need = max(n_in + self._reach, self._fit_width)
         if self._scratch.shape[2] < need:
             self._scratch = np.zeros((n_envs, 2, need))
         out = np.empty((n_envs, 1 + 2 * n_sensors))

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.indicators import NEUTRAL_EVALUATION
-from sgreward.core.linear_solver import extend_history, fit_from_sums, refresh_history
+from sgreward.core.linear_solver import extend_history, fit_from_sums, fit_work, refresh_history
 from sgreward.core.predictors import (
     FIT_ON,
     KIND_CODES,
@@ -195,13 +195,23 @@ def new_state(
         active=np.zeros(n, dtype=np.bool_),
         lin=np.zeros((n, int(ipar[:, 0].max()) + 3)),
         lin_age=np.zeros(n, dtype=np.int64),
-        scratch=np.zeros((2, capacity + int(ipar[:, 0].max()))),
+        scratch=np.zeros((2, scratch_width(ipar, capacity))),
     )
+
+
+def scratch_width(ipar: IntArray, n_inputs: int) -> int:
+    """The width of ``scratch`` for blocks of ``n_inputs`` inputs.
+
+    Room for the block and its windows (:func:`observe_block`), and for a fit's work space
+    (:func:`begin_action`, :func:`~sgreward.core.linear_solver.fit_work`).
+    """
+    window, history = int(ipar[:, _WINDOW].max()), int(ipar[:, _HISTORY].max())
+    return max(n_inputs + window, int(fit_work(history, window)))
 
 
 def with_capacity(state: GeneratorState, n_inputs: int) -> GeneratorState:
     """``state``, with ``scratch`` grown if needed for blocks of ``n_inputs`` inputs."""
-    need = n_inputs + int(state.ipar[:, _WINDOW].max())
+    need = scratch_width(state.ipar, n_inputs)
     if state.scratch.shape[1] >= need:
         return state
     return state._replace(scratch=np.zeros((2, max(need, 2 * state.scratch.shape[1]))))
@@ -248,17 +258,24 @@ def _find_fit(lengths: IntArray, histories: FloatArray, history: FloatArray) -> 
     return -1
 
 
-@jit
-def _threshold_at_action_start(st: GeneratorState, i: int) -> None:
-    """Eq. 3 for the per-action readings (the last action's mean), then the action scope."""
-    update, n = st.glob[_UPDATE], st.inputs[i]
-    if update != _UPDATE_INPUT and n > 0 and st.glob[_FROZEN] == 0.0:
-        mu = min(st.total[i] / n, st.par[i, _MAX])  # never past max, as in sensor_pass
-        beta = st.par[i, _BETA]
+# The helpers of the two kernels take numbers, not the state: numba passes a tuple of
+# arrays by counting a reference to each of them, 0.2-0.3 us a call.
+@jit(inline=True)
+def _threshold_at_action_start(
+    delta: float, total: float, n: int, vmax: float, beta: float, delta0: float, glob: FloatArray
+) -> float:
+    """Eq. 3 for the per-action readings (the last action's mean), then the action scope.
+
+    Returns the threshold the action starts with.
+    """
+    update = glob[_UPDATE]
+    if update != _UPDATE_INPUT and n > 0 and glob[_FROZEN] == 0.0:
+        mu = min(total / n, vmax)  # never past max, as in sensor_pass
         rate = beta if update == _UPDATE_ACTION else 1.0 - (1.0 - beta) ** n
-        st.delta[i] = st.delta[i] + rate * (mu - st.delta[i])
-    if st.glob[_SCOPE] == _SCOPE_ACTION:
-        st.delta[i] = st.par[i, _DELTA0]
+        delta = delta + rate * (mu - delta)
+    if glob[_SCOPE] == _SCOPE_ACTION:
+        delta = delta0
+    return delta
 
 
 @jit
@@ -275,35 +292,36 @@ def begin_episode(st: GeneratorState) -> None:
         st.inputs[i] = 0
 
 
-@jit
-def _tracks_sums(st: GeneratorState, i: int) -> bool:
+@jit(inline=True)
+def _tracks_sums(ipar: IntArray, i: int) -> bool:
     """Whether sensor ``i`` keeps running sums (a linear predictor fitted on the history)."""
-    return bool(st.ipar[i, _KIND] == KIND_LINEAR and st.ipar[i, _FIT_ON] != _FIT_ON_ACTION)
+    return bool(ipar[i, _KIND] == KIND_LINEAR and ipar[i, _FIT_ON] != _FIT_ON_ACTION)
 
 
-@jit
-def _incremental(st: GeneratorState, i: int) -> bool:
-    """Whether sensor ``i``'s fit is made from its running sums, ``O(L^3)``.
+@jit(inline=True)
+def _incremental(ipar: IntArray, i: int, n: int) -> bool:
+    """Whether sensor ``i``'s fit on ``n`` inputs is made from its running sums, ``O(L^3)``.
 
     Where ``L^2`` exceeds the pairs (short histories, long windows) the direct fit,
     ``O(n L)``, is as cheap, and is made instead.
     """
-    window = st.ipar[i, _WINDOW]
-    return _tracks_sums(st, i) and window * window <= st.hist_len[i] - window
+    window = ipar[i, _WINDOW]
+    return _tracks_sums(ipar, i) and window * window <= n - window
 
 
-@jit
-def _refresh_sums(st: GeneratorState, i: int) -> None:
+@jit(inline=True)
+def _refresh_sums(
+    ipar: IntArray, par: FloatArray, i: int, hist: FloatArray, n: int, lin: FloatArray,
+    lin_age: IntArray,
+) -> None:  # fmt: skip
     """Recompute sensor ``i``'s running sums exactly, when due.
 
     Due once as many inputs as the history holds (or ``H``) came since the last time, so
     that rounding cannot build up.
     """
-    n = st.hist_len[i]
-    if _tracks_sums(st, i) and (st.lin_age[i] >= n or st.lin_age[i] >= st.ipar[i, _HISTORY]):
-        lo, span = st.par[i, _LO], st.par[i, _SPAN]
-        refresh_history(st.hist[i], n, lo, span, st.ipar[i, _WINDOW], st.lin[i])
-        st.lin_age[i] = 0
+    if _tracks_sums(ipar, i) and (lin_age[i] >= n or lin_age[i] >= ipar[i, _HISTORY]):
+        refresh_history(hist[i], n, par[i, _LO], par[i, _SPAN], ipar[i, _WINDOW], lin[i])
+        lin_age[i] = 0
 
 
 @jit
@@ -316,8 +334,11 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
     :data:`~sgreward.core.predictors.KindSwitches` (:func:`switches`).
     """
     for i in range(st.par.shape[0]):
-        _threshold_at_action_start(st, i)
-        _refresh_sums(st, i)
+        st.delta[i] = _threshold_at_action_start(
+            st.delta[i], st.total[i], st.inputs[i], st.par[i, _MAX], st.par[i, _BETA],
+            st.par[i, _DELTA0], st.glob,
+        )  # fmt: skip
+        _refresh_sums(st.ipar, st.par, i, st.hist, st.hist_len[i], st.lin, st.lin_age)
         st.total[i] = 0.0
         st.inputs[i] = 0
         st.m_e[i] = NEUTRAL_EVALUATION  # Eq. 12 starts every action at 0.5
@@ -336,10 +357,17 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
                 st.cache_hist[i, slot, t] = st.hist[i, t]
                 scaled[t] = (st.hist[i, t] - lo) / span
             st.cache_len[i, slot] = n
-            if _incremental(st, i) and linear is not None:
+            if _incremental(st.ipar, i, n) and linear is not None:
+                need = fit_work(n, window)
+                work = st.scratch[0, :need] if st.scratch.shape[1] >= need else np.empty(need)
                 b, g, terms = (
                     fit_from_sums(
-                        scaled, window, st.par[i, _RIDGE], st.lin[i], st.cache_coef[i, slot]
+                        scaled,
+                        window,
+                        st.par[i, _RIDGE],
+                        st.lin[i],
+                        st.cache_coef[i, slot],
+                        work,
                     ),
                     0.0,
                     window,
@@ -356,12 +384,12 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
         st.slot[i] = slot
 
 
-@jit
-def _input_beta(st: GeneratorState, i: int) -> float:
+@jit(inline=True)
+def _input_beta(beta: float, glob: FloatArray) -> float:
     """Eq. 3's rate at each input: 0 while frozen or when Eq. 3 runs once per action."""
-    if st.glob[_UPDATE] != _UPDATE_INPUT:
+    if glob[_UPDATE] != _UPDATE_INPUT:
         return 0.0
-    return float(st.par[i, _BETA] * (1.0 - st.glob[_FROZEN]))
+    return float(beta * (1.0 - glob[_FROZEN]))
 
 
 @jit
@@ -465,13 +493,13 @@ def observe_block(
                 )  # fmt: skip
         total, count, m_e, delta, d, active = sensor_pass(
             x, prediction, st.total[i], st.inputs[i], st.m_e[i], st.delta[i], st.d[i],
-            st.par[i, _MAX], st.par[i, _N], _input_beta(st, i), st.par[i, _S],
+            st.par[i, _MAX], st.par[i, _N], _input_beta(st.par[i, _BETA], st.glob), st.par[i, _S],
             st.par[i, _K], st.par[i, _GAMMA_T], st.glob[0], trace[i], int(st.par[i, _DIRECTION]),
         )  # fmt: skip
         st.total[i], st.inputs[i], st.m_e[i] = total, count, m_e
         st.delta[i], st.d[i] = delta, d
         st.active[i] = st.active[i] or active
-        if _tracks_sums(st, i):
+        if _tracks_sums(st.ipar, i):
             lo, span = st.par[i, _LO], st.par[i, _SPAN]
             hist_cap, w = st.ipar[i, _HISTORY], st.ipar[i, _WINDOW]
             extend_history(st.hist[i], n, hist_cap, lo, span, w, x, st.lin[i])
