@@ -49,8 +49,13 @@ HOPPER_SENSORS = ("height", "tilt", "joint_speed", "speed")
 
 
 def hopper_sensors(obs: Any, info: dict[str, Any]) -> np.ndarray:
-    """Hopper-v5's observation as 4 sensors: one input ``(4,)`` per step."""
-    return np.array([obs[0], abs(obs[1]), float(np.abs(obs[8:11]).max()), abs(obs[5])])
+    """Hopper-v5's observation as 4 sensors: one input ``(4,)`` per step.
+
+    Written on Python floats (1.5 us; numpy calls on the 11 entries take 6.5 us): this is
+    the user's code, timed with SGR's, and a user would write it so.
+    """
+    o = obs.tolist()
+    return np.array([o[0], abs(o[1]), max(abs(o[8]), abs(o[9]), abs(o[10])), abs(o[5])])
 
 
 def hopper_vector_sensors(obs: Any, infos: dict[str, Any]) -> np.ndarray:

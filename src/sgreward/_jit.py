@@ -18,7 +18,7 @@ from typing import Any, TypeVar, cast, overload
 
 import numba
 
-__all__ = ["KERNEL_MODULES", "SOURCES_HASH", "jit"]
+__all__ = ["KERNEL_MODULES", "SOURCES_HASH", "Bound", "jit"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -144,3 +144,29 @@ def _compile(fn: F, inline: bool, contract: bool = False) -> F:
     else:  # pragma: no cover
         dispatcher.enable_caching()
     return cast(F, dispatcher)
+
+
+class Bound:
+    """A kernel called without numba's per-call type dispatch, on arguments of fixed types.
+
+    numba's dispatcher types every argument of every call (about 60 ns an array and 370 ns
+    a ``None``: 2 us for the 13 arguments of a generator's action). A ``Bound`` kernel
+    looks up (or compiles, or loads from the cache) the machine code for its first call's
+    argument types, then calls that directly. Every later call must pass arguments of the
+    same numba types (arrays of the same dtype, dimensions and layout; ``None`` where
+    ``None`` was): the caller guarantees it, as the generator does for its own buffers and
+    for blocks it has made float64 and C-contiguous.
+    """
+
+    __slots__ = ("_entry", "kernel")
+
+    def __init__(self, kernel: Callable[..., Any]):
+        self.kernel = kernel
+        self._entry: Callable[..., Any] | None = None
+
+    def __call__(self, *args: Any) -> Any:
+        entry = self._entry
+        if entry is None:
+            types = tuple(numba.typeof(a) for a in args)  # type: ignore[no-untyped-call]
+            entry = self._entry = self.kernel.compile(types)  # type: ignore[attr-defined]
+        return entry(*args)

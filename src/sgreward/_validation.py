@@ -23,6 +23,7 @@ __all__ = [
     "check_integer",
     "check_name",
     "check_number",
+    "check_sensor_names",
     "config_error",
     "decode_text",
 ]
@@ -221,3 +222,16 @@ def check_name(owner: str, field: str, name: object) -> str:
                 f"(found {char!r} at position {at})",
             )
     return name
+
+
+def check_sensor_names(owner: str, names: list[str]) -> tuple[str, ...]:
+    """Sensor names, each a :func:`check_name` (they go into TOML, CSV and messages), none twice.
+
+    Raises:
+        ConfigError: Naming the ``sensors`` field and the bad or repeated names.
+    """
+    checked = tuple(check_name(owner, "sensors", name) for name in names)
+    duplicated = sorted({n for n in checked if checked.count(n) > 1})
+    if duplicated:
+        raise config_error(owner, "sensors", f"sensor names must be unique, repeated: {duplicated}")
+    return checked

@@ -12,14 +12,10 @@ and a simulator or a log replay calls the batch API on a whole action's inputs::
 
     result = gen.evaluate_action(block)   # block: shape (n_inputs, n_sensors)
 
-Both run the same compiled generator step (:mod:`sgreward.core.state`) on the same state,
-so they give identical numbers. ``result.reward`` is the evaluation for learning ``M*``
-(Eq. 17 or Eq. 14); add the external reward ``r_EX`` yourself (Eqs. 30-31) or let
-:class:`sgreward.gym.SGRReward` do it.
-
-Malformed input raises :class:`~sgreward.errors.SensorInputError` before any state is
-touched: input is validated (:class:`sgreward.core.inputs.ReadingRules`) before the step
-runs, and the step cannot fail on validated input.
+Both run the same compiled step (:mod:`sgreward.core.action`) on the same state, so they
+give identical numbers. ``result.reward`` is the evaluation for learning ``M*`` (Eq. 17 or
+Eq. 14); add ``r_EX`` yourself (Eqs. 30-31) or let :class:`sgreward.gym.SGRReward` do it.
+Malformed input raises :class:`~sgreward.errors.SensorInputError` and changes nothing.
 """
 
 from __future__ import annotations
@@ -34,10 +30,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from sgreward._io import write_atomic
+from sgreward._jit import Bound
 from sgreward._types import FloatArray, IntArray
 from sgreward._validation import (
-    check_name,
     check_number,
+    check_sensor_names,
     check_threshold_reading,
     check_work,
     config_error,
@@ -63,7 +60,7 @@ from sgreward.core.state import (
     switches,
     with_capacity,
 )
-from sgreward.errors import ActionStateError, ConfigError, SensorInputError
+from sgreward.errors import ActionStateError, ConfigError
 from sgreward.registry import integration_class
 
 if TYPE_CHECKING:
@@ -114,14 +111,7 @@ class RewardGenerator:
         specs = tuple(sensors)
         if not specs:
             raise config_error("RewardGenerator", "sensors", "at least one sensor is needed")
-        names = [s.name for s in specs]
-        for name in names:  # printable: names are written into TOML, CSV and messages
-            check_name("RewardGenerator", "sensors", name)
-        duplicated = sorted({n for n in names if names.count(n) > 1})
-        if duplicated:
-            raise config_error(
-                "RewardGenerator", "sensors", f"sensor names must be unique, repeated: {duplicated}"
-            )
+        names = check_sensor_names("RewardGenerator", [s.name for s in specs])
         self.gamma_e = check_number("RewardGenerator", "gamma_e", gamma_e, gt=0, le=1)
         self.delta_update, self.delta_scope = check_threshold_reading(
             "RewardGenerator", delta_update, delta_scope, DELTA_UPDATES, DELTA_SCOPES
@@ -136,9 +126,11 @@ class RewardGenerator:
         self._reach = max(s.predictor.window for s in specs)  # scratch beyond the inputs
         self._set_state(self._new_state())
         self._switches = switches(self._state)  # what the kernels compile (the kinds in use)
+        self._bind()
         self._in_action = False
         self._clipped: IntArray = np.zeros(len(specs), dtype=np.int64)
         self._traces: list[FloatArray] | None = None
+        self._last_reward: float | None = None
 
     @classmethod
     def from_config(cls, config: SGRConfig, integration: str | None = None) -> RewardGenerator:
@@ -174,13 +166,21 @@ class RewardGenerator:
         """Keep ``state`` packed: its arrays become views of the buffers the kernels take."""
         self._state, self._packed = pack(state)
 
+    def _bind(self) -> None:
+        """The kernels this generator calls, bound to its argument types (:class:`Bound`)."""
+        self._evaluate, self._observe, self._begin = (
+            Bound(evaluate_packed), Bound(observe_packed), Bound(begin_packed),
+        )  # fmt: skip
+
     def __getstate__(self) -> dict[str, object]:
         """Pickle and deepcopy without the buffers (views would come back as copies)."""
-        return {k: v for k, v in self.__dict__.items() if k != "_packed"}
+        unpicklable = ("_packed", "_evaluate", "_observe", "_begin")
+        return {k: v for k, v in self.__dict__.items() if k not in unpicklable}
 
     def __setstate__(self, data: dict[str, object]) -> None:
         self.__dict__.update(data)
         self._set_state(self._state)
+        self._bind()
 
     def _new_state(self) -> GeneratorState:
         return new_state(
@@ -217,25 +217,6 @@ class RewardGenerator:
             self._state = with_capacity(self._state, n_inputs)
 
     # ------------------------------------------------------------------ evaluation
-    def _block(self, readings: SensorReadings, single: bool) -> FloatArray:
-        """The inputs as float64 ``(n_inputs, n_sensors)``.
-
-        A float64 array is passed on as it is (the kernels read and check it); anything
-        else goes through ``ReadingRules`` first (which raises on what it refuses).
-        """
-        n = self.n_sensors
-        if type(readings) is np.ndarray and readings.dtype == np.float64:
-            if readings.shape == (n,):
-                return readings.reshape(1, n)
-            if not single and readings.ndim == 2 and readings.shape[1] == n and readings.size:
-                return readings
-        return self._rules.check(readings, single=single)[0]
-
-    def _refused(self, readings: SensorReadings, single: bool) -> SensorInputError:
-        """The error for readings a kernel refused (``ReadingRules`` says which and why)."""
-        self._rules.check(readings, single=single)
-        return SensorInputError("a reading was refused, but ReadingRules accepts it (a bug)")
-
     def _trace(self, n_inputs: int) -> FloatArray:
         if self._traces is None:
             return self._no_trace
@@ -243,20 +224,19 @@ class RewardGenerator:
         self._traces.append(trace)
         return trace
 
-    def _result(self, reward: float, clipped: IntArray | None = None) -> ActionEvaluation:
-        """The action's evaluation; ``clipped`` a fresh array, or a copy of the action's."""
+    def _result(self, reward: float, clipped: IntArray, n: int | None = None) -> ActionEvaluation:
+        """The action's evaluation, of ``n`` inputs (None: the state's count)."""
         st = self._state
         if self._method < 0:  # an integration without a kernel
             reward = float(self.integration(st.m_e.copy(), st.active.copy()))
-        trace = ActionTrace.from_arrays(self._traces) if self._traces else None
         return ActionEvaluation.of_fresh_arrays(
             reward,
             st.m_e.copy(),
             st.active.copy(),
             self.sensor_names,
-            int(st.inputs[0]),
-            self._clipped.copy() if clipped is None else clipped,
-            trace,
+            int(st.inputs[0]) if n is None else n,
+            clipped,
+            ActionTrace.from_arrays(self._traces) if self._traces else None,
         )
 
     def begin_action(self, trace: bool = False) -> None:
@@ -270,7 +250,7 @@ class RewardGenerator:
         """
         if self._in_action:
             raise ActionStateError("begin_action() called twice; call end_action() first")
-        begin_packed(*self._packed, self._state.scratch, *self._switches)
+        self._begin(*self._packed, self._state.scratch, *self._switches)
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces = [] if trace else None
         self._in_action = True
@@ -288,18 +268,18 @@ class RewardGenerator:
         """
         if not self._in_action:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
-        block = self._block(readings, single=True)
+        block = self._rules.as_block(readings, single=True)
         self.prepare(block.shape[0])
         clipped = np.empty(self.n_sensors, dtype=np.int64)
         trace = self._trace(block.shape[0])
-        accepted = observe_packed(
+        accepted = self._observe(
             *self._packed, self._state.scratch, block, self._rule_table, trace, clipped,
             *self._switches,
         )  # fmt: skip
         if not accepted:
             if self._traces:
                 self._traces.pop()
-            raise self._refused(readings, single=True)
+            raise self._rules.refusal(readings, single=True)
         self._clipped += clipped
 
     def end_action(self) -> ActionEvaluation:
@@ -324,7 +304,8 @@ class RewardGenerator:
             if self._method >= 0
             else 0.0
         )
-        result = self._result(reward)
+        result = self._result(reward, self._clipped.copy())
+        self._last_reward = reward
         self._in_action = False
         self._traces = None
         return result
@@ -357,25 +338,55 @@ class RewardGenerator:
             ActionStateError: If a streaming action is open.
             SensorInputError: On malformed input; the generator is left exactly as it was.
         """
+        reward, n_in = self._run(block, trace)
+        result = self._result(reward, self._clipped, n_in)
+        self._traces = None
+        return result
+
+    def evaluate_reward(self, block: SensorReadings) -> float:
+        """``evaluate_action(block).reward``, without making the :class:`ActionEvaluation`.
+
+        The same step on the same state, for an agent's step (the RL wrappers), where the
+        evaluation's arrays would cost as much as the step; :meth:`last_evaluation` makes
+        it on demand. Raises as :meth:`evaluate_action` does.
+        """
+        reward, _ = self._run(block, False)
+        if self._method < 0:  # an integration without a kernel
+            reward = float(self.integration(self._state.m_e.copy(), self._state.active.copy()))
+        return reward
+
+    def last_evaluation(self) -> ActionEvaluation:
+        """The evaluation of the last action :meth:`evaluate_reward` or evaluate_action ran.
+
+        Raises:
+            ActionStateError: Before any, or while a streaming action is open.
+        """
+        if self._in_action or self._last_reward is None:
+            raise ActionStateError("last_evaluation() needs a finished action before it")
+        return self._result(self._last_reward, self._clipped.copy())
+
+    def _run(self, block: SensorReadings, trace: bool) -> tuple[float, int]:
+        """One whole action in the compiled step: ``(M*, n_inputs)`` (and ``_clipped``)."""
         if self._in_action:
             raise ActionStateError(
                 "evaluate_action() called inside a streaming action; call end_action() first"
             )
-        data = self._block(block, single=False)
-        self.prepare(data.shape[0])
+        data = self._rules.as_block(block, single=False)
+        n_in = data.shape[0]
+        if n_in + self._reach > self._state.scratch.shape[1]:
+            self.prepare(n_in)
         self._traces = [] if trace else None
-        clipped = np.empty(len(self.specs), dtype=np.int64)
-        accepted, reward = evaluate_packed(
+        clipped = np.empty(len(self.sensor_names), dtype=np.int64)
+        accepted, reward = self._evaluate(
             *self._packed, self._state.scratch, data, self._rule_table,
-            self._trace(data.shape[0]), self._method, self._params, clipped, *self._switches,
+            self._trace(n_in) if trace else self._no_trace, self._method, self._params,
+            clipped, *self._switches,
         )  # fmt: skip
         if not accepted:
             self._traces = None
-            raise self._refused(block, single=False)
-        self._clipped = clipped
-        result = self._result(reward, clipped)  # begin_action makes the next one afresh
-        self._traces = None
-        return result
+            raise self._rules.refusal(block, single=False)
+        self._clipped, self._last_reward = clipped, reward  # begin_action: a fresh _clipped
+        return reward, n_in
 
     # ------------------------------------------------------------------ state
     def begin_episode(self) -> None:
@@ -396,7 +407,7 @@ class RewardGenerator:
         self._set_state(self._new_state())
         self._in_action = False
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
-        self._traces = None
+        self._traces, self._last_reward = None, None
 
     def copy(self) -> RewardGenerator:
         """An independent deep copy (e.g. to probe evaluations without changing learning)."""

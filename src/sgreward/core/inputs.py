@@ -18,6 +18,8 @@ from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward._validation import FLOAT_MAX
 from sgreward.errors import SensorInputError
 
+_FLOAT64 = np.dtype(np.float64)  # native float64; numpy keeps one such dtype object
+
 __all__ = ["ReadingRules", "real_array"]
 
 
@@ -120,6 +122,28 @@ class ReadingRules:
                 )
             block = np.clip(block, self.low, self.high)
         return block, clipped
+
+    def as_block(self, readings: object, single: bool) -> FloatArray:
+        """The inputs as a C-contiguous float64 ``(n_inputs, n_sensors)`` block, unchecked.
+
+        Such an array is passed on as it is (the compiled kernels read and check it, and
+        refuse what :meth:`check` would); anything else is checked here (and raises).
+        """
+        n = len(self.names)
+        if type(readings) is np.ndarray and readings.dtype is _FLOAT64:
+            if readings.shape == (n,):
+                return readings.reshape(1, n)
+            if not single and readings.ndim == 2 and readings.shape[1] == n and readings.size:
+                return np.ascontiguousarray(readings)
+        return np.ascontiguousarray(self.check(readings, single=single)[0])
+
+    def refusal(self, readings: object, single: bool) -> SensorInputError:
+        """Raise :meth:`check`'s error for readings a compiled kernel refused.
+
+        Returns (if ``check`` accepts them, a bug) an error saying so.
+        """
+        self.check(readings, single=single)
+        return SensorInputError("a reading was refused, but ReadingRules accepts it (a bug)")
 
     def table(self) -> FloatArray:
         """The rules as the compiled kernels read them (:mod:`sgreward.core.action`).

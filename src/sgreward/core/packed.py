@@ -10,9 +10,14 @@ compiled entry point takes the buffers and rebuilds the views inside (:func:`unp
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, TypeVar
+from collections.abc import Callable
+from typing import Any, NamedTuple, TypeVar, cast
 
 import numpy as np
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+from numba.np.numpy_support import carray
 from numpy.typing import NDArray
 
 from sgreward._jit import jit
@@ -105,29 +110,50 @@ def stack(
     return PackedState(floats, ints, flags, layouts), parts
 
 
+def _pointer_at(typingctx: Any, address: Any) -> Any:
+    """The ``void *`` at an integer address (a numba intrinsic: compiled code only)."""
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return builder.inttoptr(args[0], cgutils.voidptr_t)
+
+    return types.voidptr(address), codegen
+
+
+_pointer = cast("Callable[[int], Any]", intrinsic(_pointer_at))
+
+
+# A field's view is made with numba.carray on the buffer's memory: 2 ns, where a slice and
+# a reshape take 50 ns, and it carries no reference count (numba counts one per array
+# passed to a call, and the state is 23 arrays). Such a view borrows the buffer: it is
+# valid while the buffer is, which a compiled call's arguments are throughout the call.
 @jit(inline=True)
 def _v1(buf: NDArray[T], layout: IntArray, k: int) -> NDArray[T]:
-    start = layout[k, 0]
-    return buf[start : start + layout[k, 1]]
+    start = buf.ctypes.data + layout[k, 0] * buf.itemsize
+    return carray(_pointer(start), (layout[k, 1],), buf.dtype)
 
 
 @jit(inline=True)
 def _v2(buf: NDArray[T], layout: IntArray, k: int) -> NDArray[T]:
-    start, rows, cols = layout[k, 0], layout[k, 1], layout[k, 2]
-    return buf[start : start + rows * cols].reshape((rows, cols))
+    start = buf.ctypes.data + layout[k, 0] * buf.itemsize
+    return carray(_pointer(start), (layout[k, 1], layout[k, 2]), buf.dtype)
 
 
 @jit(inline=True)
 def _v3(buf: NDArray[T], layout: IntArray, k: int) -> NDArray[T]:
-    start, a, b, c = layout[k, 0], layout[k, 1], layout[k, 2], layout[k, 3]
-    return buf[start : start + a * b * c].reshape((a, b, c))
+    start = buf.ctypes.data + layout[k, 0] * buf.itemsize
+    shape = (layout[k, 1], layout[k, 2], layout[k, 3])
+    return carray(_pointer(start), shape, buf.dtype)
 
 
 @jit
 def unpack(
     floats: FloatArray, ints: IntArray, flags: BoolArray, layout: IntArray, scratch: FloatArray
 ) -> GeneratorState:
-    """The :class:`GeneratorState` whose arrays are views of the buffers (see :func:`pack`)."""
+    """The :class:`GeneratorState` whose arrays are views of the buffers (see :func:`pack`).
+
+    The views borrow the buffers (they hold no reference to them): use them while the
+    buffers live, as a compiled call does with its arguments.
+    """
     return GeneratorState(
         _v2(floats, layout, 0),  # par
         _v2(ints, layout, 1),  # ipar

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sgreward._jit import Bound
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.action import evaluate_envs
 from sgreward.core.generator import RewardGenerator
@@ -38,6 +39,7 @@ class StackedGenerators:
         self._parts: list[PackedState] = []
         self._stacked: PackedState | None = None
         self._scratch = np.zeros((len(self.generators), 2, 0))
+        self._evaluate = Bound(evaluate_envs)  # bound afresh at every restack
 
     @staticmethod
     def supports(generators: Sequence[object]) -> bool:
@@ -59,6 +61,7 @@ class StackedGenerators:
         self._params = np.stack([g._params for g in gens])
         self._reach = max(g._reach for g in gens)  # scratch beyond the inputs
         self._fit_width = max(scratch_width(g._state.ipar, 0) for g in gens)  # a fit's
+        self._evaluate = Bound(evaluate_envs)
         kinds = [g._switches for g in gens]
         self._switches = (
             True if any(k[0] for k in kinds) else None,
@@ -89,7 +92,9 @@ class StackedGenerators:
         out = np.empty((n_envs, 1 + 2 * n_sensors))
         clipped = np.zeros((n_envs, n_sensors), dtype=np.int64)
         assert self._stacked is not None
-        refused = evaluate_envs(
+        blocks = np.ascontiguousarray(blocks)  # the bound kernel's argument types
+        stepped = np.ascontiguousarray(stepped, dtype=np.bool_)
+        refused = self._evaluate(
             *self._stacked, self._scratch, blocks, stepped, self._rules, self._methods,
             self._params, out, clipped, *self._switches,
         )  # fmt: skip

@@ -50,6 +50,7 @@ __all__ = [
     "make_sgr_env",
     "resolve_generator",
     "sgr_info",
+    "step_info",
 ]
 
 SensorFn = Callable[[Any, dict[str, Any]], Any]
@@ -176,13 +177,23 @@ def env_name(env: Any) -> str:
 
 def sgr_info(result: ActionEvaluation, env_reward: float) -> SGRInfo:
     """The ``info["sgr"]`` entry for one evaluated step (:class:`SGRInfo`)."""
-    names = result.sensor_names
+    return step_info(
+        result.sensor_names, float(result.reward), result.evaluations, result.active,
+        int(result.n_inputs), float(env_reward),
+    )  # fmt: skip
+
+
+def step_info(
+    names: tuple[str, ...], reward: float, evaluations: Any, active: Any, n_inputs: int,
+    env_reward: float,
+) -> SGRInfo:  # fmt: skip
+    """:func:`sgr_info` of the parts: ``M_E`` and the flags as ``(n_sensors,)`` arrays."""
     return {
-        "reward": float(result.reward),
-        "evaluations": result.as_dict(),
-        "active": dict(zip(names, result.active.tolist(), strict=True)),
-        "env_reward": float(env_reward),
-        "n_inputs": int(result.n_inputs),
+        "reward": reward,
+        "evaluations": dict(zip(names, evaluations.tolist(), strict=True)),
+        "active": dict(zip(names, active.tolist(), strict=True)),
+        "env_reward": env_reward,
+        "n_inputs": n_inputs,
     }
 
 
@@ -253,7 +264,8 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
         self.generator = self._own(owner, gen)
         self.sensors = sensors
         self.reset_generator = bool(reset_generator)
-        self.last_result: ActionEvaluation | None = None
+        self._last_result: ActionEvaluation | None = None
+        self._evaluated = False  # a step evaluated since the reset (last_result: on demand)
         self._step = 0
         self._episode = 0
 
@@ -343,8 +355,20 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
             self.generator.begin_episode()  # thresholds restart here if their scope says so
         self._step = 0
         self._episode += 1
-        self.last_result = None
+        self._last_result, self._evaluated = None, False
         return self.env.reset(seed=seed, options=options)
+
+    @property
+    def last_result(self) -> ActionEvaluation | None:
+        """The last step's :class:`~sgreward.ActionEvaluation` (None before one).
+
+        With a :class:`~sgreward.RewardGenerator` a step computes only the reward
+        (:meth:`~sgreward.RewardGenerator.evaluate_reward`); this makes the evaluation of
+        the generator's last action when asked.
+        """
+        if self._last_result is None and self._evaluated:
+            self._last_result = self.generator.last_evaluation()  # type: ignore[attr-defined]
+        return self._last_result
 
     def _where(self) -> str:
         return f"SGRReward on {env_name(self.env)}: step {self._step} of episode {self._episode}"
@@ -382,17 +406,24 @@ class SGRReward(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs
         obs, env_reward, terminated, truncated, info = self.env.step(action)
         self._step += 1
         block = self._block(obs, info)
+        gen, r_env = self.generator, float(env_reward)
         try:
-            result = self.generator.evaluate_action(block)
+            if type(gen) is RewardGenerator:  # the reward alone; last_result on demand
+                reward, result, st = gen.evaluate_reward(block), None, gen.state
+                sgr = step_info(
+                    gen.sensor_names, reward, st.m_e, st.active, int(st.inputs[0]), r_env
+                )
+            else:
+                result = gen.evaluate_action(block)
+                reward, sgr = result.reward, sgr_info(result, r_env)
         except SensorInputError as exc:
             raise SensorInputError(
                 f"{self._where()}: {exc}", sensor=exc.sensor, index=exc.index
             ) from exc
-        self.last_result = result
-        r_env = float(env_reward)
-        term = self.weight * result.reward
+        self._last_result, self._evaluated = result, True
+        term = self.weight * reward
         info = dict(info)
-        info["sgr"] = sgr_info(result, r_env)
+        info["sgr"] = sgr
         info["reward_sgr"] = term
         info["reward_env"] = r_env
         if self.mode == "cost":

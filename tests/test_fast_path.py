@@ -1,0 +1,129 @@
+"""The RL step's fast path: evaluate_reward, last_evaluation and the bound kernels."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from sgreward import PredictorSpec, RewardGenerator, SensorSpec
+from sgreward.errors import ActionStateError, SensorInputError
+from sgreward.gym import SGRReward
+
+
+def generator(kind: str = "linear") -> RewardGenerator:
+    specs = [
+        SensorSpec(
+            name=name,
+            min=0.0,
+            max=hi,
+            n=0.05,
+            delta0=0.4 * hi,
+            beta=0.01,
+            s=0.03 * hi,
+            k=1.44,
+            gamma_t=0.9,
+            out_of_range="keep",
+            predictor=PredictorSpec(kind=kind, window=3, history=30),  # type: ignore[arg-type]
+        )
+        for name, hi in (("a", 2.0), ("b", 5.0), ("c", 1.0))
+    ]
+    return RewardGenerator(specs)
+
+
+def stream(n: int = 150, seed: int = 3) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    rows = np.abs(1.0 + np.cumsum(rng.normal(0, 0.05, (n, 3)), axis=0))
+    rows[rng.random(n) < 0.1] *= 3.0  # some danger, some inputs beyond max
+    return rows
+
+
+@pytest.mark.parametrize("kind", ["linear", "svr", "last"])
+def test_evaluate_reward_is_evaluate_actions_reward_and_last_evaluation_its_result(kind):
+    fast, full = generator(kind), generator(kind)
+    beyond = 0
+    for row in stream():
+        reward = fast.evaluate_reward(row)
+        result = full.evaluate_action(row)
+        assert reward == result.reward
+        again = fast.last_evaluation()
+        assert again.reward == result.reward
+        assert again.n_inputs == result.n_inputs
+        np.testing.assert_array_equal(again.evaluations, result.evaluations)
+        np.testing.assert_array_equal(again.active, result.active)
+        np.testing.assert_array_equal(again.clipped, result.clipped)
+        beyond += int(result.clipped.sum())
+    assert beyond > 0  # the stream reaches beyond max: the counts are compared too
+
+
+def test_last_evaluation_needs_a_finished_action():
+    gen = generator()
+    with pytest.raises(ActionStateError, match="finished action"):
+        gen.last_evaluation()
+    gen.evaluate_reward(np.ones(3))
+    gen.begin_action()
+    with pytest.raises(ActionStateError):
+        gen.last_evaluation()
+    gen.observe(np.ones(3))
+    assert gen.end_action().n_inputs == 1
+    assert gen.last_evaluation().n_inputs == 1
+    gen.reset()
+    with pytest.raises(ActionStateError):
+        gen.last_evaluation()
+
+
+def test_a_refused_input_leaves_the_fast_path_as_it_was():
+    gen = generator()
+    for row in stream(40):
+        gen.evaluate_reward(row)
+    before = gen.last_evaluation()
+    with pytest.raises(SensorInputError, match="'b'"):
+        gen.evaluate_reward(np.array([1.0, np.nan, 1.0]))
+    after = gen.last_evaluation()
+    assert after.reward == before.reward
+    np.testing.assert_array_equal(after.evaluations, before.evaluations)
+
+
+def test_blocks_of_any_layout_give_the_bound_kernels_the_same_numbers():
+    """The kernels are called without numba's type dispatch on the first call's types:
+    blocks that are strided, Fortran-ordered, read-only or of another dtype are made
+    C-contiguous float64 first, so every layout gives the same rewards."""
+    rows = stream(60)
+    layouts = {
+        "c": lambda b: b,
+        "fortran": np.asfortranarray,
+        "strided": lambda b: np.repeat(b, 2, axis=1)[:, ::2],
+        "float32": lambda b: b.astype(np.float32),
+        "readonly": lambda b: np.lib.stride_tricks.as_strided(b, writeable=False),
+    }
+    reference = generator()
+    expected = [reference.evaluate_action(rows[k : k + 2]).reward for k in range(0, 60, 2)]
+    for name, make in layouts.items():
+        gen = generator()
+        got = [gen.evaluate_action(make(rows[k : k + 2].copy())).reward for k in range(0, 60, 2)]
+        if name == "float32":  # rounded inputs: close rewards, from the checked path
+            np.testing.assert_allclose(got, expected, atol=1e-5)
+        else:
+            assert got == expected, name
+
+
+def test_sgr_reward_builds_last_result_on_demand_as_evaluate_action_made_it():
+    env = SGRReward(
+        gym.make("CartPole-v1"), generator(), sensors=lambda obs, info: np.abs(obs[:3]) + 0.5
+    )
+    twin = generator()
+    env.reset(seed=0)
+    assert env.last_result is None
+    for _ in range(30):
+        obs, _reward, terminated, truncated, info = env.step(env.action_space.sample())
+        expected = twin.evaluate_action(np.abs(obs[:3]) + 0.5)
+        assert info["reward_sgr"] == expected.reward
+        assert info["sgr"]["evaluations"] == expected.as_dict()
+        assert info["sgr"]["n_inputs"] == 1
+        result = env.last_result
+        assert result is not None
+        assert result.reward == expected.reward
+        np.testing.assert_array_equal(result.active, expected.active)
+        if terminated or truncated:
+            env.reset()
+            assert env.last_result is None
