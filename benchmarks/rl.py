@@ -45,6 +45,8 @@ from sgreward import RewardGenerator
 from sgreward.gym import SGRReward, SGRVectorReward
 
 ROOT = Path(__file__).resolve().parent.parent
+#: Steps of a timed chunk, and chunks per repeat (see :func:`interleaved`).
+CHUNK, ROUNDS = 500, 6
 HOPPER_SENSORS = ("height", "tilt", "joint_speed", "speed")
 
 
@@ -91,8 +93,14 @@ def hopper_config(steps: int = 4000) -> sgreward.SGRConfig:
 
 
 def steps_per_second(env: gym.Env[Any, Any], actions: np.ndarray) -> float:
-    """Steps per second of ``env`` on the given actions (resetting where episodes end)."""
-    env.reset(seed=0)
+    """Steps per second of ``env`` on the given actions (resetting where episodes end).
+
+    The env goes on from where the last call left it (one reset at its first call), so
+    that chunks of one long run can be timed in turn with other variants' chunks.
+    """
+    if not getattr(env, "_bench_started", False):
+        env.reset(seed=0)
+        env._bench_started = True  # type: ignore[attr-defined]
     start = time.perf_counter()
     for action in actions:
         _, _, terminated, truncated, _ = env.step(action)
@@ -102,7 +110,12 @@ def steps_per_second(env: gym.Env[Any, Any], actions: np.ndarray) -> float:
 
 
 def interleaved(variants: dict[str, Callable[[], float]], repeats: int) -> dict[str, float]:
-    """The median of each variant's measure over ``repeats`` rounds, the variants in turn."""
+    """The median of each variant's measure over ``repeats`` rounds, the variants in turn.
+
+    Short rounds, many of them: other work on the machine then slows every variant alike
+    (the medians of 30 rounds of 500 steps moved by about 1% between runs beside a busy
+    process, where 5 rounds of 3,000 steps moved by 10%).
+    """
     runs: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(repeats):
         for name, measure in variants.items():
@@ -141,10 +154,17 @@ def env_rows(config: sgreward.SGRConfig, repeats: int, steps: int) -> list[dict[
     for name, env in envs.items():  # warm: compile or load the kernels, fill the histories
         steps_per_second(env, actions[name][:200])
 
-    def measure(name: str) -> Callable[[], float]:
-        return lambda: steps_per_second(envs[name], actions[name])
+    chunks = {name: np.array_split(a, max(1, len(a) // CHUNK)) for name, a in actions.items()}
+    turn = dict.fromkeys(envs, 0)
 
-    medians = interleaved({name: measure(name) for name in envs}, repeats)
+    def measure(name: str) -> Callable[[], float]:
+        def chunk() -> float:  # the next chunk of the env's actions, in a cycle
+            turn[name] += 1
+            return steps_per_second(envs[name], chunks[name][turn[name] % len(chunks[name])])
+
+        return chunk
+
+    medians = interleaved({name: measure(name) for name in envs}, repeats * ROUNDS)
     rows = []
     for name, rate in medians.items():
         bare = medians[name.split(" + ")[0]]
@@ -190,15 +210,23 @@ def vector_rows(config: sgreward.SGRConfig, repeats: int, steps: int) -> dict[st
         sensors=hopper_vector_sensors,
     )
 
-    def rate(envs: Any) -> float:
-        envs.reset(seed=0)
-        start = time.perf_counter()
-        for action in actions:
-            envs.step(action)
-        return vsteps * n_envs / (time.perf_counter() - start)
+    chunks = np.array_split(actions, max(1, vsteps * n_envs // CHUNK))
+    turn = {"bare": 0, "sgr": 0}
+    bare.reset(seed=0), wrapped.reset(seed=0)
 
-    rate(bare), rate(wrapped)  # warm
-    medians = interleaved({"bare": lambda: rate(bare), "sgr": lambda: rate(wrapped)}, repeats)
+    def rate(name: str, envs: Any) -> float:  # the next chunk, in a cycle (no resets:
+        turn[name] += 1  # the vector env resets its sub-envs itself)
+        chunk = chunks[turn[name] % len(chunks)]
+        start = time.perf_counter()
+        for action in chunk:
+            envs.step(action)
+        return len(chunk) * n_envs / (time.perf_counter() - start)
+
+    rate("bare", bare), rate("sgr", wrapped)  # warm
+    medians = interleaved(
+        {"bare": lambda: rate("bare", bare), "sgr": lambda: rate("sgr", wrapped)},
+        repeats * ROUNDS,
+    )
     per_env_step_us = (1 / medians["sgr"] - 1 / medians["bare"]) * 1e6
     return {
         "bare_env_steps_per_s": medians["bare"],

@@ -123,13 +123,19 @@ def observe_rows(
 ) -> bool:
     """Inputs of an open action (streaming): read ``block``, then Eqs. 1-12.
 
+    ``clipped`` ``(n_sensors,)`` holds the action's counts of inputs outside ``[min, max]``
+    so far; the block's are added to them.
+
     Returns:
-        False, the state untouched, if an input is refused.
+        False, the state and ``clipped`` untouched, if an input is refused.
     """
     rows = np.empty((block.shape[1], block.shape[0]))
-    if not read_rows(block, rules, rows, clipped):
+    counts = np.empty(block.shape[1], dtype=np.int64)
+    if not read_rows(block, rules, rows, counts):
         return False
     observe_block(st, rows, trace, svr, linear)
+    for j in range(counts.shape[0]):
+        clipped[j] += counts[j]
     return True
 
 

@@ -168,13 +168,13 @@ class RewardGenerator:
 
     def _bind(self) -> None:
         """The kernels this generator calls, bound to its argument types (:class:`Bound`)."""
-        self._evaluate, self._observe, self._begin = (
-            Bound(evaluate_packed), Bound(observe_packed), Bound(begin_packed),
+        self._evaluate, self._observe, self._begin, self._integrate = (
+            Bound(evaluate_packed), Bound(observe_packed), Bound(begin_packed), Bound(integrate_row)
         )  # fmt: skip
 
     def __getstate__(self) -> dict[str, object]:
         """Pickle and deepcopy without the buffers (views would come back as copies)."""
-        unpicklable = ("_packed", "_evaluate", "_observe", "_begin")
+        unpicklable = ("_packed", "_evaluate", "_observe", "_begin", "_integrate")
         return {k: v for k, v in self.__dict__.items() if k not in unpicklable}
 
     def __setstate__(self, data: dict[str, object]) -> None:
@@ -270,17 +270,15 @@ class RewardGenerator:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
         block = self._rules.as_block(readings, single=True)
         self.prepare(block.shape[0])
-        clipped = np.empty(self.n_sensors, dtype=np.int64)
         trace = self._trace(block.shape[0])
         accepted = self._observe(
-            *self._packed, self._state.scratch, block, self._rule_table, trace, clipped,
+            *self._packed, self._state.scratch, block, self._rule_table, trace, self._clipped,
             *self._switches,
         )  # fmt: skip
         if not accepted:
             if self._traces:
                 self._traces.pop()
             raise self._rules.refusal(readings, single=True)
-        self._clipped += clipped
 
     def end_action(self) -> ActionEvaluation:
         """Close the action and integrate its sensor evaluations (Eqs. 13-17).
@@ -300,7 +298,7 @@ class RewardGenerator:
             )
         st = self._state
         reward = (
-            integrate_row(self._method, self._params, st.m_e, st.active)
+            self._integrate(self._method, self._params, st.m_e, st.active)
             if self._method >= 0
             else 0.0
         )
@@ -356,11 +354,7 @@ class RewardGenerator:
         return reward
 
     def last_evaluation(self) -> ActionEvaluation:
-        """The evaluation of the last action :meth:`evaluate_reward` or evaluate_action ran.
-
-        Raises:
-            ActionStateError: Before any, or while a streaming action is open.
-        """
+        """The last finished action's evaluation (raises ActionStateError before one)."""
         if self._in_action or self._last_reward is None:
             raise ActionStateError("last_evaluation() needs a finished action before it")
         return self._result(self._last_reward, self._clipped.copy())
@@ -400,7 +394,8 @@ class RewardGenerator:
         """
         if self._in_action:
             raise ActionStateError("begin_episode() inside an action; call end_action() first")
-        begin_episode(self._state)
+        if self.delta_scope == "episode":  # else nothing to do (and a compiled call saved)
+            begin_episode(self._state)
 
     def reset(self) -> None:
         """Forget everything learned: thresholds, counters, histories, predictors."""
