@@ -112,9 +112,9 @@ def steps_per_second(env: gym.Env[Any, Any], actions: np.ndarray) -> float:
 def interleaved(variants: dict[str, Callable[[], float]], repeats: int) -> dict[str, float]:
     """The median of each variant's measure over ``repeats`` rounds, the variants in turn.
 
-    Short rounds, many of them: other work on the machine then slows every variant alike
-    (the medians of 30 rounds of 500 steps moved by about 1% between runs beside a busy
-    process, where 5 rounds of 3,000 steps moved by 10%).
+    Short rounds, many of them, so that other work on the machine slows every variant
+    alike (beside a busy process, three runs of 5 rounds of 3,000 steps gave the Hopper
+    ratios 0.65, 0.77 and 0.70).
     """
     runs: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(repeats):
