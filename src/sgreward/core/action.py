@@ -72,7 +72,7 @@ def read_rows(
     return True
 
 
-@jit
+@jit(inline=True)
 def evaluate_rows(
     st: GeneratorState,
     block: NDArray[np.float64],
@@ -111,7 +111,7 @@ def evaluate_rows(
     return True, integrate_row(method, params, st.m_e, st.active)
 
 
-@jit
+@jit(inline=True)
 def observe_rows(
     st: GeneratorState,
     block: NDArray[np.float64],

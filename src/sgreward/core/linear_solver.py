@@ -92,7 +92,10 @@ def _min_norm_solve(
     for i in range(size):
         for j in range(size):
             a[i, j] = gram[min(i, j), max(i, j)]
-    v = np.eye(size)
+    v = np.empty((size, size))  # the identity (np.eye would compile one more kernel)
+    for i in range(size):
+        for j in range(size):
+            v[i, j] = 1.0 if i == j else 0.0
     for _ in range(_MAX_SWEEPS):
         off = 0.0
         scale = 0.0

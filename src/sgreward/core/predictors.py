@@ -112,7 +112,7 @@ def training_pairs(stream: FloatArray, window: int) -> tuple[FloatArray, FloatAr
 
 
 # ---------------------------------------------------------------------- the kernels
-@jit(inline=True)
+@jit
 def fit_predictor(
     kind: int,
     scaled: NDArray[np.float64],
@@ -208,7 +208,35 @@ def predict_stream(
                 acc += coef[col] * ((stream[i + col] - lo) / span)
             out[first + i] = lo + span * (acc + intercept)
         return
-    # SVR: windows unlike the one before; the others copy its prediction (the same operations)
+    if svr is not None:  # noqa: SIM102  (numba prunes this branch only when nested)
+        if kind == _SVR:
+            _predict_svr_stream(
+                stream, window, lo, span, support, coef, index, n_terms, intercept, gamma,
+                out, first,
+            )  # fmt: skip
+
+
+@jit
+def _predict_svr_stream(
+    stream: NDArray[np.float64],
+    window: int,
+    lo: float,
+    span: float,
+    support: NDArray[np.float64],
+    coef: NDArray[np.float64],
+    index: NDArray[np.int64],
+    n_terms: int,
+    intercept: float,
+    gamma: float,
+    out: NDArray[np.float64],
+    first: int,
+) -> None:
+    """:func:`predict_stream` for the SVR: ``sum_q alpha_q exp(-gamma |w - sv_q|^2) + b``.
+
+    Windows unlike the one before are computed (in sample order); the others copy its
+    prediction (the same operations).
+    """
+    n_windows = stream.shape[0] - window + 1
     distinct = np.empty(n_windows, dtype=np.int64)
     repeat = np.zeros(n_windows, dtype=np.bool_)
     m = 0
@@ -227,14 +255,12 @@ def predict_stream(
     scaled = np.empty(stream.shape[0])
     for t in range(stream.shape[0]):
         scaled[t] = (stream[t] - lo) / span
-    values = np.zeros(m)
-    if svr is not None:  # noqa: SIM102  (numba prunes this branch only when nested)
-        if kind == _SVR:  # sum_q alpha_q exp(-gamma |w - sv_q|^2), in sample order
-            svt = np.empty((window, n_terms))  # the support vectors by column
-            for q in range(n_terms):
-                for col in range(window):
-                    svt[col, q] = support[index[q] + col]
-            rbf_expansion(scaled, distinct[:m], window, svt, coef, gamma, values)
+    values = np.empty(m)
+    svt = np.empty((window, n_terms))  # the support vectors by column
+    for q in range(n_terms):
+        for col in range(window):
+            svt[col, q] = support[index[q] + col]
+    rbf_expansion(scaled, distinct[:m], window, svt, coef, gamma, values)
     for k in range(m):
         out[first + distinct[k]] = lo + span * (values[k] + intercept)
     for i in range(1, n_windows):
