@@ -83,6 +83,7 @@ def evaluate_rows(
     clipped: IntArray,
     svr: bool | None,
     linear: bool | None,
+    own: bool | None,
 ) -> tuple[bool, float]:
     """One whole action: read ``block``, start the action, Eqs. 1-12, then ``M*``.
 
@@ -97,6 +98,7 @@ def evaluate_rows(
         clipped: Output ``(n_sensors,)``: inputs outside ``[min, max]`` per sensor.
         svr: The state's SVR switch (:func:`sgreward.core.state.switches`).
         linear: Its linear switch.
+        own: Its switch of predictors fitted on the action's own inputs.
 
     Returns:
         ``(accepted, M*)``: ``(False, nan)``, the state untouched, if an input is refused.
@@ -105,7 +107,7 @@ def evaluate_rows(
     if not read_rows(block, rules, rows, clipped):
         return False, math.nan
     begin_action(st, svr, linear)
-    observe_block(st, rows, trace, svr, linear)
+    observe_block(st, rows, trace, svr, linear, own)
     if method < 0:
         return True, math.nan
     return True, integrate_row(method, params, st.m_e, st.active)
@@ -120,6 +122,7 @@ def observe_rows(
     clipped: IntArray,
     svr: bool | None,
     linear: bool | None,
+    own: bool | None,
 ) -> bool:
     """Inputs of an open action (streaming): read ``block``, then Eqs. 1-12.
 
@@ -133,7 +136,7 @@ def observe_rows(
     counts = np.empty(block.shape[1], dtype=np.int64)
     if not read_rows(block, rules, rows, counts):
         return False
-    observe_block(st, rows, trace, svr, linear)
+    observe_block(st, rows, trace, svr, linear, own)
     for j in range(counts.shape[0]):
         clipped[j] += counts[j]
     return True
@@ -157,10 +160,11 @@ def evaluate_packed(
     clipped: IntArray,
     svr: bool | None,
     linear: bool | None,
+    own: bool | None,
 ) -> tuple[bool, float]:
     """:func:`evaluate_rows` on a packed state."""
     st = unpack(floats, ints, flags, layout, scratch)
-    return evaluate_rows(st, block, rules, trace, method, params, clipped, svr, linear)
+    return evaluate_rows(st, block, rules, trace, method, params, clipped, svr, linear, own)
 
 
 @jit
@@ -176,10 +180,11 @@ def observe_packed(
     clipped: IntArray,
     svr: bool | None,
     linear: bool | None,
+    own: bool | None,
 ) -> bool:
     """:func:`observe_rows` on a packed state."""
     st = unpack(floats, ints, flags, layout, scratch)
-    return observe_rows(st, block, rules, trace, clipped, svr, linear)
+    return observe_rows(st, block, rules, trace, clipped, svr, linear, own)
 
 
 @jit
@@ -212,6 +217,7 @@ def evaluate_envs(
     clipped: IntArray,
     svr: bool | None,
     linear: bool | None,
+    own: bool | None,
 ) -> int:
     """One action for each of several stacked generators (:func:`~.packed.stack`).
 
@@ -233,6 +239,7 @@ def evaluate_envs(
         clipped: Output ``(n_envs, n_sensors)``: inputs outside ``[min, max]``.
         svr: The SVR switch, over all envs.
         linear: The linear switch, over all envs.
+        own: The switch of predictors fitted on the action's own inputs, over all envs.
 
     Returns:
         -1, or the first env whose block holds a refused input.
@@ -248,7 +255,7 @@ def evaluate_envs(
             continue
         st = unpack(floats, ints, flags, layouts[e], scratch[e])
         begin_action(st, svr, linear)
-        observe_block(st, rows[e], trace, svr, linear)
+        observe_block(st, rows[e], trace, svr, linear, own)
         out[e, 0] = (
             integrate_row(methods[e], params[e], st.m_e, st.active) if methods[e] >= 0 else math.nan
         )

@@ -250,7 +250,7 @@ class RewardGenerator:
         """
         if self._in_action:
             raise ActionStateError("begin_action() called twice; call end_action() first")
-        self._begin(*self._packed, self._state.scratch, *self._switches)
+        self._begin(*self._packed, self._state.scratch, *self._switches[:2])
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces = [] if trace else None
         self._in_action = True

@@ -72,16 +72,25 @@ UNITS: tuple[str, ...] = ("range", "raw")
 KIND_CODES: dict[str, int] = {"svr": 0, "linear": 1, "last": 2}
 _SVR, _LINEAR, _LAST = 0, 1, 2
 
-#: The compile switches ``(svr, linear)`` of the kernels: ``None`` leaves that kind's code
-#: out of the compiled kernel (numba prunes a branch on a ``None`` argument before typing
-#: it), ``True`` compiles it in; a first call compiles only what it needs.
-KindSwitches = tuple[bool | None, bool | None]
+#: The compile switches ``(svr, linear, own)`` of the kernels: ``None`` leaves that code out
+#: of the compiled kernel (numba prunes a branch on a ``None`` argument before typing it),
+#: ``True`` compiles it in; a first call compiles only what it needs. ``svr`` and
+#: ``linear``: those predictor kinds; ``own``: predictors fitted on the action's own inputs
+#: (``fit_on = "action"``).
+KindSwitches = tuple[bool | None, bool | None, bool | None]
 
 
-def kind_switches(kinds: Iterable[int]) -> KindSwitches:
-    """The :data:`KindSwitches` for predictors of these :data:`KIND_CODES`."""
+def kind_switches(kinds: Iterable[int], own: bool = False) -> KindSwitches:
+    """The :data:`KindSwitches` for predictors of these :data:`KIND_CODES`.
+
+    ``own``: whether a predictor (not last-value) is fitted on the action's own inputs.
+    """
     codes = set(kinds)
-    return (True if _SVR in codes else None, True if _LINEAR in codes else None)
+    return (
+        True if _SVR in codes else None,
+        True if _LINEAR in codes else None,
+        True if own else None,
+    )
 
 
 #: Largest ``history``: the SVR solver holds a ``2 history x 2 history`` float32 matrix
@@ -342,7 +351,7 @@ class _KernelPredictor:
         gamma = SCALE if self.gamma == "scale" else float(self.gamma)
         self.intercept_, self.gamma_, n_terms = fit_predictor(
             self._kind, x, self.window, self.c, self.epsilon, gamma, self.ridge, coef, index,
-            *kind_switches([self._kind]),
+            *kind_switches([self._kind])[:2],
         )  # fmt: skip
         self.support_ = x
         self.coef_, self.index_ = coef[:n_terms].copy(), index[:n_terms].copy()

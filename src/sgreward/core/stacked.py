@@ -63,10 +63,7 @@ class StackedGenerators:
         self._fit_width = max(scratch_width(g._state.ipar, 0) for g in gens)  # a fit's
         self._evaluate = Bound(evaluate_envs)
         kinds = [g._switches for g in gens]
-        self._switches = (
-            True if any(k[0] for k in kinds) else None,
-            True if any(k[1] for k in kinds) else None,
-        )
+        self._switches = tuple(True if any(k[j] for k in kinds) else None for j in range(3))
 
     def evaluate(self, blocks: FloatArray, stepped: BoolArray) -> tuple[int, FloatArray, IntArray]:
         """One action for each env where ``stepped``.

@@ -232,8 +232,10 @@ def scaled_history(state: GeneratorState, i: int) -> FloatArray:
 
 
 def switches(state: GeneratorState) -> KindSwitches:
-    """The compile switches of the state's predictor kinds, for :func:`begin_action`."""
-    return kind_switches(state.ipar[:, _KIND].tolist())
+    """The compile switches of the state's predictors (the kernels' last arguments)."""
+    kind, fit_on = state.ipar[:, _KIND], state.ipar[:, _FIT_ON]
+    own = bool(((kind != KIND_LAST) & (fit_on == _FIT_ON_ACTION)).any())
+    return kind_switches(kind.tolist(), own)
 
 
 def empty_trace(n_sensors: int) -> FloatArray:
@@ -449,6 +451,7 @@ def observe_block(
     trace: FloatArray,
     svr: bool | None,
     linear: bool | None,
+    own: bool | None,
 ) -> None:
     """Eqs. 1-12 over a block of inputs of the open action, and the histories extended.
 
@@ -462,6 +465,7 @@ def observe_block(
             ``(n_sensors, 9, 0)`` for none.
         svr: The state's SVR switch (:func:`switches`).
         linear: Its linear switch.
+        own: Its switch of predictors fitted on the action's own inputs.
     """
     n_in = rows.shape[1]
     prediction = st.scratch[0, :n_in]
@@ -474,9 +478,12 @@ def observe_block(
         lo, span = st.par[i, _LO], st.par[i, _SPAN]
         prediction[:] = np.nan  # E_P = 1 where no prediction can be made
         slot = st.slot[i]
-        if kind != KIND_LAST and st.ipar[i, _FIT_ON] == _FIT_ON_ACTION:
-            _predict_from_the_action(st, i, x, prediction, svr, linear)
-        elif kind == KIND_LAST or slot >= 0:
+        fitted_on_action = False
+        if own is not None:  # noqa: SIM102  (numba prunes this branch only when nested)
+            if kind != KIND_LAST and st.ipar[i, _FIT_ON] == _FIT_ON_ACTION:
+                _predict_from_the_action(st, i, x, prediction, svr, linear)
+                fitted_on_action = True
+        if not fitted_on_action and (kind == KIND_LAST or slot >= 0):
             past = min(n, window)
             first = window - past  # the first input with a full window before it
             if first < n_in:

@@ -103,6 +103,7 @@ def _train(
     rec: RecorderArrays,
     svr: bool | None,
     linear: bool | None,
+    own: bool | None,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """The loop of ``run_one`` for an SGR design; ``q``, ``sgr`` and ``rec`` change in place.
 
@@ -134,7 +135,7 @@ def _train(
             terminated = nxt == loop.goal
             truncated = not terminated and steps >= loop.max_steps
             begin_action(sgr, svr, linear)  # SGRReward: generator.evaluate_action, mode "add"
-            observe_block(sgr, rows, trace, svr, linear)
+            observe_block(sgr, rows, trace, svr, linear, own)
             r_env = loop.step_reward + (loop.goal_reward if terminated else 0.0)
             reward = r_env + integrate_row(loop.integration, params, sgr.m_e, sgr.active)
             end = terminated or (truncated and loop.terminal_truncation)
