@@ -23,6 +23,7 @@ def warm_up() -> float:
     from sgreward.core.generator import RewardGenerator
     from sgreward.core.indicators import combine, magnitude, no_input, predictability
     from sgreward.core.predictors import LinearARPredictor, SVRPredictor, sliding_windows
+    from sgreward.core.stacked import StackedGenerators
     from sgreward.envs.path_grid import PathGridEnv
     from sgreward.experiment.compiled import train_sgr_compiled
 
@@ -38,10 +39,18 @@ def warm_up() -> float:
         env.reset(seed=0)
         agent = QLearningAgent(env.grid.n_rows * env.grid.n_cols, 4, np.random.default_rng(0))
         train_sgr_compiled(env, gen, agent, np.array([0.5]))
-    # the linear predictor (the Ant's config) and the estimators, each kind on its own
-    gen = RewardGenerator.from_config(config.with_predictor(kind="linear"))
+    # the linear predictor (the Ant's and an RL step's config): batch, streaming, stacked
+    linear = config.with_predictor(kind="linear")
+    gen = RewardGenerator.from_config(linear)
     for _ in range(7):
         gen.evaluate_action(block)
+    gen.evaluate_reward(block[0])
+    gen.begin_action()
+    gen.observe(block[0])
+    gen.end_action()
+    stacked = StackedGenerators([RewardGenerator.from_config(linear) for _ in range(2)])
+    stacked.evaluate(np.stack([block[:1], block[1:2]]), np.ones(2, dtype=np.bool_))
+    # and the estimators, each kind on its own
     stream = block[:, 0].copy()
     for predictor in (SVRPredictor(window=3), LinearARPredictor(window=3)):
         predictor.fit(stream).predict(sliding_windows(stream, 3))
