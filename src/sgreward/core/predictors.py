@@ -121,7 +121,7 @@ def training_pairs(stream: FloatArray, window: int) -> tuple[FloatArray, FloatAr
 
 
 # ---------------------------------------------------------------------- the kernels
-@jit
+@jit(inline=True)
 def fit_predictor(
     kind: int,
     scaled: NDArray[np.float64],
@@ -185,8 +185,8 @@ def predict_stream(
 
     ``out[first + i]`` is the predicted input after ``stream[i : i + L]``. Each window is
     scaled as ``(x - lo) / span`` and the prediction unscaled (with
-    ``lo = 0, span = 1`` the stream is used as it is). A window equal to the one before has
-    the same prediction (the same operations), so it is copied rather than recomputed.
+    ``lo = 0, span = 1`` the stream is used as it is). The SVR's are made by
+    :func:`_predict_svr_stream`.
 
     Args:
         kind: :data:`KIND_CODES` of the predictor.
