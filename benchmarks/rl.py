@@ -62,9 +62,11 @@ def hopper_sensors(obs: Any, info: dict[str, Any]) -> np.ndarray:
 
 def hopper_vector_sensors(obs: Any, infos: dict[str, Any]) -> np.ndarray:
     """:func:`hopper_sensors` of every sub-env: ``(num_envs, 4)``."""
-    return np.column_stack(
-        [obs[:, 0], np.abs(obs[:, 1]), np.abs(obs[:, 8:11]).max(axis=1), np.abs(obs[:, 5])]
-    )
+    size = np.abs(np.asarray(obs))
+    rows: np.ndarray = size[:, [0, 1, 8, 5]]  # a fresh array
+    rows[:, 0] = obs[:, 0]
+    rows[:, 2] = size[:, 8:11].max(axis=1)
+    return rows
 
 
 def healthy_log(steps: int, seed: int = 0) -> np.ndarray:

@@ -13,6 +13,7 @@ This module is the generator's friend: it reads and sets the generator's packed 
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Sequence
 
 import numpy as np
@@ -25,6 +26,8 @@ from sgreward.core.packed import PackedState, stack, views
 from sgreward.core.state import scratch_width
 
 __all__ = ["StackedGenerators"]
+
+_PACKED, _METHOD = operator.attrgetter("_packed"), operator.attrgetter("_method")
 
 
 class StackedGenerators:
@@ -40,6 +43,7 @@ class StackedGenerators:
         self._stacked: PackedState | None = None
         self._scratch = np.zeros((len(self.generators), 2, 0))
         self._evaluate = Bound(evaluate_envs)  # bound afresh at every restack
+        self.uncompiled = False  # set by _restack, from the generators' integrations
 
     @staticmethod
     def supports(generators: Sequence[object]) -> bool:
@@ -47,9 +51,12 @@ class StackedGenerators:
         return all(type(g) is RewardGenerator for g in generators)
 
     def _current(self) -> bool:
-        if len(self._parts) != len(self.generators):
-            return False
-        return all(g._packed is p for g, p in zip(self.generators, self._parts, strict=True))
+        """Whether the stack still holds every generator's state and integration."""
+        gens = self.generators
+        if len(self._parts) != len(gens):
+            return False  # (map and operator: C loops, 1 us for 16 generators, not 6)
+        same = all(map(operator.is_, map(_PACKED, gens), self._parts))
+        return same and list(map(_METHOD, gens)) == self._method_list
 
     def _restack(self) -> None:
         gens = self.generators
@@ -57,7 +64,10 @@ class StackedGenerators:
         for g, part in zip(gens, self._parts, strict=True):
             g._state, g._packed = views(g._state, part), part
         self._rules = np.stack([g._rule_table for g in gens])
-        self._methods = np.array([g._method for g in gens], dtype=np.int64)
+        self._method_list = [g._method for g in gens]
+        self._methods = np.array(self._method_list, dtype=np.int64)
+        # an integration without a kernel is stacked: its M* comes back NaN
+        self.uncompiled = bool((self._methods < 0).any())
         self._params = np.stack([g._params for g in gens])
         self._reach = max(g._reach for g in gens)  # scratch beyond the inputs
         self._fit_width = max(scratch_width(g._state.ipar, 0) for g in gens)  # a fit's
@@ -78,9 +88,7 @@ class StackedGenerators:
             ``out (n_envs, 1 + 2 n_sensors)`` (``M*``, ``M_E``, active flags; ``M*`` NaN
             for an integration without a kernel) and the out-of-range counts.
         """
-        if not self._current() or any(
-            g._method != m for g, m in zip(self.generators, self._methods, strict=True)
-        ):
+        if not self._current():
             self._restack()
         n_envs, n_in, n_sensors = blocks.shape
         need = max(n_in + self._reach, self._fit_width)

@@ -84,7 +84,6 @@ def batch_info(
         mask: Which envs were evaluated (the others' entries are 0).
         sensor_names: The sensors' names, in column order.
     """
-    keep = mask.astype(np.float64)
 
     def masked(values: Mapping[str, Any]) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -94,6 +93,18 @@ def batch_info(
         return out
 
     names = list(sensor_names)
+    if mask.all():  # every env stepped: nothing to mask; copies that share no memory
+        by_sensor, flags = evaluations.T.copy(), active.T.copy()
+        return masked(
+            {
+                "reward": sgr.copy(),
+                "evaluations": masked({n: by_sensor[j] for j, n in enumerate(names)}),
+                "active": masked({n: flags[j] for j, n in enumerate(names)}),
+                "env_reward": env_rewards.copy(),
+                "n_inputs": n_inputs.copy(),
+            }
+        )
+    keep = mask.astype(np.float64)
     return masked(
         {
             "reward": np.where(mask, sgr, 0.0),
@@ -413,7 +424,8 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
             raise SensorInputError(f"{self._where(refused)}: a reading was refused (a bug)")
         width = len(self.sensor_names)
         sgr = out[:, 0].copy()
-        for i in np.flatnonzero(stepped & np.isnan(sgr)):  # an integration without a kernel
+        uncompiled = np.flatnonzero(stepped & np.isnan(sgr)) if self._stack.uncompiled else ()
+        for i in uncompiled:  # an integration without a kernel
             gen = self.generators[i]
             sgr[i] = float(gen.integration(out[i, 1 : 1 + width], out[i, 1 + width :] > 0.5))  # type: ignore[attr-defined]
             out[i, 0] = sgr[i]
