@@ -127,3 +127,17 @@ def test_sgr_reward_builds_last_result_on_demand_as_evaluate_action_made_it():
         if terminated or truncated:
             env.reset()
             assert env.last_result is None
+
+
+def test_a_refused_observe_leaves_the_actions_reward_as_it_was():
+    """observe computes M* as the action stands; a refused input keeps the one before."""
+    gen, twin = generator(), generator()
+    rows = stream(30)
+    for k in range(0, 30, 3):
+        for g in (gen, twin):
+            g.begin_action()
+            g.observe(rows[k])
+            g.observe(rows[k + 1])
+        with pytest.raises(SensorInputError):
+            gen.observe(np.array([np.inf, 1.0, 1.0]))
+        assert gen.end_action().reward == twin.end_action().reward

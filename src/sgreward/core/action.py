@@ -119,27 +119,34 @@ def observe_rows(
     block: NDArray[np.float64],
     rules: NDArray[np.float64],
     trace: FloatArray,
+    method: int,
+    params: FloatArray,
     clipped: IntArray,
     svr: bool | None,
     linear: bool | None,
     own: bool | None,
-) -> bool:
-    """Inputs of an open action (streaming): read ``block``, then Eqs. 1-12.
+) -> tuple[bool, float]:
+    """Inputs of an open action (streaming): read ``block``, Eqs. 1-12, then ``M*`` so far.
 
     ``clipped`` ``(n_sensors,)`` holds the action's counts of inputs outside ``[min, max]``
-    so far; the block's are added to them.
+    so far; the block's are added to them. ``method`` and ``params`` as for
+    :func:`evaluate_rows`: ``M*`` of the action as it stands (its value at the last
+    input is the action's).
 
     Returns:
-        False, the state and ``clipped`` untouched, if an input is refused.
+        ``(accepted, M*)``: ``(False, nan)``, the state and ``clipped`` untouched, if an
+        input is refused.
     """
     rows = np.empty((block.shape[1], block.shape[0]))
     counts = np.empty(block.shape[1], dtype=np.int64)
     if not read_rows(block, rules, rows, counts):
-        return False
+        return False, math.nan
     observe_block(st, rows, trace, svr, linear, own)
     for j in range(counts.shape[0]):
         clipped[j] += counts[j]
-    return True
+    if method < 0:
+        return True, math.nan
+    return True, integrate_row(method, params, st.m_e, st.active)
 
 
 # ------------------------------------------------------------------ entry points
@@ -177,14 +184,16 @@ def observe_packed(
     block: NDArray[np.float64],
     rules: NDArray[np.float64],
     trace: FloatArray,
+    method: int,
+    params: FloatArray,
     clipped: IntArray,
     svr: bool | None,
     linear: bool | None,
     own: bool | None,
-) -> bool:
+) -> tuple[bool, float]:
     """:func:`observe_rows` on a packed state."""
     st = unpack(floats, ints, flags, layout, scratch)
-    return observe_rows(st, block, rules, trace, clipped, svr, linear, own)
+    return observe_rows(st, block, rules, trace, method, params, clipped, svr, linear, own)
 
 
 @jit

@@ -43,11 +43,7 @@ from sgreward.core import savefile
 from sgreward.core.action import begin_packed, evaluate_packed, observe_packed
 from sgreward.core.evaluation import ActionEvaluation, ActionTrace, SensorState, learned_state
 from sgreward.core.inputs import ReadingRules
-from sgreward.core.integration import (
-    Integration,
-    LogarithmicIntegration,
-    integrate_row,
-)
+from sgreward.core.integration import Integration, LogarithmicIntegration
 from sgreward.core.packed import pack
 from sgreward.core.sensor import TRACE_FIELDS, SensorSpec
 from sgreward.core.state import (
@@ -131,6 +127,7 @@ class RewardGenerator:
         self._clipped: IntArray = np.zeros(len(specs), dtype=np.int64)
         self._traces: list[FloatArray] | None = None
         self._last_reward: float | None = None
+        self._observed = 0.0
 
     @classmethod
     def from_config(cls, config: SGRConfig, integration: str | None = None) -> RewardGenerator:
@@ -168,13 +165,13 @@ class RewardGenerator:
 
     def _bind(self) -> None:
         """The kernels this generator calls, bound to its argument types (:class:`Bound`)."""
-        self._evaluate, self._observe, self._begin, self._integrate = (
-            Bound(evaluate_packed), Bound(observe_packed), Bound(begin_packed), Bound(integrate_row)
+        self._evaluate, self._observe, self._begin = (
+            Bound(evaluate_packed), Bound(observe_packed), Bound(begin_packed),
         )  # fmt: skip
 
     def __getstate__(self) -> dict[str, object]:
         """Pickle and deepcopy without the buffers (views would come back as copies)."""
-        unpicklable = ("_packed", "_evaluate", "_observe", "_begin", "_integrate")
+        unpicklable = ("_packed", "_evaluate", "_observe", "_begin")
         return {k: v for k, v in self.__dict__.items() if k not in unpicklable}
 
     def __setstate__(self, data: dict[str, object]) -> None:
@@ -271,14 +268,15 @@ class RewardGenerator:
         block = self._rules.as_block(readings, single=True)
         self.prepare(block.shape[0])
         trace = self._trace(block.shape[0])
-        accepted = self._observe(
-            *self._packed, self._state.scratch, block, self._rule_table, trace, self._clipped,
-            *self._switches,
+        accepted, reward = self._observe(
+            *self._packed, self._state.scratch, block, self._rule_table, trace, self._method,
+            self._params, self._clipped, *self._switches,
         )  # fmt: skip
         if not accepted:
             if self._traces:
                 self._traces.pop()
             raise self._rules.refusal(readings, single=True)
+        self._observed = reward  # M* of the action so far
 
     def end_action(self) -> ActionEvaluation:
         """Close the action and integrate its sensor evaluations (Eqs. 13-17).
@@ -296,12 +294,7 @@ class RewardGenerator:
                 "end_action() called before any observe(); an action needs at least one "
                 "input (the action stays open)"
             )
-        st = self._state
-        reward = (
-            self._integrate(self._method, self._params, st.m_e, st.active)
-            if self._method >= 0
-            else 0.0
-        )
+        reward = self._observed if self._method >= 0 else 0.0  # M* at the last input
         result = self._result(reward, self._clipped.copy())
         self._last_reward = reward
         self._in_action = False
