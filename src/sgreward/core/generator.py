@@ -265,9 +265,8 @@ class RewardGenerator:
         """
         if not self._in_action:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
-        block = self._rules.as_block(readings, single=True)
-        self.prepare(block.shape[0])
-        trace = self._trace(block.shape[0])
+        block = self._rules.as_block(readings, single=True)  # one input: scratch has room
+        trace = self._no_trace if self._traces is None else self._trace(1)
         accepted, reward = self._observe(
             *self._packed, self._state.scratch, block, self._rule_table, trace, self._method,
             self._params, self._clipped, *self._switches,
