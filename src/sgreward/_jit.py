@@ -92,7 +92,7 @@ def _announce_compiling() -> None:
 
     print(
         "sgreward: compiling the numba kernels this call needs (once per install and "
-        "machine: 20-35 s for a first action, 30-35 s for a first reproduction on 2 cores, "
+        "machine: 19-28 s for a first action, 30-35 s for a first reproduction on 2 cores, "
         "as benchmarks/rl.py and make bench measure them; later runs "
         "load them from numba's cache; `sgreward compile` builds all of them)",
         file=sys.stderr,
