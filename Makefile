@@ -11,7 +11,7 @@ LOCK   ?= requirements/test-lock.txt
 CONSTRAIN := $(if $(LOCK),-c $(LOCK))
 EXTRAS := test,sb3,mujoco,dask,optuna,docs,ros
 
-.PHONY: help install test test-fast test-latest lock lint typecheck pytest reproduce search bench bench-rl skab sweeps paper-calibrated ant-config demo-ant clean
+.PHONY: help install test test-fast test-e2e test-latest lock lint typecheck pytest reproduce search bench bench-rl skab sweeps paper-calibrated ant-config demo-ant clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -43,8 +43,11 @@ XDIST  := -n 2 --dist loadfile
 pytest: $(VENV)/.installed-test  ## the test suite alone, on both cores
 	$(BIN)/python -m pytest -q $(XDIST)
 
-test-fast: $(VENV)/.installed-test  ## the inner loop: pytest without the slow (subprocess, cold-compile, wheel) tests
-	$(BIN)/python -m pytest -q $(XDIST) -m "not slow"
+test-fast: $(VENV)/.installed-test  ## the inner loop: pytest without tests/e2e (subprocess, cold-compile, kill-and-resume, wheel)
+	$(BIN)/python -m pytest -q $(XDIST) -m "not slow" --ignore=tests/e2e
+
+test-e2e: $(VENV)/.installed-test  ## tests/e2e alone: the slow tests (subprocesses, cold compiles, kill-and-resume, the wheel)
+	$(BIN)/python -m pytest -q $(XDIST) -m slow tests/e2e
 
 test: lint typecheck docs pytest  ## everything CI runs: ruff, mypy, the docs, pytest
 

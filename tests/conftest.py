@@ -1,26 +1,25 @@
-"""Shared helpers for the test suite, and the suite's fixed Hypothesis profiles.
+"""The suite's hooks and fixtures: Hypothesis profiles, the slow marker, the warm-up.
 
 Profiles (select with ``HYPOTHESIS_PROFILE=dev``): ``ci``, the default, is deterministic
 (``derandomize=True``: the same examples on every run and machine, no example database,
 no deadline, since a first example may include numba compiling); ``dev`` draws more and
 random examples to hunt for new counterexamples. The numba kernels are compiled once
 before any test runs (:func:`pytest_sessionstart`), so no test's time includes compiling.
+
+Tests mirror the package (``tests/core``, ``tests/gym``, ...); every test under ``tests/e2e``
+(subprocesses, cold compiles, kill-and-resume, the wheel) is marked ``slow`` by
+:func:`pytest_collection_modifyitems`, and only those: ``make test-fast`` skips the folder.
+Shared helpers live in ``tests/_support`` (``from _support import ...``).
 """
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
 import importlib.util
 import os
-import signal
 import sys
-from collections.abc import Iterator
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
@@ -39,8 +38,32 @@ settings.register_profile("dev", deadline=None, max_examples=1000)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
+TESTS = Path(__file__).resolve().parent
+E2E = TESTS / "e2e"
+
+# tests/ is on sys.path (pytest's prepend mode puts a root conftest's folder there), so a
+# folder of it would be found as a namespace package by a library probing for a package that
+# is not installed: SB3 probes for the old ``gym``, and tests/gym is the suite's folder of
+# sgreward.gym. Outside the suite that import fails; make it fail here too.
+_gym = importlib.util.find_spec("gym")
+if (
+    _gym is not None
+    and _gym.origin is None
+    and _gym.submodule_search_locations is not None
+    and all(Path(p).resolve().parent == TESTS for p in _gym.submodule_search_locations)
+):
+    sys.modules["gym"] = None  # type: ignore[assignment]
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark every test under tests/e2e ``slow`` (the folder is the marker)."""
+    for item in items:
+        if E2E in item.path.parents:
+            item.add_marker(pytest.mark.slow)
+
+
 def pytest_terminal_summary(terminalreporter: Any) -> None:
-    """Print the fuzz suite's case count (tests/test_fuzz.py), when it ran."""
+    """Print the fuzz suite's case count (tests/fuzz/test_fuzz.py), when it ran."""
     fuzz = sys.modules.get("test_fuzz")
     counts = getattr(fuzz, "COUNTS", None)
     if counts:
@@ -55,99 +78,6 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     warm_up()
 
 
-def assert_state_equal(a: Any, b: Any, path: str = "state") -> None:
-    """Deep equality of nested dicts, arrays and plain objects (predictors)."""
-    if isinstance(a, dict):
-        assert isinstance(b, dict), path
-        assert a.keys() == b.keys(), path
-        for key in a:
-            assert_state_equal(a[key], b[key], f"{path}.{key}")
-    elif isinstance(a, tuple | list):
-        assert type(a) is type(b), path
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            assert_state_equal(x, y, f"{path}[{i}]")
-    elif isinstance(a, np.ndarray):
-        assert isinstance(b, np.ndarray), path
-        assert a.shape == b.shape, path
-        assert np.array_equal(a, b, equal_nan=True), path
-    elif hasattr(a, "__dict__") and not isinstance(a, type):
-        assert type(a) is type(b), path
-        assert_state_equal(vars(a), vars(b), path)
-    else:
-        assert a == b, f"{path}: {a!r} != {b!r}"
-
-
-def random_blocks(
-    rng: np.random.Generator, n_actions: int, n_inputs: int = 100
-) -> list[np.ndarray]:
-    """Blocks like the paper's: two halves of piecewise levels, noise, occasional zeros."""
-    blocks = []
-    for _ in range(n_actions):
-        half = n_inputs // 2
-        vib = np.concatenate(
-            [
-                rng.choice([2.0, 8.0]) + 0.5 * rng.uniform(-1, 1, half),
-                rng.choice([2.0, 8.0]) + 0.5 * rng.uniform(-1, 1, n_inputs - half),
-            ]
-        )
-        temp = np.concatenate(
-            [
-                np.full(half, rng.choice([20.0, 70.0])),
-                np.full(n_inputs - half, rng.choice([20.0, 70.0])),
-            ]
-        )
-        coll = np.zeros(n_inputs)
-        if rng.random() < 0.3:
-            coll[half:] = 1.0
-        if rng.random() < 0.2:  # a dropped-out vibration sensor reads 0
-            vib[rng.integers(0, n_inputs) :] = 0.0
-        blocks.append(np.column_stack([vib, temp, coll]))
-    return blocks
-
-
-#: The examples folder (scripts loaded as modules by :func:`load_example`).
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-
-
-def load_example(name: str) -> ModuleType:
-    """``examples/<name>.py`` as a module (registered in ``sys.modules`` under ``name``)."""
-    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def linear_base() -> sgreward.SGRConfig:
-    """The paper's config with the cheap linear predictor (its default settings), for tests
-    of many actions."""
-    base = sgreward.paper_config()
-    sensors = tuple(
-        dataclasses.replace(s, predictor=sgreward.PredictorSpec(kind="linear"))
-        for s in base.sensors
-    )
-    return base.replace(sensors=sensors)
-
-
 @pytest.fixture
 def paper_config() -> sgreward.SGRConfig:
     return sgreward.paper_config()
-
-
-@contextlib.contextmanager
-def within(seconds: int, what: str = "a hang") -> Iterator[None]:
-    """Fail (instead of hanging the suite) if the block takes longer than ``seconds``."""
-
-    def expire(signum: int, frame: Any) -> None:
-        raise AssertionError(f"still running after {seconds} s ({what})")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)

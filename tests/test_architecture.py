@@ -4,11 +4,7 @@ from __future__ import annotations
 
 import ast
 import importlib
-import os
 import re
-import shutil
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -18,7 +14,6 @@ import sgreward
 from sgreward._jit import KERNEL_MODULES
 
 PACKAGE = Path(sgreward.__file__).resolve().parent
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _modules() -> dict[str, Path]:
@@ -146,50 +141,6 @@ def test_the_deprecated_names_are_gone() -> None:
         assert "DeprecationWarning" not in path.read_text(), path
 
 
-_PROBE = """
-import numpy as np
-from sgreward import RewardGenerator, paper_config
-from sgreward.agents.qlearning import QLearningAgent
-from sgreward.envs.path_grid import PathGridEnv
-from sgreward.experiment.compiled import train_sgr_compiled
-
-env = PathGridEnv(max_steps=30)
-env.reset(seed=0)
-gen = RewardGenerator.from_config(paper_config())
-agent = QLearningAgent(63, 4, np.random.default_rng(0))
-_, returns = train_sgr_compiled(env, gen, agent, np.full(3, 0.5))
-print(repr(float(returns.sum())))
-"""
-
-
-@pytest.mark.slow
-def test_an_edited_kernel_reaches_the_compiled_loop(tmp_path):
-    """Change Eq. 12 in a copy of the package: the compiled loop must run the new equation.
-
-    numba alone would keep the loop's cached machine code, built with the old Eq. 12
-    (its cache follows the loop's own file only); sgreward's cache key hashes every
-    kernel module (``sgreward._jit``).
-    """
-    src = tmp_path / "src"
-    shutil.copytree(PACKAGE, src / "sgreward", ignore=shutil.ignore_patterns("__pycache__"))
-    env = {**os.environ, "PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-
-    def run() -> str:
-        out = subprocess.run(
-            [sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env, check=True
-        )
-        return out.stdout.strip()
-
-    before = run()
-    assert run() == before  # from the cache, the same
-    sensor = src / "sgreward" / "core" / "sensor.py"
-    text = sensor.read_text()
-    eq12 = "m_e = m_e + gamma_e * (e - m_e)  # Eq. 12"
-    assert eq12 in text
-    sensor.write_text(text.replace(eq12, "m_e = m_e + 0.5 * gamma_e * (e - m_e)  # Eq. 12"))
-    assert run() != before
-
-
 def test_no_module_of_testing_is_imported_by_the_package():
     modules = _modules()
     offenders = []
@@ -267,51 +218,3 @@ def test_public_api_is_generated_from_one_table_and_small():
         for alias in sub.names
     }
     assert typed == set(api)
-
-
-USER_CODE = """\
-import numpy as np
-
-import sgreward
-from sgreward import RewardGenerator, WeightedAverageIntegration, paper_config
-from sgreward.envs import PathGridEnv, named_map
-from sgreward.experiment import ExperimentSettings, run_experiment
-from sgreward.gym import SGRReward, SGRVectorReward
-from sgreward.replay import LogReplay, evaluate_log
-from sgreward.sweep import load_sweep, run_sweep
-
-gen: RewardGenerator = RewardGenerator(paper_config().sensors, WeightedAverageIntegration())
-reward: float = gen.evaluate_action(np.zeros((100, 3))).reward
-other: sgreward.SGRGenerator = sgreward.make_generator(sgreward.load_config("c.toml"))
-names = [PathGridEnv, named_map, ExperimentSettings, run_experiment, SGRReward]
-names += [SGRVectorReward, LogReplay, evaluate_log, load_sweep, run_sweep]
-"""
-
-
-def test_user_code_type_checks_against_the_public_api_under_mypy_strict(tmp_path):
-    """py.typed is a promise: the names a user imports are visible to mypy --strict (the
-    top-level ones are generated at run time, so they are re-exported as ``X as X``)."""
-    pytest.importorskip("mypy")
-    user = tmp_path / "user.py"
-    user.write_text(USER_CODE)
-    # The project's mypy settings and cache (`make typecheck` fills it first in `make test`),
-    # in a subprocess: mypy raises the interpreter's recursion limit, which other tests need.
-    config, cache = str(ROOT / "pyproject.toml"), str(ROOT / ".mypy_cache")
-    cmd = [sys.executable, "-m", "mypy", "--config-file", config, "--cache-dir", cache, str(user)]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
-    assert done.returncode == 0, done.stdout + done.stderr
-
-
-def test_import_sgreward_registers_the_envs_without_mujoco_or_torch():
-    code = (
-        "import sys, sgreward, gymnasium\n"
-        "print(sorted(m for m in ('mujoco', 'torch', 'sgreward.envs.mujoco', "
-        "'sgreward.envs.path_grid') if m in sys.modules))\n"
-        "print('sgreward/PathGrid-v0' in gymnasium.registry, "
-        "'sgreward/SensorAnt-v0' in gymnasium.registry)\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True
-    ).stdout.split("\n")
-    assert out[0] == "[]"
-    assert out[1] == "True True"

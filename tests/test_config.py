@@ -2,12 +2,31 @@
 
 from __future__ import annotations
 
+import dataclasses
+import tomllib
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import sgreward
-from sgreward import ConfigError, RewardGenerator, dump_config, load_config
+import sgreward.envs
+from sgreward import (
+    ConfigError,
+    MapError,
+    RewardGenerator,
+    dump_config,
+    load_config,
+    paper_config,
+    registry,
+)
+from sgreward.config import config_from_dict
+from sgreward.experiment.settings import (
+    Interpretation,
+    readings_from_dict,
+    readings_toml,
+)
 
 PAPER = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
 
@@ -170,3 +189,64 @@ def test_gamma_e_variant_differs_from_the_paper_only_in_gamma_e():
     assert variant.gamma_e == 0.005
     paper = sgreward.paper_config()
     assert variant.replace(gamma_e=paper.gamma_e) == paper
+
+
+def test_a_sensor_named_with_a_newline_is_refused_clearly_in_a_config():
+    raw = tomllib.loads(dump_config(paper_config()))
+    raw["sensor"][0]["name"] = "a\nb"
+    with pytest.raises(ConfigError, match=r"sensor 'a\\nb': name 'a\\nb' must be printable"):
+        config_from_dict(raw)
+
+
+_names = st.text(st.characters(blacklist_categories=("Cs",)), min_size=1, max_size=12).filter(
+    lambda s: s.isprintable() and s.strip()
+)
+
+
+_floats = st.floats(min_value=0.001, max_value=1e3, allow_nan=False)
+
+
+@st.composite
+def _configs(draw):  # type: ignore[no-untyped-def]
+    base = paper_config()
+    names = draw(st.lists(_names, min_size=1, max_size=3, unique=True))
+    sensors = []
+    for i, name in enumerate(names):
+        spec = base.sensors[i % len(base.sensors)]
+        sensors.append(dataclasses.replace(spec, name=name, s=draw(_floats), k=draw(_floats)))
+    rho = draw(st.floats(min_value=1e-3, max_value=1e3))
+    return base.replace(
+        sensors=tuple(sensors),
+        gamma_e=draw(st.floats(min_value=1e-6, max_value=1.0, exclude_min=False)),
+        integration=draw(st.sampled_from(registry.BUILTIN_INTEGRATIONS)),
+        logarithmic=dataclasses.replace(base.logarithmic, rho=rho),
+        delta_update=draw(st.sampled_from(("input", "action"))),
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(_configs(), st.sampled_from(("paper", "minimal", 'odd "name"\\.txt', "ü map")))
+def test_every_config_the_package_writes_reads_back_equal(config, map_name):
+    assert config_from_dict(tomllib.loads(dump_config(config))) == config
+    readings = Interpretation(map=map_name, truncation="terminal")
+    assert readings_from_dict(tomllib.loads(readings_toml(readings))["experiment"]) == readings
+    # the results folder's config.toml: both in one document
+    doc = tomllib.loads(dump_config(config) + "\n" + readings_toml(readings))
+    assert config_from_dict(doc) == config
+    assert readings_from_dict(doc["experiment"]) == readings
+
+
+CONFIG = sgreward.paper_config()
+
+
+def test_a_utf8_byte_order_mark_is_accepted_in_configs_and_maps(tmp_path):
+    config = tmp_path / "bom.toml"
+    config.write_bytes(b"\xef\xbb\xbf" + sgreward.dump_config(CONFIG).encode())
+    assert sgreward.load_config(config) == CONFIG
+    grid = tmp_path / "bom.txt"
+    grid.write_bytes(b"\xef\xbb\xbfS . G\n")
+    assert sgreward.envs.load_map(grid).shape == (1, 3)
+    latin = tmp_path / "latin.txt"
+    latin.write_bytes(b"S . G \xe9\n")
+    with pytest.raises(MapError, match=r"latin\.txt: line 1, column 7: byte 0xe9"):
+        sgreward.envs.load_map(latin)

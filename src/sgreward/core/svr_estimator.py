@@ -4,7 +4,7 @@
 problems (95 samples of 5 features). :func:`fit_rbf_svr` runs the compiled transcription of
 libsvm's solver in :mod:`sgreward.core.svr_solver` instead, with ``SVR``'s defaults (``tol = 1e-3``,
 shrinking) and ``gamma="scale"`` computed as scikit-learn computes it; the tests compare it
-with ``SVR`` on 400 problems (``tests/test_engines.py``). :func:`fit_svr_stream` is the fit
+with ``SVR`` on 400 problems (``tests/engines/test_engines.py``). :func:`fit_svr_stream` is the fit
 every engine path runs (the generator step of :mod:`sgreward.core.state`).
 """
 

@@ -7,8 +7,8 @@ The paper's predictor (Eqs. 5-6) is refitted at every action on about a hundred
 the same second-order working-set selection (WSS 3), the same shrinking heuristic, the same
 single-precision kernel entries (``Qfloat``), the same ``rho`` and the same ``max_iter``.
 It follows libsvm's iterates step by step, so it returns ``SVR(kernel="rbf")``'s solution,
-not merely another solution within the tolerance (``tests/test_engines.py`` and
-``tests/test_svr.py`` compare them on 900 problems).
+not merely another solution within the tolerance (``tests/engines/test_engines.py`` and
+``tests/core/test_svr.py`` compare them on 900 problems).
 
 What differs is only how the work is done, for problems this small:
 

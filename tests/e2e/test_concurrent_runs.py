@@ -1,0 +1,243 @@
+"""Two runs on one output folder: one is refused at once, never both write."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from _support import within as _within
+from sgreward import (
+    ConfigError,
+    dump_config,
+    paper_config,
+)
+from sgreward._io import LOCK_NAME, folder_lock, output_folder
+from sgreward.cli import main
+from sgreward.sweep.search import load_search, run_search
+
+optuna = pytest.importorskip("optuna")
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+
+TOY = """
+[search]
+trials = 2
+seeds = 1
+confirm_seeds = 1
+confirm_top = 0
+sampler_seed = 5
+
+[settings]
+trials = 4
+max_steps = 20
+probes = 2
+
+[space]
+delta_scope = ["run", "episode"]
+"""
+
+
+def within(seconds: int) -> contextlib.AbstractContextManager[None]:
+    """:func:`conftest.within`, for a loop that might never end."""
+    return _within(seconds, "a loop that never ends")
+
+
+def _file(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _refused(run: Any) -> str:
+    with within(120), pytest.raises(ConfigError) as info:
+        run()
+    text = str(info.value)
+    assert "\n" not in text
+    return text
+
+
+# ------------------------------------------------------------------ 7: the folder's lock
+def test_a_second_search_on_a_folder_in_use_is_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = textwrap.dedent(
+        f"""
+        import sys
+        from pathlib import Path
+        from sgreward._io import folder_lock
+        with folder_lock(Path({str(out)!r})):
+            print("held", flush=True)
+            sys.stdin.read()
+        """
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", holder], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "held"
+        spec = load_search(_file(tmp_path, "toy.toml", TOY))
+        text = _refused(lambda: run_search(spec, out, jobs=1, progress=False))
+        assert "in use by another run" in text
+        assert not (out / "study.sqlite3").exists()  # refused before the study was touched
+        argv = ["search", str(tmp_path / "toy.toml"), "--out", str(out), "--jobs", "1"]
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "in use by another run" in err
+        assert err.count("\n") == 1
+    finally:
+        proc.communicate("", timeout=60)
+
+
+# ------------------------------------------------------------------ locks
+def test_an_out_folder_in_use_is_refused_at_once(tmp_path):
+    """Old code: nothing stopped a second run on the same folder."""
+    out = tmp_path / "out"
+    with output_folder(out):
+        assert (out / LOCK_NAME).exists()
+        holder = subprocess.run(
+            [sys.executable, "-c",
+             "import sys; from pathlib import Path; from sgreward._io import output_folder\n"
+             "from sgreward.errors import ConfigError\n"
+             "try:\n    with output_folder(Path(sys.argv[1])): pass\n"
+             "except ConfigError as e:\n    print(e); sys.exit(3)\n",
+             str(out)],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert holder.returncode == 3, holder.stderr
+        assert "in use by another run" in holder.stdout
+        assert f"process {os.getpid()}" in holder.stdout
+        with output_folder(out):  # the same process may nest
+            pass
+    assert not (out / LOCK_NAME).exists()  # released and removed
+    with output_folder(out):  # free again
+        pass
+
+
+NAMES = ("vibration", "temperature", "collision")
+
+
+def _rows(n: int, seed: int = 3) -> list[list[str]]:
+    rng = np.random.default_rng(seed)
+    return [
+        [f"{0.02 * i:.2f}", "ok", f"{rng.uniform(1, 9):.3f}", f"{rng.uniform(20, 70):.3f}", "0"]
+        for i in range(n)
+    ]
+
+
+def _write(path: Path, rows: list[list[str]], raw: dict[int, str] | None = None) -> Path:
+    """A log of ``rows``; ``raw[i]`` replaces data row ``i`` by a literal line."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["time", "note", *NAMES])
+    for i, row in enumerate(rows):
+        if raw and i in raw:
+            buf.write(raw[i] + "\n")
+        else:
+            w.writerow(row)
+    path.write_text(buf.getvalue(), encoding="utf-8")
+    return path
+
+
+@pytest.fixture
+def config_file(tmp_path: Path) -> Path:
+    path = tmp_path / "paper.toml"
+    path.write_text(dump_config(paper_config()), encoding="utf-8")
+    return path
+
+
+def test_two_evaluates_on_one_out_do_not_both_write(tmp_path, config_file):
+    """Old code: both runs wrote into one folder."""
+    log = _write(tmp_path / "log.csv", _rows(50))
+    out = tmp_path / "out"
+    argv = ["evaluate", str(log), "--config", str(config_file), "--inputs-per-action", "5"]
+    with output_folder(out):
+        assert main([*argv, "--out", str(out), "--no-plot"]) == 0  # the same process nests
+    with folder_lock(out):
+        child = subprocess.run(
+            [sys.executable, "-m", "sgreward", *argv, "--out", str(out), "--no-plot"],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+    assert child.returncode == 2
+    assert child.stderr.count("\n") == 1, child.stderr
+    assert "in use by another run" in child.stderr
+
+
+def _one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+# ------------------------------------------------------------------ locks
+def test_two_sweeps_on_one_out_never_both_succeed(tmp_path):
+    """Old code: 3 of 12 times both exited 0 and the first's results were gone."""
+    first = _write_sweep(tmp_path, trials=60, values="[0.01, 0.02]", name="first")
+    second = _write_sweep(tmp_path, trials=60, values="[0.03, 0.04]", name="second")
+    out = tmp_path / "out"
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "sgreward",
+                "sweep",
+                str(f),
+                "--out",
+                str(out),
+                "--jobs",
+                "1",
+                "--no-progress",
+                "--no-plots",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for f in (first, second)
+    ]
+    results = [p.communicate(timeout=600) for p in procs]
+    codes = [p.returncode for p in procs]
+    assert sorted(codes) == [0, 2], results
+    winner = (first, second)[codes.index(0)]
+    loser_err = results[codes.index(2)][1]
+    line = _one_line(loser_err)
+    assert "in use by another run" in line or "different sweep" in line
+    assert (out / "sweep.toml").read_bytes() == winner.read_bytes()
+    rows = (out / "results.csv").read_text().splitlines()
+    gammas = {r.split(",")[2] for r in rows[1:]}
+    assert gammas == ({"0.01", "0.02"} if winner == first else {"0.03", "0.04"})
+
+
+TINY_VARY = """
+[sweep]
+seeds = 2
+methods = ["Manual2", "PropSGR"]
+
+[settings]
+trials = {trials}
+probes = 3
+
+[vary]
+gamma_e = {values}
+"""
+
+
+def _write_sweep(
+    tmp_path: Path, trials: int = 40, values: str = "[0.01, 0.02]", name: str = "t"
+) -> Path:
+    path = tmp_path / f"{name}.toml"
+    path.write_text(TINY_VARY.format(trials=trials, values=values))
+    return path
