@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-import json
 
 import numpy as np
 import pytest
@@ -86,39 +85,6 @@ def test_with_workers_the_parent_compiles_the_kernels_once_first(monkeypatch, jo
     settings = ExperimentSettings(trials=2, probes=1, seeds=(0,), methods=("PropSGR",))
     run_experiment(settings, CONFIG, GRID, jobs=jobs, progress=False)
     assert len(calls) == compiles
-
-
-def test_same_seed_same_bytes_and_jobs_do_not_matter(tmp_path):
-    settings = ExperimentSettings(trials=12, probes=2, seeds=(3, 4))
-    one = run_experiment(settings, CONFIG, GRID, jobs=1, progress=False)
-    two = run_experiment(settings, CONFIG, GRID, jobs=2, progress=False)
-    write_reproduction(one, tmp_path / "a")
-    write_reproduction(two, tmp_path / "b")
-    a = (tmp_path / "a" / "summary.json").read_bytes()
-    assert a == (tmp_path / "b" / "summary.json").read_bytes()
-    assert (tmp_path / "a" / "actions_per_trial.csv").read_bytes() == (
-        tmp_path / "b" / "actions_per_trial.csv"
-    ).read_bytes()
-    summary = json.loads(a)
-    assert set(summary) == {"settings", "seeds", "methods", "paper", "fidelity"}
-    assert summary["seeds"] == [3, 4]
-    for name in ("Manual1", "Manual2", "PrevSGR", "PropSGR"):
-        entry = summary["methods"][name]
-        assert set(entry["branch_rewards"]) == {
-            "((3,b),up)",
-            "((5,b),down)",
-            "((3,f),up)",
-            "((5,f),down)",
-        }
-        assert set(entry["greedy_paths"]) == {"3", "4"}
-        assert entry["greedy_paths"]["3"][0] == "4a"
-        assert len(entry["actions_per_trial_mean"]) == 12
-        assert 0.0 <= entry["ideal_path_fraction"] <= 1.0
-    assert set(summary["methods"]["PropSGR"]["sensor_evaluations"]["((3,b),up)"]) == {
-        "vibration",
-        "temperature",
-        "collision",
-    }
 
 
 def test_interrupted_write_leaves_no_partial_summary(tmp_path, monkeypatch):

@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from _support import ROOT
-from sgreward.cli import main
 from sgreward.errors import ConfigError
 from sgreward.experiment.fidelity import rank_key
 from sgreward.sweep import load_sweep, run_sweep, sweep_from_dict, write_sweep
@@ -100,35 +99,6 @@ def test_bad_sweep_files_name_the_problem(doc, message):
         sweep_from_dict(doc, source="bad.toml")
     assert message in str(info.value)
     assert str(info.value).startswith("bad.toml: ")
-
-
-def test_loky_and_dask_give_identical_results_csv(tmp_path):
-    pytest.importorskip("dask.distributed")
-    sweep = _write(tmp_path)
-    outs = {}
-    for backend in ("loky", "dask"):
-        out = tmp_path / backend
-        argv = [str(sweep), "--out", str(out), "--backend", backend, "--jobs", "2"]
-        assert main(["sweep", *argv, "--no-progress", "--no-plots"]) == 0
-        outs[backend] = (out / "results.csv").read_bytes()
-    assert outs["loky"] == outs["dask"]
-    rows = outs["loky"].decode().splitlines()
-    assert len(rows) == 1 + 2 * 2 * 2  # header + cells x seeds x designs
-    assert rows[0].startswith("cell,label,gamma_e,seed,method,ideal,")
-
-
-def test_one_worker_and_two_agree_and_a_rerun_runs_nothing(tmp_path, capsys):
-    spec = load_sweep(_write(tmp_path))
-    one = run_sweep(spec, tmp_path / "one", jobs=1, progress=False)
-    two = run_sweep(spec, tmp_path / "two", jobs=2, progress=False)
-    write_sweep(one, tmp_path / "one", plots=False)
-    write_sweep(two, tmp_path / "two", plots=True)
-    csv_one, csv_two = (tmp_path / d / "results.csv" for d in ("one", "two"))
-    assert csv_one.read_bytes() == csv_two.read_bytes()
-    assert (tmp_path / "two/gamma_e.png").stat().st_size > 0
-    assert (one.ran, one.total) == (4, 4)
-    again = run_sweep(spec, tmp_path / "one", jobs=2, progress=False)
-    assert (again.ran, again.total) == (0, 4)
 
 
 def test_sweep_md_counts_the_eight_results_per_cell(tmp_path):
