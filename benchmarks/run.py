@@ -40,7 +40,7 @@ import numpy as np
 
 import sgreward
 from sgreward import PredictorSpec, RewardGenerator, SensorSpec
-from sgreward.engines.reference import ReferenceGenerator
+from sgreward.engines._reference import ReferenceGenerator
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_one
 
@@ -78,7 +78,7 @@ def goal1_svr(n: int = 400, rounds: int = 7) -> dict[str, float]:
     from sklearn.svm import SVR
 
     from sgreward.core.predictors import training_pairs
-    from sgreward.core.svr_estimator import SCALE, fit_rbf_svr, fit_svr_stream
+    from sgreward.core._svr_estimator import SCALE, fit_rbf_svr, fit_svr_stream
 
     rng = np.random.default_rng(0)
     streams = [2.0 + 0.5 * rng.uniform(-1, 1, 100) for _ in range(n)]  # paved vibration, raw
@@ -101,9 +101,9 @@ def goal1_svr(n: int = 400, rounds: int = 7) -> dict[str, float]:
     ratios = [t / o for o, t in zip(ours_s, theirs_s, strict=True)]
     ours, theirs = float(np.median(ours_s)), float(np.median(theirs_s))
     # where our fit's time goes: the kernel matrix, and libsvm's iterations (the same count)
-    from sgreward.core.rbf_kernel import q_matrix
-    from sgreward.core.svr_estimator import scale_gamma
-    from sgreward.core.svr_solver import solve_epsilon_svr
+    from sgreward.core._rbf_kernel import q_matrix
+    from sgreward.core._svr_estimator import scale_gamma
+    from sgreward.core._svr_solver import solve_epsilon_svr
 
     problems = [(x, y, scale_gamma(x), (x * x).sum(1)) for x, y in pairs]
     q_matrix(problems[0][0], problems[0][3], problems[0][2], 2 * problems[0][0].shape[0])

@@ -27,7 +27,7 @@ anomaly-free.csv alone, never from labels: each setting is calibrated on that fi
 most twice their requested rate, the most sensitive (largest rate, then shortest action)
 is chosen, else the one with the lowest FAR there. Per setting the JSON also holds the rate
 the calibration stated before evaluating (``stated_rate``: the worst of the time blocks of
-the training rows held out in turn, :mod:`sgreward.calibration.blocks`, averaged over the
+the training rows held out in turn, :mod:`sgreward.calibration._blocks`, averaged over the
 files; ``stated_mean``: the blocks' mean), in %, and whether the realized FAR came within 2x
 of it.
 

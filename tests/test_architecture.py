@@ -186,7 +186,7 @@ def test_one_toml_writer():
 #: Functions allowed over 120 lines: libsvm's solver (kept whole: a split must stay
 #: bit-identical and within 3% of its speed, and its module is a kernel module).
 LONG_FUNCTION_EXEMPTIONS = {
-    "sgreward.core.svr_solver.solve_epsilon_svr",
+    "sgreward.core._svr_solver.solve_epsilon_svr",
 }
 
 

@@ -33,14 +33,14 @@ KERNEL_MODULES: tuple[str, ...] = (
     "core/linear_solver.py",
     "core/packed.py",
     "core/predictors.py",
-    "core/rbf_kernel.py",
+    "core/_rbf_kernel.py",
     "core/sensor.py",
     "core/state.py",
-    "core/svr_solver.py",
-    "core/svr_estimator.py",
+    "core/_svr_solver.py",
+    "core/_svr_estimator.py",
     "envs/path_grid.py",
     "experiment/compiled.py",
-    "experiment/record.py",
+    "experiment/_record.py",
 )
 
 

@@ -1,7 +1,7 @@
 """One registry per concept: integrations, predictors and the experiment's readings.
 
 Everything that lists these concepts derives from here: the config's validation and its
-TOML (:mod:`sgreward.config`), the saved generator files (:mod:`sgreward.core.savefile`),
+TOML (:mod:`sgreward.config`), the saved generator files (:mod:`sgreward.core._savefile`),
 the command line's choices (``sgreward evaluate --integration``) and the engines.
 
 Adding an integration method touches its own module and one line here (or one call of

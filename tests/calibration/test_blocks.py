@@ -9,8 +9,8 @@ from scipy import stats
 
 from _support import linear_base
 from sgreward.calibration import fit_calibration
-from sgreward.calibration.blocks import block_estimate
-from sgreward.calibration.tail import CAP_FACTOR, MIN_BOUND_ACTIONS, gpd_fit, tail_quantile
+from sgreward.calibration._blocks import block_estimate
+from sgreward.calibration._tail import CAP_FACTOR, MIN_BOUND_ACTIONS, gpd_fit, tail_quantile
 
 
 @pytest.mark.parametrize("shape", [-0.3, 0.0, 0.2, 0.5])

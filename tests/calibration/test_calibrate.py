@@ -12,11 +12,11 @@ import sgreward
 from _support import linear_base
 from sgreward import ConfigError, SensorInputError, SensorSpec
 from sgreward.calibration import fit_calibration
-from sgreward.calibration.tail import min_samples, upper_quantile
+from sgreward.calibration._tail import min_samples, upper_quantile
 from sgreward.cli import main
 from sgreward.envs import default_map, sensor_block
 from sgreward.experiment import ExperimentSettings, run_one
-from sgreward.experiment.paper import PAPER_REWARDS
+from sgreward.experiment._paper import PAPER_REWARDS
 from sgreward.experiment.settings import Interpretation
 from sgreward.testing.synthetic import ANOMALIES, SYNTHETIC_SENSORS, SyntheticRobot, inject
 

@@ -11,7 +11,7 @@ import pytest
 import sgreward
 from _support import linear_base
 from sgreward.calibration import fit_calibration
-from sgreward.calibration.tail import CAP_FACTOR, tail_quantile
+from sgreward.calibration._tail import CAP_FACTOR, tail_quantile
 from sgreward.cli import main
 
 

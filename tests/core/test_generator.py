@@ -23,7 +23,7 @@ from sgreward import (
     SensorSpec,
     paper_config,
 )
-from sgreward.engines.reference import ReferenceGenerator
+from sgreward.engines._reference import ReferenceGenerator
 
 
 def run_streaming(gen: RewardGenerator, block: np.ndarray, trace: bool = False):

@@ -17,7 +17,7 @@ from sgreward import (
     SensorInputError,
     WeightedAverageIntegration,
 )
-from sgreward.engines.reference import reference_logarithmic, reference_weighted_average
+from sgreward.engines._reference import reference_logarithmic, reference_weighted_average
 
 R_STEP = -0.05  # Table 1, Eq. 29 (no goal reward at the branch points)
 

@@ -16,7 +16,7 @@ from _support import load_example
 from sgreward import ConfigError, PredictorSpec, RewardGenerator, SensorSpec
 from sgreward.config import config_from_dict, dump_config
 from sgreward.core.indicators import magnitude
-from sgreward.engines.reference import ReferenceGenerator
+from sgreward.engines._reference import ReferenceGenerator
 from sgreward.envs import named_map, sensor_block
 from sgreward.envs.maps import OPEN_DETOUR_SQUARES, parse_square
 from sgreward.experiment import ExperimentSettings, run_one

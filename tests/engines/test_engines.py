@@ -13,10 +13,10 @@ from sgreward import (
     paper_config,
 )
 from sgreward.core.predictors import training_pairs
-from sgreward.core.svr_estimator import fit_rbf_svr
-from sgreward.core.svr_solver import solve_epsilon_svr
+from sgreward.core._svr_estimator import fit_rbf_svr
+from sgreward.core._svr_solver import solve_epsilon_svr
 from sgreward.engines import SGRGenerator
-from sgreward.engines.reference import ReferenceGenerator
+from sgreward.engines._reference import ReferenceGenerator
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_one
 

@@ -20,7 +20,7 @@ from sgreward import (
 from sgreward.envs import named_map, sensor_block
 from sgreward.experiment import ExperimentSettings, run_one
 from sgreward.experiment.fidelity import fidelity
-from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS
+from sgreward.experiment._paper import PAPER_EVALUATIONS, PAPER_REWARDS
 from sgreward.experiment.probes import branch_transition, probe_key
 from sgreward.experiment.settings import (
     PAPER_BRANCHES,

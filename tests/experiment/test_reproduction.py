@@ -12,7 +12,7 @@ from sgreward import LogarithmicIntegration
 from sgreward.cli import main
 from sgreward.envs import default_map, named_map
 from sgreward.experiment import ExperimentSettings, run_experiment, run_one
-from sgreward.experiment.paper import PAPER_REWARDS, manual2_noise_free
+from sgreward.experiment._paper import PAPER_REWARDS, manual2_noise_free
 from sgreward.experiment.probes import branch_transition
 from sgreward.experiment.report import write_reproduction
 from sgreward.experiment.settings import PAPER_BRANCHES, Interpretation
@@ -94,7 +94,7 @@ def test_interrupted_write_leaves_no_partial_summary(tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("sgreward.experiment.plots.plot_paths", boom)
+    monkeypatch.setattr("sgreward.experiment._plots.plot_paths", boom)
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
         write_reproduction(result, out)

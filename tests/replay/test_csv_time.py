@@ -18,7 +18,7 @@ from sgreward.calibration import fit_calibration
 from sgreward.calibration.report import support
 from sgreward.cli import main
 from sgreward.replay import LogReplay, evaluate_log
-from sgreward.replay.csv_text import cell_time, check_delimiter, detect_delimiter, parse_stamp
+from sgreward.replay._csv_text import cell_time, check_delimiter, detect_delimiter, parse_stamp
 from sgreward.replay.log import read_header
 
 START = datetime.datetime(2020, 3, 9, 10, 14, 33, tzinfo=datetime.UTC)

@@ -14,7 +14,7 @@ from _support import ROOT
 from sgreward.errors import ConfigError
 from sgreward.experiment.fidelity import rank_key
 from sgreward.sweep import load_sweep, run_sweep, sweep_from_dict, write_sweep
-from sgreward.sweep.report import cell_summaries
+from sgreward.sweep._report import cell_summaries
 from sgreward.sweep.run import _task_for
 
 TINY = """

@@ -1,6 +1,6 @@
 """Cached sweep and search tasks never outlive the code that computed them.
 
-A task's key hashes every source file of the package (sgreward.sweep.taskfile's
+A task's key hashes every source file of the package (sgreward.sweep._taskfile's
 ``package_digest``), so a change to any module, not only a compiled kernel's, gives
 new keys: the cache misses and the task runs again.
 """
@@ -14,7 +14,7 @@ import pytest
 
 import sgreward
 from sgreward.sweep import load_sweep, run_sweep
-from sgreward.sweep.taskfile import package_digest
+from sgreward.sweep._taskfile import package_digest
 
 PACKAGE = Path(sgreward.__file__).resolve().parent
 SWEEP = """

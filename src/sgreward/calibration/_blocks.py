@@ -7,10 +7,10 @@ leaves its first minutes' range). Before any evaluation, :func:`block_estimate` 
 rate the log itself supports out of sample. The normal actions after the warm-up are cut
 into :data:`BLOCKS` contiguous time blocks; each block is held out in turn, every test's
 threshold is set again from the other blocks' per-action statistics at the same rate and
-in the way the calibration set it (:func:`~sgreward.calibration.tail.tail_quantile`: a
+in the way the calibration set it (:func:`~sgreward.calibration._tail.tail_quantile`: a
 conservative bound where the calibration had too few actions, else the empirical quantile
 or a generalized Pareto tail, fitted by the profile likelihood, from as few as
-:data:`~sgreward.calibration.tail.MIN_BOUND_ACTIONS` actions), and the held-out
+:data:`~sgreward.calibration._tail.MIN_BOUND_ACTIONS` actions), and the held-out
 block's actions on which some test's statistic passes its threshold are counted:
 
 * magnitude (Eq. 1): the per-action maximum of the running mean ``mu`` (Eq. 2) against
@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sgreward._types import FloatArray
-from sgreward.calibration.tail import MIN_BOUND_ACTIONS, tail_quantile
+from sgreward.calibration._tail import MIN_BOUND_ACTIONS, tail_quantile
 
 if TYPE_CHECKING:
     from sgreward.calibration.fit import SensorCalibration
@@ -84,7 +84,7 @@ def block_estimate(
 
     Returns:
         The estimate, or None if the other blocks would hold fewer than
-        :data:`~sgreward.calibration.tail.MIN_BOUND_ACTIONS` actions (or no test is given).
+        :data:`~sgreward.calibration._tail.MIN_BOUND_ACTIONS` actions (or no test is given).
     """
     if not statistics:
         return None

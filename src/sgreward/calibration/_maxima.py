@@ -3,11 +3,11 @@
 For every sensor and action of a recording of normal operation: the largest and smallest
 running mean ``mu`` (Eq. 2) and the range of Eq. 3's threshold ``delta`` over them
 (:func:`_magnitude`, with the tails of both extremes from
-:func:`sgreward.calibration.tail.tail_quantile`); the largest prediction error ``D``
+:func:`sgreward.calibration._tail.tail_quantile`); the largest prediction error ``D``
 (Eq. 5, the predictor fitted as SGR fits it, Eqs. 5-6) and the largest zero count ``d``
 (Eq. 8) (:func:`_errors_and_zeros`); and, once a config is set, the share of the actions on
 which each indicator (Eqs. 1, 4 and 7) fires in sample (:func:`_measure`).
-:mod:`sgreward.calibration.thresholds` turns them into constants; the public fit is
+:mod:`sgreward.calibration._thresholds` turns them into constants; the public fit is
 :mod:`sgreward.calibration.fit`.
 """
 
@@ -20,7 +20,7 @@ import numpy as np
 from scipy import signal
 
 from sgreward._types import FloatArray
-from sgreward.calibration.tail import DEFAULT_TAILS, TailEstimate, TailFit
+from sgreward.calibration._tail import DEFAULT_TAILS, TailEstimate, TailFit
 from sgreward.config import SGRConfig
 from sgreward.core.generator import RewardGenerator
 from sgreward.core.sensor import SensorSpec

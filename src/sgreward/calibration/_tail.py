@@ -22,7 +22,7 @@ a fit). ``fast=True`` finds the same maximum by Grimshaw's profile likelihood (1
 ``theta = shape / scale`` the shape's estimate is ``mean(log1p(theta x))`` and the profile
 ``-n (log(shape / theta) + shape + 1)`` is maximized over ``theta`` alone (a grid, then
 Brent), shapes below -1 (where the likelihood is unbounded) left out: about 1 ms a fit,
-quantiles within 1e-4 of scipy's on nine samples in ten (:mod:`sgreward.calibration.blocks`
+quantiles within 1e-4 of scipy's on nine samples in ten (:mod:`sgreward.calibration._blocks`
 and ``fit_calibration(fast_tails=True)`` use it).
 
 A log too short for a rate (fewer than :func:`min_samples` maxima: at a rate of 1e-3 split
@@ -203,7 +203,7 @@ def tail_quantile(
             instead of refusing.
         fast: Fit the tail by the profile likelihood (:func:`gpd_fit`).
         least: The fewest maxima accepted, instead of :func:`min_samples` (the held-out
-            blocks of :mod:`sgreward.calibration.blocks` fit the tails a calibration fitted
+            blocks of :mod:`sgreward.calibration._blocks` fit the tails a calibration fitted
             from all of them).
 
     Returns:

@@ -14,7 +14,7 @@ module docstring's):
 * :func:`finish_specs`: Eq. 4's ``S`` and Eq. 7's ``k`` from the tails of the prediction
   errors and the zero runs (Eq. 8), Eq. 7 off for a silent or constant sensor.
 
-The statistics themselves are :mod:`sgreward.calibration.maxima`.
+The statistics themselves are :mod:`sgreward.calibration._maxima`.
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sgreward._types import FloatArray
-from sgreward.calibration.maxima import _errors_and_zeros, _magnitude
-from sgreward.calibration.tail import DEFAULT_TAILS, TailEstimate, TailFit
+from sgreward.calibration._maxima import _errors_and_zeros, _magnitude
+from sgreward.calibration._tail import DEFAULT_TAILS, TailEstimate, TailFit
 from sgreward.config import SGRConfig
 from sgreward.core.sensor import DIRECTIONS, SensorSpec
 from sgreward.errors import ConfigError
@@ -119,7 +119,7 @@ def magnitude_spec(
     ``max >= 3 delta_high - 2 theta_below``; both: the larger), and ``N`` gives
     ``E_M(m) = 1 - p`` and ``E_M(max) = p``; a given range is kept, ``max`` raised if
     needed; ``tails``: how the tails are fitted (a log too short for ``p`` may get the
-    empirical bound, :class:`~sgreward.calibration.tail.TailFit`).
+    empirical bound, :class:`~sgreward.calibration._tail.TailFit`).
     """
     name, given = named
     template = templates.get(name, base.sensors[0])

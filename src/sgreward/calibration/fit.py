@@ -6,7 +6,7 @@ sensor at 0.5 or above (no danger) except at a chosen false-alarm rate ``alpha``
 action, and departures beyond what normal operation shows fall below 0.5. ``alpha`` is
 split evenly over the (sensor, indicator) tests that can fire (Bonferroni), and each
 test's threshold is the upper quantile of its per-action maximum at that rate
-(:func:`sgreward.calibration.tail.upper_quantile`: empirical, or a generalized Pareto
+(:func:`sgreward.calibration._tail.upper_quantile`: empirical, or a generalized Pareto
 tail beyond the data):
 
 * **magnitude** (Eq. 1): ``E_M < 0.5`` exactly when the action's running mean ``mu``
@@ -31,17 +31,17 @@ tail beyond the data):
   raised part, so nothing is clipped that was not before).
 
 Small logs (beyond the paper's text, which sets no constant from data): a log with too few
-actions for a test's rate (:func:`sgreward.calibration.tail.min_samples`) is refused with
+actions for a test's rate (:func:`sgreward.calibration._tail.min_samples`) is refused with
 ``small_log="refuse"``; by default (``"bound"``) the test gets the conservative empirical
 bound (method ``"bound"``), and the report says what the log can and cannot show
 (:func:`sgreward.calibration.report.support`): a rate of 0 in sample on ``n`` actions only
 says the rate is below ``3 / n`` (95%), and a bound or capped threshold's own rate is
 unknown below ``1 / n``.
 :attr:`Calibration.blocks` is the rate the log supports out of sample, the tests on time
-blocks held out in turn (:mod:`sgreward.calibration.blocks`): stated before any evaluation,
+blocks held out in turn (:mod:`sgreward.calibration._blocks`): stated before any evaluation,
 for a machine whose later normal operation drifts from the log.
 
-Thresholds the data cannot support are capped (:func:`sgreward.calibration.tail.tail_quantile`):
+Thresholds the data cannot support are capped (:func:`sgreward.calibration._tail.tail_quantile`):
 where a fitted tail puts a test's threshold beyond the empirical bound, the bound is used
 instead and the test's method is ``"capped"`` (:attr:`SensorCalibration.methods`), so that
 no test is silently switched off by an extrapolation.
@@ -62,8 +62,8 @@ or one whose lowest reading holds at least :data:`FLOOR_SHARE` of its inputs, su
 switch at 0 or a clipped force).
 
 The steps live beside this module: the per-action statistics under the equations and
-their tails in :mod:`sgreward.calibration.maxima`, the choice of each threshold and
-constant in :mod:`sgreward.calibration.thresholds`; :func:`fit_calibration` runs them.
+their tails in :mod:`sgreward.calibration._maxima`, the choice of each threshold and
+constant in :mod:`sgreward.calibration._thresholds`; :func:`fit_calibration` runs them.
 
 What SGR cannot see, whatever the constants: a sensor stuck at a normal non-zero value
 (perfectly predictable, normal in magnitude, never 0), and, with the paper's Eq. 1
@@ -80,10 +80,10 @@ import numpy as np
 
 from sgreward._types import FloatArray
 from sgreward._validation import check_choice, check_number
-from sgreward.calibration.blocks import BlockEstimate, block_estimate, statistics
-from sgreward.calibration.maxima import _errors_and_zeros, _measure
-from sgreward.calibration.tail import TailEstimate, TailFit
-from sgreward.calibration.thresholds import (
+from sgreward.calibration._blocks import BlockEstimate, block_estimate, statistics
+from sgreward.calibration._maxima import _errors_and_zeros, _measure
+from sgreward.calibration._tail import TailEstimate, TailFit
+from sgreward.calibration._thresholds import (
     DIRECTION_CHOICES,
     _Level,
     choose_predictors,
@@ -91,7 +91,7 @@ from sgreward.calibration.thresholds import (
     finish_specs,
     magnitude_spec,
 )
-from sgreward.calibration.thresholds import FLOOR_SHARE as FLOOR_SHARE
+from sgreward.calibration._thresholds import FLOOR_SHARE as FLOOR_SHARE
 from sgreward.config import SGRConfig, paper_config
 from sgreward.core.generator import RewardGenerator
 from sgreward.core.inputs import real_array
@@ -194,7 +194,7 @@ class Calibration:
         warmup: Leading actions during which some sensor was warming up.
         warmup_alarms: Of those, how many indicated danger (never counted as alarms).
         blocks: The rate the log supports out of sample (time blocks held out in turn,
-            :mod:`sgreward.calibration.blocks`), or None if it is too short to say.
+            :mod:`sgreward.calibration._blocks`), or None if it is too short to say.
         generator: The generator as it stands after the log (thresholds, histories and
             fits learned): ``sgreward calibrate --state`` saves it for ``evaluate``.
     """
@@ -331,7 +331,7 @@ def fit_calibration(
             :func:`sgreward.calibration.report.support` says what that means) or
             ``"refuse"``.
         fast_tails: Fit the generalized Pareto tails by the profile likelihood
-            (:func:`sgreward.calibration.tail.gpd_fit`, the same maximum found in about
+            (:func:`sgreward.calibration._tail.gpd_fit`, the same maximum found in about
             1/50 of the time) instead of scipy's generic fit.
 
     Raises:

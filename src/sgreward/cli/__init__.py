@@ -2,14 +2,14 @@
 
 Sub-commands register themselves from their own modules:
 
-* ``sgreward reproduce``: the paper's path-learning experiment (:mod:`sgreward.cli.reproduce`);
+* ``sgreward reproduce``: the paper's path-learning experiment (:mod:`sgreward.cli._reproduce`);
 * ``sgreward evaluate``: replay of a recorded sensor log (:mod:`sgreward.replay.report`);
 * ``sgreward calibrate``: SGR constants from a log of normal operation
-  (:mod:`sgreward.cli.calibrate`);
-* ``sgreward sweep``: parameter sweeps, locally or on Dask (:mod:`sgreward.cli.sweep`);
-* ``sgreward search``: the paper's readings searched on Optuna (:mod:`sgreward.cli.search`);
+  (:mod:`sgreward.cli._calibrate`);
+* ``sgreward sweep``: parameter sweeps, locally or on Dask (:mod:`sgreward.cli._sweep`);
+* ``sgreward search``: the paper's readings searched on Optuna (:mod:`sgreward.cli._search`);
 * ``sgreward compile``: compile the numba kernels into the cache ahead of use
-  (:mod:`sgreward.cli.compile`).
+  (:mod:`sgreward.cli._compile`).
 
 Exit status: 0 done; 2 bad input or an unwritable output (a one-line message, no
 traceback); 130 interrupted (Ctrl-C, SIGINT); 143 terminated (SIGTERM). Either signal
@@ -68,13 +68,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"sgreward {__version__}")
     sub: Any = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    from sgreward.cli.calibrate import add_calibrate_parser
-    from sgreward.cli.compile import add_compile_parser
-    from sgreward.cli.evaluate import add_evaluate_parser
-    from sgreward.cli.inspect import add_inspect_parser
-    from sgreward.cli.reproduce import add_reproduce_parser
-    from sgreward.cli.search import add_search_parser
-    from sgreward.cli.sweep import add_sweep_parser
+    from sgreward.cli._calibrate import add_calibrate_parser
+    from sgreward.cli._compile import add_compile_parser
+    from sgreward.cli._evaluate import add_evaluate_parser
+    from sgreward.cli._inspect import add_inspect_parser
+    from sgreward.cli._reproduce import add_reproduce_parser
+    from sgreward.cli._search import add_search_parser
+    from sgreward.cli._sweep import add_sweep_parser
 
     add_reproduce_parser(sub)
     add_evaluate_parser(sub)

@@ -16,7 +16,7 @@ from typing import Any
 from sgreward._io import STDIN, output_folder
 from sgreward.calibration.fit import SMALL_LOG_CHOICES, Calibration, fit_calibration
 from sgreward.calibration.report import capped_lines, support, write_calibration
-from sgreward.cli.evaluate import (
+from sgreward.cli._evaluate import (
     add_action_options,
     add_delimiter_option,
     bag_reading,

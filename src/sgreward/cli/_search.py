@@ -9,7 +9,7 @@ from typing import Any
 
 from sgreward._io import output_folder
 from sgreward.cli import bounded_int
-from sgreward.cli.sweep import add_backend_options
+from sgreward.cli._sweep import add_backend_options
 from sgreward.sweep.search import load_search, run_search
 
 __all__ = ["add_search_parser", "search"]

@@ -19,7 +19,7 @@ What differs is only how the work is done, for problems this small:
   so every row the iterations read is contiguous (no gather through the permutation, the
   first cost of the previous transcription). It is four times libsvm's kernel matrix
   (64 MB at the largest history), which at that size costs as much as it saves;
-* the kernel's exponential (:mod:`sgreward.core.rbf_kernel`) is vectorizable and within one ulp
+* the kernel's exponential (:mod:`sgreward.core._rbf_kernel`) is vectorizable and within one ulp
   of libm's, compiled with fused multiply-adds for the matrix, so its float32 entries are
   libsvm's (tested on 10^5 arguments);
 * the working-set selection's maxima and minimum are taken over integer keys that order
@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sgreward._jit import jit
-from sgreward.core.rbf_kernel import bits_float, float_bits, q_matrix
+from sgreward.core._rbf_kernel import bits_float, float_bits, q_matrix
 
 __all__ = ["MAX_SVR_ITERATIONS", "solve_epsilon_svr"]
 

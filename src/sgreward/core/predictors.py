@@ -35,9 +35,9 @@ from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
 from sgreward.core.linear_solver import fit_linear
-from sgreward.core.rbf_kernel import rbf_expansion
-from sgreward.core.svr_estimator import SCALE, fit_svr_stream
-from sgreward.core.svr_solver import MAX_SVR_ITERATIONS
+from sgreward.core._rbf_kernel import rbf_expansion
+from sgreward.core._svr_estimator import SCALE, fit_svr_stream
+from sgreward.core._svr_solver import MAX_SVR_ITERATIONS
 
 __all__ = [
     "FIT_ON",

@@ -2,9 +2,9 @@
 
 * ``"fast"``: :class:`~sgreward.RewardGenerator`, compiled per-sensor passes
   (:mod:`sgreward.core.sensor`) and a compiled transcription of libsvm's SVR solver
-  (:mod:`sgreward.core.svr_solver`); the experiment trains its SGR designs in one compiled loop
+  (:mod:`sgreward.core._svr_solver`); the experiment trains its SGR designs in one compiled loop
   (:mod:`sgreward.experiment.compiled`);
-* ``"reference"``: :class:`~sgreward.engines.reference.ReferenceGenerator`, the literal
+* ``"reference"``: :class:`~sgreward.engines._reference.ReferenceGenerator`, the literal
   per-input loop with one scikit-learn call per prediction (the oracle the tests hold the
   fast engine to, and the benchmarks' baseline).
 
@@ -80,7 +80,7 @@ def make_generator(
         config: A validated config.
         integration: Override of the config's integration method.
         engine: ``"fast"`` (:class:`RewardGenerator`, compiled per-sensor passes) or
-            ``"reference"`` (:class:`sgreward.engines.reference.ReferenceGenerator`, the literal
+            ``"reference"`` (:class:`sgreward.engines._reference.ReferenceGenerator`, the literal
             per-input loop with one scikit-learn call per prediction); same API, same
             numbers to 1e-9.
 
@@ -90,7 +90,7 @@ def make_generator(
     if engine == "fast":
         return RewardGenerator.from_config(config, integration)
     if engine == "reference":
-        from sgreward.engines.reference import ReferenceGenerator
+        from sgreward.engines._reference import ReferenceGenerator
 
         return ReferenceGenerator.from_config(config, integration)
     raise config_error(

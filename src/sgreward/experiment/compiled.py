@@ -39,7 +39,7 @@ from sgreward.core.state import (
 )
 from sgreward.envs.path_grid import SENSOR_NAMES, GridArrays, PathGridEnv, fill_sensor_rows
 from sgreward.experiment.probes import BranchRecorder
-from sgreward.experiment.record import RecorderArrays, record_step
+from sgreward.experiment._record import RecorderArrays, record_step
 
 __all__ = ["TRIALS_PER_CALL", "LoopSettings", "supports_compiled", "train_sgr_compiled"]
 

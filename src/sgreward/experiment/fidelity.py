@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS
+from sgreward.experiment._paper import PAPER_EVALUATIONS, PAPER_REWARDS
 from sgreward.experiment.settings import Interpretation
 
 if TYPE_CHECKING:

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from sgreward.envs.maps import MOVES, GridMap, Position, parse_branch_label
 from sgreward.envs.path_grid import PathGridEnv, sensor_block
-from sgreward.experiment.record import RecorderArrays, record_step
+from sgreward.experiment._record import RecorderArrays, record_step
 from sgreward.gym.reward import SGRReward
 from sgreward.manual import manual_reward
 
@@ -168,7 +168,7 @@ class BranchRecorder:
     """The last ``k`` rewards (and evaluations) received at each branch action in learning.
 
     The arrays are filled by the Python training loop (:meth:`record`) and by the compiled
-    one, both through :func:`~sgreward.experiment.record.record_step`, so both record alike.
+    one, both through :func:`~sgreward.experiment._record.record_step`, so both record alike.
 
     Attributes:
         slot: ``(n_states, n_actions)``: the recording slot of a (state, action), or -1.

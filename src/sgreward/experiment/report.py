@@ -20,7 +20,7 @@ from sgreward._io import TempFiles
 from sgreward.config import dump_config
 from sgreward.envs.maps import parse_branch_label
 from sgreward.experiment.fidelity import SGR_METHODS, branch_tables, fidelity, seed_record
-from sgreward.experiment.paper import PAPER_EVALUATIONS, PAPER_REWARDS, manual2_noise_free
+from sgreward.experiment._paper import PAPER_EVALUATIONS, PAPER_REWARDS, manual2_noise_free
 from sgreward.experiment.probes import branch_transition
 from sgreward.experiment.runner import ExperimentResult
 from sgreward.experiment.settings import readings_toml
@@ -258,7 +258,7 @@ def write_reproduction(
         out: The output folder (created if needed).
         extra: Run facts that vary between runs (wall time, jobs), written to ``run.json``.
     """
-    from sgreward.experiment.plots import plot_actions, plot_paths
+    from sgreward.experiment._plots import plot_actions, plot_paths
 
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(result)

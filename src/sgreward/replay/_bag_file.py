@@ -5,7 +5,7 @@ files) or a single ``.mcap`` file with `rosbags <https://gitlab.com/ternaris/ros
 ``[ros]`` extra), its message definitions registered in a typestore (:func:`_typestore`);
 messages are streamed one at a time. :func:`inspect_bag` lists its topics, types, counts
 and numeric fields (``sgreward inspect BAG``). What the fields are is
-:mod:`sgreward.replay.bag_schema`; the replay :mod:`sgreward.replay.bag`.
+:mod:`sgreward.replay._bag_schema`; the replay :mod:`sgreward.replay.bag`.
 
 **A damaged bag** is refused in one line (:class:`~sgreward.errors.SensorInputError`)
 naming the file, wherever the damage is found: before rosbags opens anything, every file
@@ -30,7 +30,7 @@ from typing import Any
 
 from sgreward._io import check_regular, read_regular
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.replay.bag_schema import (
+from sgreward.replay._bag_schema import (
     _show,
     _stamp,
     field_listing,

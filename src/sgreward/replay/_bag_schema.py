@@ -8,7 +8,7 @@ field, an index past a fixed array's end, or a value that is not a number is ref
 naming what the type offers, :func:`numeric_fields`, which visits at most
 :data:`MAX_FIELDS_VISITED` fields, however far the type fans out); per message,
 :func:`_read` and :func:`_number` take the value. The bag itself is
-:mod:`sgreward.replay.bag_file`; the replay :mod:`sgreward.replay.bag`.
+:mod:`sgreward.replay._bag_file`; the replay :mod:`sgreward.replay.bag`.
 """
 
 from __future__ import annotations

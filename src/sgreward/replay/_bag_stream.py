@@ -22,7 +22,7 @@ from typing import Any
 
 from sgreward.errors import ConfigError
 from sgreward.replay.actions import _Row, check_inputs_per_action
-from sgreward.replay.bag_schema import BagSensor, _number, _read
+from sgreward.replay._bag_schema import BagSensor, _number, _read
 
 #: Default seconds of stamps held to merge topics in stamp order.
 REORDER_WINDOW = 1.0
@@ -90,7 +90,7 @@ def sensor_values(
     Args:
         msg: The deserialized message.
         columns: ``(sensor index, field path)`` of each sensor on its topic.
-        sensors: Every sensor's :class:`~sgreward.replay.bag_schema.BagSensor`.
+        sensors: Every sensor's :class:`~sgreward.replay._bag_schema.BagSensor`.
         names: Every sensor's name.
         where: The message, for the errors.
 

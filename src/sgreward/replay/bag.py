@@ -35,7 +35,7 @@ summary). A bag whose storage fails while it streams (a truncated sqlite3 databa
 MCAP chunk) raises the same error naming the file and the message it stopped at, or with
 ``skip_bad=True`` keeps the actions before the damage and counts the rest as one skip
 (reason ``damaged tail``). Every file of the bag must be a regular file, and
-``metadata.yaml`` valid (:mod:`sgreward.replay.bag_file`).
+``metadata.yaml`` valid (:mod:`sgreward.replay._bag_file`).
 
 The bag is streamed: memory does not grow with its length (rosbags reads the sqlite3
 rows and MCAP chunks one at a time; a row holds floats; the reorder window holds the
@@ -48,8 +48,8 @@ first input is 2), so a bag and the CSV of the same readings give identical
 ``actions.csv``; ``t_start`` and ``t_end`` are the inputs' times in seconds.
 
 This module is the replay (:class:`BagReplay`, :func:`evaluate_bag`); the bag on disk is
-:mod:`sgreward.replay.bag_file`, its topics and fields :mod:`sgreward.replay.bag_schema`,
-the message stream :mod:`sgreward.replay.bag_stream` (their public names are re-exported
+:mod:`sgreward.replay._bag_file`, its topics and fields :mod:`sgreward.replay._bag_schema`,
+the message stream :mod:`sgreward.replay._bag_stream` (their public names are re-exported
 here).
 """
 
@@ -64,18 +64,18 @@ from typing import Any
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.actions import CHUNK_ROWS, _BadRow, _Row, _SensorNames
-from sgreward.replay.bag_file import BagDamaged, TopicInfo, _Bag, inspect_bag, is_bag, open_bag
-from sgreward.replay.bag_schema import NUMERIC_TYPES as NUMERIC_TYPES
-from sgreward.replay.bag_schema import (
+from sgreward.replay._bag_file import BagDamaged, TopicInfo, _Bag, inspect_bag, is_bag, open_bag
+from sgreward.replay._bag_schema import NUMERIC_TYPES as NUMERIC_TYPES
+from sgreward.replay._bag_schema import (
     BagSensor,
     _stamp,
     bag_sensors,
     check_sources,
     parse_field,
 )
-from sgreward.replay.bag_schema import numeric_fields as numeric_fields
-from sgreward.replay.bag_stream import REORDER_WINDOW as REORDER_WINDOW
-from sgreward.replay.bag_stream import (
+from sgreward.replay._bag_schema import numeric_fields as numeric_fields
+from sgreward.replay._bag_stream import REORDER_WINDOW as REORDER_WINDOW
+from sgreward.replay._bag_stream import (
     _Pending,
     _Reorder,
     _SkipMessage,
@@ -119,7 +119,7 @@ class BagReading:
     ``inputs_per_action`` 1 to 1e9), so a command line gets the checks with the reading.
 
     Raises:
-        ConfigError: See :func:`~sgreward.replay.bag_stream.check_cuts`.
+        ConfigError: See :func:`~sgreward.replay._bag_stream.check_cuts`.
     """
 
     inputs_per_action: int | None = None
@@ -232,9 +232,9 @@ class BagReplay(LogReplay):
         """The bag's inputs: ``(values, line, time, label)`` per clock message (sample and hold).
 
         The topics and fields are checked first
-        (:func:`~sgreward.replay.bag_schema.check_sources`); then every message is read
+        (:func:`~sgreward.replay._bag_schema.check_sources`); then every message is read
         (:meth:`_take`), merged in order (the reorder window,
-        :class:`~sgreward.replay.bag_stream._Reorder`) and applied (:meth:`_apply`).
+        :class:`~sgreward.replay._bag_stream._Reorder`) and applied (:meth:`_apply`).
         """
         with open_bag(self.path) as bag:
             types, stamped, self._parts, self._label_parts = check_sources(

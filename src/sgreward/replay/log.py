@@ -3,7 +3,7 @@
 A log is a CSV file with a header row and one row per input: a column per sensor, named
 as the config's sensors, an optional action column (a label that stays constant during
 an action) and an optional time column (numbers of seconds, or dates and times such as
-``2020-03-09 10:14:33`` and ISO 8601 stamps, :func:`~sgreward.replay.csv_text.cell_time`);
+``2020-03-09 10:14:33`` and ISO 8601 stamps, :func:`~sgreward.replay._csv_text.cell_time`);
 other columns are ignored. The delimiter is ``,``, ``;`` or a tab, found from the header
 line unless given (``delimiter``). Rows are grouped into
 actions either by a fixed count (``inputs_per_action``, Table 2's 100 inputs per action in
@@ -57,7 +57,7 @@ from sgreward.replay.actions import _BadRow as _BadRow
 from sgreward.replay.actions import _Row as _Row
 from sgreward.replay.actions import _sensor_specs as _sensor_specs
 from sgreward.replay.actions import _SensorNames as _SensorNames
-from sgreward.replay.csv_text import (
+from sgreward.replay._csv_text import (
     _Lines,
     _LongLine,
     _reason,

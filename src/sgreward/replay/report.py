@@ -5,7 +5,7 @@
 (the resolved config) and ``summary.json`` into ``--out``; every file is written to a
 temporary file in the same directory and renamed into place only when the whole log has
 been evaluated, so an error leaves no partial result. The reading itself is
-:mod:`sgreward.replay.log`; the command line is :mod:`sgreward.cli.evaluate`.
+:mod:`sgreward.replay.log`; the command line is :mod:`sgreward.cli._evaluate`.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ A sweep file names a base config, the fields to vary and the seeds
 (:mod:`sgreward.sweep.spec`); :func:`run_sweep` runs one task per (cell, seed) on joblib's
 loky processes or on Dask, resumably (:mod:`sgreward.sweep.run`); :func:`write_sweep`
 writes ``results.csv``, ``sweep.md`` and a plot per varied field
-(:mod:`sgreward.sweep.report`)::
+(:mod:`sgreward.sweep._report`)::
 
     from sgreward.sweep import load_sweep, run_sweep, write_sweep
 
@@ -15,7 +15,7 @@ writes ``results.csv``, ``sweep.md`` and a plot per varied field
 
 from __future__ import annotations
 
-from sgreward.sweep.report import cell_summaries, result_rows, write_sweep
+from sgreward.sweep._report import cell_summaries, result_rows, write_sweep
 from sgreward.sweep.run import BACKENDS, SweepResult, Task, run_sweep, run_task
 from sgreward.sweep.spec import MODES, Cell, SweepSpec, load_sweep, sweep_from_dict
 

@@ -7,7 +7,7 @@ share their tasks: every run measures both readings.
 
 Tasks are keyed by a hash of what they run (config, settings, map, seed, sgreward's
 version, the compiled kernels' sources and numba's version, and every source file of the
-package, :func:`~sgreward.sweep.taskfile.package_digest`: code edited anywhere runs every
+package, :func:`~sgreward.sweep._taskfile.package_digest`: code edited anywhere runs every
 task again), and each result is written under
 ``DIR/tasks/<key>.json`` atomically as soon as it arrives, so a sweep that was killed
 resumes with the missing tasks only, and results never depend on the backend, the number
@@ -15,7 +15,7 @@ of workers or the order in which tasks finished. ``DIR/sweep.json`` ties the fol
 sweep file's digest: a changed sweep file is refused unless ``allow_changed`` is set (then
 tasks whose key is unchanged are reused).
 
-Task files are plain JSON data, never code (:mod:`sgreward.sweep.taskfile`): every array
+Task files are plain JSON data, never code (:mod:`sgreward.sweep._taskfile`): every array
 with its dtype and shape, and a SHA-256 digest of the canonical payload and the task key.
 A file that fails any check (digest, key, schema, the task's methods, seed and trials, a
 size bound, a regular file) is not trusted: its task runs again, and the count is printed
@@ -50,7 +50,7 @@ from sgreward.errors import ConfigError
 from sgreward.experiment.runner import ExperimentResult, RunResult, default_jobs, run_one
 from sgreward.experiment.settings import ExperimentSettings
 from sgreward.sweep.spec import Cell, SweepSpec
-from sgreward.sweep.taskfile import (
+from sgreward.sweep._taskfile import (
     TaskFileError,
     decode_task,
     encode_task,
