@@ -42,7 +42,7 @@ from sgreward._validation import (
     check_work,
     config_error,
 )
-from sgreward.core import savefile
+from sgreward.core._savefile import FORMAT, META, SavedFile, encode
 from sgreward.core.action import begin_packed, evaluate_packed, observe_packed
 from sgreward.core.evaluation import ActionEvaluation, ActionTrace, SensorState, learned_state
 from sgreward.core.inputs import ReadingRules
@@ -427,7 +427,7 @@ class RewardGenerator:
         :meth:`load` restores it bit for bit. No pickle is involved: the config (sensors,
         integration, ``gamma_e`` and options) is stored as JSON, the learned state as
         arrays, not the constants derived from the config nor the work space
-        (:mod:`sgreward.core.savefile`).
+        (:mod:`sgreward.core._savefile`).
 
         Raises:
             ActionStateError: If a streaming action is open.
@@ -442,20 +442,20 @@ class RewardGenerator:
                 "RewardGenerator.save", "integration", f"cannot save integration {name!r}"
             )
         meta = {
-            "format": savefile.FORMAT,
+            "format": FORMAT,
             "gamma_e": self.gamma_e,
             "integration": {"name": integration.name, **dataclasses.asdict(integration)},  # type: ignore[call-overload]
             "sensors": [dataclasses.asdict(spec) for spec in self.specs],
             "options": {"delta_update": self.delta_update, "delta_scope": self.delta_scope},
         }
-        data = savefile.encode(meta, self._state)
+        data = encode(meta, self._state)
         write_atomic(Path(path), data)  # never a half-written file
 
     @classmethod
     def load(cls, path: str | Path) -> RewardGenerator:
         """A generator as :meth:`save` wrote it, learned state included.
 
-        Nothing in the file is trusted (:class:`sgreward.core.savefile.SavedFile`): the
+        Nothing in the file is trusted (:class:`sgreward.core._savefile.SavedFile`): the
         constants are derived from its config, and every array's dtype, shape and values
         are checked before the generator can run on them.
 
@@ -463,14 +463,14 @@ class RewardGenerator:
             SavedStateError: (a :class:`ConfigError`) If the file is not such a file, or
                 is damaged; the message names the file and the member.
         """
-        with savefile.SavedFile(path) as saved:
+        with SavedFile(path) as saved:
             settings = saved.settings()
             try:
                 gen = cls(
                     settings.specs, settings.integration, settings.gamma_e, **settings.options
                 )
             except ConfigError as exc:
-                raise saved.error(savefile.META, str(exc)) from None
+                raise saved.error(META, str(exc)) from None
             gen._set_state(saved.state(gen._state, gen.specs))
         return gen
 
