@@ -22,8 +22,8 @@ import numpy as np
 
 from sgreward._io import TempFiles
 from sgreward._types import FloatArray
-from sgreward.calibration.fit import INDICATORS, Calibration, SensorCalibration
 from sgreward.calibration._tail import CAP_FACTOR, TailEstimate
+from sgreward.calibration.fit import INDICATORS, Calibration, SensorCalibration
 from sgreward.config import dump_config
 from sgreward.core.indicators import magnitude, no_input, predictability
 from sgreward.core.sensor import SensorSpec

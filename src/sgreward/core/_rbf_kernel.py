@@ -1,4 +1,4 @@
-"""The RBF kernel of Eq. 6 as libsvm computes it, for the solver in :mod:`sgreward.core._svr_solver`.
+"""The RBF kernel of Eq. 6 as libsvm computes it, for the solver (:mod:`sgreward.core._svr_solver`).
 
 :func:`exp_neg` is the exponential of every compiled RBF kernel (the fit's matrix and the
 predictions): vectorizable, within one ulp of libm's ``exp``. :func:`q_matrix` is the

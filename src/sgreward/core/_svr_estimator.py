@@ -2,10 +2,11 @@
 
 ``sklearn.svm.SVR.fit`` spends most of its ~0.6 ms on input validation for the paper's tiny
 problems (95 samples of 5 features). :func:`fit_rbf_svr` runs the compiled transcription of
-libsvm's solver in :mod:`sgreward.core._svr_solver` instead, with ``SVR``'s defaults (``tol = 1e-3``,
-shrinking) and ``gamma="scale"`` computed as scikit-learn computes it; the tests compare it
-with ``SVR`` on 400 problems (``tests/engines/test_engines.py``). :func:`fit_svr_stream` is the fit
-every engine path runs (the generator step of :mod:`sgreward.core.state`).
+libsvm's solver in :mod:`sgreward.core._svr_solver` instead, with ``SVR``'s defaults
+(``tol = 1e-3``, shrinking) and ``gamma="scale"`` computed as scikit-learn computes it; the
+tests compare it with ``SVR`` on 400 problems (``tests/engines/test_engines.py``).
+:func:`fit_svr_stream` is the fit every engine path runs (the generator step of
+:mod:`sgreward.core.state`).
 """
 
 from __future__ import annotations

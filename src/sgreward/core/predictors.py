@@ -34,10 +34,10 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
-from sgreward.core.linear_solver import fit_linear
 from sgreward.core._rbf_kernel import rbf_expansion
 from sgreward.core._svr_estimator import SCALE, fit_svr_stream
 from sgreward.core._svr_solver import MAX_SVR_ITERATIONS
+from sgreward.core.linear_solver import fit_linear
 
 __all__ = [
     "FIT_ON",

@@ -38,8 +38,8 @@ from sgreward.core.state import (
     switches,
 )
 from sgreward.envs.path_grid import SENSOR_NAMES, GridArrays, PathGridEnv, fill_sensor_rows
-from sgreward.experiment.probes import BranchRecorder
 from sgreward.experiment._record import RecorderArrays, record_step
+from sgreward.experiment.probes import BranchRecorder
 
 __all__ = ["TRIALS_PER_CALL", "LoopSettings", "supports_compiled", "train_sgr_compiled"]
 

@@ -19,8 +19,8 @@ import numpy as np
 from sgreward._io import TempFiles
 from sgreward.config import dump_config
 from sgreward.envs.maps import parse_branch_label
-from sgreward.experiment.fidelity import SGR_METHODS, branch_tables, fidelity, seed_record
 from sgreward.experiment._paper import PAPER_EVALUATIONS, PAPER_REWARDS, manual2_noise_free
+from sgreward.experiment.fidelity import SGR_METHODS, branch_tables, fidelity, seed_record
 from sgreward.experiment.probes import branch_transition
 from sgreward.experiment.runner import ExperimentResult
 from sgreward.experiment.settings import readings_toml

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from sgreward.errors import ConfigError
-from sgreward.replay.actions import _Row, check_inputs_per_action
 from sgreward.replay._bag_schema import BagSensor, _number, _read
+from sgreward.replay.actions import _Row, check_inputs_per_action
 
 #: Default seconds of stamps held to merge topics in stamp order.
 REORDER_WINDOW = 1.0

@@ -63,7 +63,6 @@ from typing import Any
 
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.replay.actions import CHUNK_ROWS, _BadRow, _Row, _SensorNames
 from sgreward.replay._bag_file import BagDamaged, TopicInfo, _Bag, inspect_bag, is_bag, open_bag
 from sgreward.replay._bag_schema import NUMERIC_TYPES as NUMERIC_TYPES
 from sgreward.replay._bag_schema import (
@@ -85,6 +84,7 @@ from sgreward.replay._bag_stream import (
     label_value,
     sensor_values,
 )
+from sgreward.replay.actions import CHUNK_ROWS, _BadRow, _Row, _SensorNames
 from sgreward.replay.log import LogReplay
 
 __all__ = [

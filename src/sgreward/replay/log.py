@@ -49,14 +49,6 @@ from typing import IO, NamedTuple
 from sgreward._io import MAX_LINE_CHARS, log_name, open_log
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.replay.actions import CHUNK_ROWS as CHUNK_ROWS
-from sgreward.replay.actions import MAX_SKIPPED_EXAMPLES as MAX_SKIPPED_EXAMPLES
-from sgreward.replay.actions import _Action as _Action
-from sgreward.replay.actions import _ActionReplay, check_inputs_per_action
-from sgreward.replay.actions import _BadRow as _BadRow
-from sgreward.replay.actions import _Row as _Row
-from sgreward.replay.actions import _sensor_specs as _sensor_specs
-from sgreward.replay.actions import _SensorNames as _SensorNames
 from sgreward.replay._csv_text import (
     _Lines,
     _LongLine,
@@ -70,6 +62,14 @@ from sgreward.replay._csv_text import (
     parse_stamp,
     undecodable,
 )
+from sgreward.replay.actions import CHUNK_ROWS as CHUNK_ROWS
+from sgreward.replay.actions import MAX_SKIPPED_EXAMPLES as MAX_SKIPPED_EXAMPLES
+from sgreward.replay.actions import _Action as _Action
+from sgreward.replay.actions import _ActionReplay, check_inputs_per_action
+from sgreward.replay.actions import _BadRow as _BadRow
+from sgreward.replay.actions import _Row as _Row
+from sgreward.replay.actions import _sensor_specs as _sensor_specs
+from sgreward.replay.actions import _SensorNames as _SensorNames
 
 __all__ = ["LogReplay", "evaluate_log", "read_blocks", "read_header"]
 

@@ -49,7 +49,6 @@ from sgreward.config import dump_config
 from sgreward.errors import ConfigError
 from sgreward.experiment.runner import ExperimentResult, RunResult, default_jobs, run_one
 from sgreward.experiment.settings import ExperimentSettings
-from sgreward.sweep.spec import Cell, SweepSpec
 from sgreward.sweep._taskfile import (
     TaskFileError,
     decode_task,
@@ -57,6 +56,7 @@ from sgreward.sweep._taskfile import (
     package_digest,
     read_task_file,
 )
+from sgreward.sweep.spec import Cell, SweepSpec
 
 __all__ = ["BACKENDS", "SweepResult", "Task", "run_sweep", "run_task"]
 
