@@ -22,7 +22,9 @@ import importlib.metadata
 import warnings
 from typing import TYPE_CHECKING, Any
 
-from sgreward import _envs_registration  # registers the Gymnasium ids
+from sgreward._envs_registration import register_envs
+
+register_envs()  # the Gymnasium ids, on import
 
 try:  # the one version source is the package metadata (pyproject.toml)
     __version__ = importlib.metadata.version("sgreward")

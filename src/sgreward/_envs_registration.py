@@ -24,6 +24,3 @@ def register_envs() -> None:
         register(
             id=ANT_ENV_ID, entry_point="sgreward.envs.mujoco:SensorAntEnv", max_episode_steps=1000
         )
-
-
-register_envs()

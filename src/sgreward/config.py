@@ -47,7 +47,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
-from sgreward import _toml
+from sgreward._toml import dumps
 from sgreward._validation import (
     check_name,
     check_number,
@@ -376,7 +376,7 @@ def config_to_dict(config: SGRConfig) -> dict[str, Any]:
 
 def dump_config(config: SGRConfig) -> str:
     """The config as TOML text that :func:`load_config` reads back to an equal config."""
-    return _toml.dumps(config_to_dict(config))
+    return dumps(config_to_dict(config))
 
 
 def split_document(data: Mapping[str, Any]) -> tuple[dict[str, Any], object]:

@@ -2,11 +2,11 @@
 
 For every sensor and action of a recording of normal operation: the largest and smallest
 running mean ``mu`` (Eq. 2) and the range of Eq. 3's threshold ``delta`` over them
-(:func:`_magnitude`, with the tails of both extremes from
+(:func:`magnitude_maxima`, with the tails of both extremes from
 :func:`sgreward.calibration._tail.tail_quantile`); the largest prediction error ``D``
 (Eq. 5, the predictor fitted as SGR fits it, Eqs. 5-6) and the largest zero count ``d``
-(Eq. 8) (:func:`_errors_and_zeros`); and, once a config is set, the share of the actions on
-which each indicator (Eqs. 1, 4 and 7) fires in sample (:func:`_measure`).
+(Eq. 8) (:func:`errors_and_zeros`); and, once a config is set, the share of the actions on
+which each indicator (Eqs. 1, 4 and 7) fires in sample (:func:`measure`).
 :mod:`sgreward.calibration._thresholds` turns them into constants; the public fit is
 :mod:`sgreward.calibration.fit`.
 """
@@ -28,7 +28,7 @@ from sgreward.core.sensor import SensorSpec
 
 @dataclass(frozen=True)
 class _Magnitude:
-    """One sensor under Eqs. 1-3 over the normal actions (:func:`_magnitude`).
+    """One sensor under Eqs. 1-3 over the normal actions (:func:`magnitude_maxima`).
 
     Attributes:
         level: ``m``, the mean normal input (``delta0``).
@@ -49,7 +49,7 @@ class _Magnitude:
     minima: FloatArray
 
 
-def _magnitude(
+def magnitude_maxima(
     blocks: list[FloatArray],
     j: int,
     p: float,
@@ -93,7 +93,7 @@ def _magnitude(
     )
 
 
-def _errors_and_zeros(
+def errors_and_zeros(
     blocks: list[FloatArray], specs: list[SensorSpec], base: SGRConfig
 ) -> tuple[list[FloatArray], list[FloatArray]]:
     """Per sensor and action: the largest prediction error and the largest zero count.
@@ -118,7 +118,7 @@ def _errors_and_zeros(
     return err, zeros
 
 
-def _measure(
+def measure(
     blocks: list[FloatArray], config: SGRConfig, warmup: int = 0
 ) -> tuple[list[tuple[float, float, float]], float, int, RewardGenerator]:
     """In sample: per sensor, the share of actions each indicator fired on; any sensor.

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sgreward._types import FloatArray
-from sgreward.calibration._maxima import _errors_and_zeros, _magnitude
+from sgreward.calibration._maxima import errors_and_zeros, magnitude_maxima
 from sgreward.calibration._tail import DEFAULT_TAILS, TailEstimate, TailFit
 from sgreward.config import SGRConfig
 from sgreward.core.sensor import DIRECTIONS, SensorSpec
@@ -78,7 +78,7 @@ def classify(
 
 
 @dataclass(frozen=True)
-class _Level:
+class Level:
     """Eq. 1's constants for one sensor (:func:`magnitude_spec`).
 
     Attributes:
@@ -112,7 +112,7 @@ def magnitude_spec(
     direction: str,
     p: float,
     tails: TailFit = DEFAULT_TAILS,
-) -> _Level:
+) -> Level:
     """Sensor ``j``'s range and Eq. 1's constants at the test rate ``p`` (Eqs. 1-3).
 
     ``max = 2 theta - delta_low`` puts Eq. 1's crossing at ``theta`` or above it (below:
@@ -123,7 +123,7 @@ def magnitude_spec(
     """
     name, given = named
     template = templates.get(name, base.sensors[0])
-    mag = _magnitude(blocks, j, p, name, template.beta, tails)
+    mag = magnitude_maxima(blocks, j, p, name, template.beta, tails)
     level, theta_tail, delta_low, mu_max = mag.level, mag.upper, mag.delta_low, mag.maxima
     theta = theta_tail.value
     low = float(min(0.0, data[:, j].min()))
@@ -159,7 +159,7 @@ def magnitude_spec(
         field=_source(given, templates.get(name), "field"),
     )
     crossing_below = (3.0 * level - hi) / 2.0
-    return _Level(spec, level, theta, mu_max, theta_tail, mag.lower, mag.minima, crossing_below)
+    return Level(spec, level, theta, mu_max, theta_tail, mag.lower, mag.minima, crossing_below)
 
 
 def choose_predictors(
@@ -191,7 +191,7 @@ def choose_predictors(
         )
         for j in svr
     ]
-    err_linear, _ = _errors_and_zeros([block[:, svr] for block in blocks], linear, base)
+    err_linear, _ = errors_and_zeros([block[:, svr] for block in blocks], linear, base)
     for j, spec_linear, err in zip(svr, linear, err_linear, strict=True):
         linear_tail = tails.quantile(err, p, f"prediction error of {specs[j].name!r}")
         if linear_tail.value < error_tails[j].value:

@@ -81,11 +81,11 @@ import numpy as np
 from sgreward._types import FloatArray
 from sgreward._validation import check_choice, check_number
 from sgreward.calibration._blocks import BlockEstimate, block_estimate, statistics
-from sgreward.calibration._maxima import _errors_and_zeros, _measure
+from sgreward.calibration._maxima import errors_and_zeros, measure
 from sgreward.calibration._tail import TailEstimate, TailFit
 from sgreward.calibration._thresholds import (
     DIRECTION_CHOICES,
-    _Level,
+    Level,
     choose_predictors,
     classify,
     finish_specs,
@@ -369,7 +369,7 @@ def fit_calibration(
     ]
     specs = [lv.spec for lv in levels]
     say("magnitude thresholds (Eq. 1)")
-    err_max, zero_max = _errors_and_zeros(blocks, specs, base)
+    err_max, zero_max = errors_and_zeros(blocks, specs, base)
     say("prediction errors and zero runs over the log (Eqs. 4, 8)")
     error_tails = [
         cons.quantile(e, p, f"prediction error of {spec.name!r}")
@@ -387,7 +387,7 @@ def fit_calibration(
     lengths = [block.shape[0] for block in blocks]
     warmups = [warmup_actions(lengths, spec) for spec in config.sensors]
     warmup = max(warmups)
-    measured, any_rate, warmup_alarms, warmed = _measure(blocks, config, warmup)
+    measured, any_rate, warmup_alarms, warmed = measure(blocks, config, warmup)
     say("false-alarm rates measured on the log")
     out = tuple(
         _sensor_result(
@@ -409,7 +409,7 @@ def fit_calibration(
 
 
 def _sensor_result(
-    level: _Level,
+    level: Level,
     kind: str,
     chosen: tuple[str, str],
     thresholds: tuple[float, float],

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sgreward import _toml
+from sgreward._toml import dumps
 from sgreward._validation import check_choice, check_integer, check_number, config_error
 from sgreward.engines import ENGINES
 from sgreward.errors import ConfigError
@@ -164,7 +164,7 @@ def readings_to_dict(readings: Interpretation) -> dict[str, Any]:
 
 def readings_toml(readings: Interpretation) -> str:
     """The ``[experiment]`` table of ``readings``, as :func:`readings_from_dict` reads it."""
-    return _toml.dumps(readings_to_dict(readings))
+    return dumps(readings_to_dict(readings))
 
 
 @dataclass(frozen=True)

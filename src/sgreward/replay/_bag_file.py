@@ -31,9 +31,9 @@ from typing import Any
 from sgreward._io import check_regular, read_regular
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay._bag_schema import (
-    _show,
-    _stamp,
     field_listing,
+    has_stamp,
+    show_path,
     undefined_types,
 )
 
@@ -76,7 +76,7 @@ def is_bag(path: str | os.PathLike[str]) -> bool:
     return p.is_dir() or p.suffix.lower() in (".mcap", ".db3")
 
 
-class _Bag(AbstractContextManager["_Bag"]):
+class BagFile(AbstractContextManager["BagFile"]):
     """An open bag: connections, a typestore for its messages, and a message stream."""
 
     def __init__(self, path: str | os.PathLike[str]):
@@ -87,7 +87,7 @@ class _Bag(AbstractContextManager["_Bag"]):
         self.connections: list[Any] = []
         self.undefined: dict[str, str] = {}  # message type -> the type it lacks
 
-    def __enter__(self) -> _Bag:
+    def __enter__(self) -> BagFile:
         rb = _rosbags()
         from rosbags.rosbag2.storage_mcap import McapReader
 
@@ -279,9 +279,9 @@ def _check_metadata(meta: Path, doc: object) -> list[str]:
     return list(files)
 
 
-def open_bag(path: str | os.PathLike[str]) -> _Bag:
+def open_bag(path: str | os.PathLike[str]) -> BagFile:
     """Open a bag for reading (a context manager); see the module docstring."""
-    return _Bag(path)
+    return BagFile(path)
 
 
 @dataclass(frozen=True)
@@ -328,7 +328,7 @@ def inspect_bag(path: str | os.PathLike[str]) -> list[TopicInfo]:
                 continue
             fields, complete = field_listing(bag.typestore, msgtype, first.get(topic))
             note = "" if complete else "listing stopped: the type's fields fan out too far"
-            stamped = _stamp(bag.typestore, msgtype)
-            shown = tuple(_show(f) for f in fields)
+            stamped = has_stamp(bag.typestore, msgtype)
+            shown = tuple(show_path(f) for f in fields)
             out.append(TopicInfo(topic, msgtype, count, stamped, shown, note))
     return out

@@ -7,7 +7,7 @@ against the bag's message definitions (:func:`check_sources`: an unknown topic, 
 field, an index past a fixed array's end, or a value that is not a number is refused,
 naming what the type offers, :func:`numeric_fields`, which visits at most
 :data:`MAX_FIELDS_VISITED` fields, however far the type fans out); per message,
-:func:`_read` and :func:`_number` take the value. The bag itself is
+:func:`read_field` and :func:`as_number` take the value. The bag itself is
 :mod:`sgreward.replay._bag_file`; the replay :mod:`sgreward.replay.bag`.
 """
 
@@ -57,7 +57,7 @@ def parse_field(text: str) -> tuple[str | int, ...]:
     return tuple(name if name else int(index) for name, index in _PART.findall(text))
 
 
-def _show(parts: Sequence[str | int]) -> str:
+def show_path(parts: Sequence[str | int]) -> str:
     out = ""
     for p in parts:
         out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
@@ -143,7 +143,7 @@ def _resolve(store: Any, msgtype: str, parts: tuple[str | int, ...]) -> str | No
 
     node: Any = (Nodetype.NAME, msgtype)
     for depth, part in enumerate(parts):
-        where = _show(parts[:depth]) or "the message"
+        where = show_path(parts[:depth]) or "the message"
         kind, detail = node
         if isinstance(part, int):
             if kind not in (Nodetype.ARRAY, Nodetype.SEQUENCE):
@@ -158,11 +158,11 @@ def _resolve(store: Any, msgtype: str, parts: tuple[str | int, ...]) -> str | No
                 return f"{detail} has no field {part!r} (its fields: {', '.join(fields)})"
             node = fields[part]
         elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
-            return f"{where} is an array: index it, e.g. {_show(parts[:depth])}[0]"
+            return f"{where} is an array: index it, e.g. {show_path(parts[:depth])}[0]"
         else:
             return f"{where} is a {detail[0]}, it has no field {part!r}"
     kind, detail = node
-    whole = _show(parts) or "the message"
+    whole = show_path(parts) or "the message"
     if kind == Nodetype.BASE:
         if detail[0] in NUMERIC_TYPES:
             return None
@@ -170,7 +170,7 @@ def _resolve(store: Any, msgtype: str, parts: tuple[str | int, ...]) -> str | No
     if kind == Nodetype.NAME:
         numeric = numeric_fields(store, detail, limit=12)
         return f"{whole} is a message ({detail}), not a number: give one of its numeric fields " + (
-            ", ".join(_show((*parts, *n)) for n in numeric[:12]) or "(it has none)"
+            ", ".join(show_path((*parts, *n)) for n in numeric[:12]) or "(it has none)"
         )
     return f"{whole} is an array: give one element, e.g. {whole}[0]"
 
@@ -242,13 +242,13 @@ def _walk(
     return True
 
 
-def _read(msg: Any, parts: tuple[str | int, ...]) -> Any:
+def read_field(msg: Any, parts: tuple[str | int, ...]) -> Any:
     value = msg
     for depth, part in enumerate(parts):
         if isinstance(part, int):
             if part >= len(value):
                 raise IndexError(
-                    f"{_show(parts[:depth])} holds {len(value)} elements in this message, "
+                    f"{show_path(parts[:depth])} holds {len(value)} elements in this message, "
                     f"index {part} is past its end"
                 )
             value = value[part]
@@ -257,7 +257,7 @@ def _read(msg: Any, parts: tuple[str | int, ...]) -> Any:
     return value
 
 
-def _number(value: Any) -> float:
+def as_number(value: Any) -> float:
     if isinstance(value, bool | np.bool_):
         return float(value)
     if isinstance(value, int | float | np.integer | np.floating):
@@ -265,7 +265,7 @@ def _number(value: Any) -> float:
     raise TypeError(f"is a {type(value).__name__}, not a number")
 
 
-def _stamp(store: Any, msgtype: str) -> bool:
+def has_stamp(store: Any, msgtype: str) -> bool:
     """Whether messages of the type carry ``header.stamp`` (std_msgs/msg/Header)."""
     fields = dict(_fields_of(store, msgtype))
     header = fields.get("header")
@@ -343,7 +343,7 @@ def check_sources(
                 raise SensorInputError(
                     f"{path}: topic {s.topic!r} ({msgtype}), sensor {s.name!r}: give "
                     "its field; numeric fields: "
-                    + (", ".join(_show(f) for f in numeric[:20]) or "none")
+                    + (", ".join(show_path(f) for f in numeric[:20]) or "none")
                 )
             resolved[k] = numeric[0]
             continue
@@ -362,7 +362,7 @@ def check_sources(
                 f"{path}: topic {action_topic!r} field {action_field!r} "
                 f"(the action labels): {problem}"
             )
-    stamped = all(_stamp(store, types[t]) for t in sensor_topics)
+    stamped = all(has_stamp(store, types[t]) for t in sensor_topics)
     return types, stamped, resolved, label_parts
 
 

@@ -2,10 +2,10 @@
 
 Each message of a sensor topic gives its sensors' values (:func:`sensor_values`), each of
 the label topic an action label (:func:`label_value`); a message that cannot give them is
-skipped or refused (:class:`_SkipMessage`, with the reason counted in the summary).
+skipped or refused (:class:`SkipMessage`, with the reason counted in the summary).
 Messages are merged across topics in the order of their header stamps
 (:func:`header_stamp`) through a reorder window of ``reorder_window`` seconds
-(:class:`_Reorder`: at equal stamps the other topics' values come before a clock input),
+(:class:`Reorder`: at equal stamps the other topics' values come before a clock input),
 or in the bag's receive order. :func:`duration_actions` cuts the inputs into actions of a
 fixed duration (:func:`check_cuts` checks how they are cut). The replay that drives them
 is :mod:`sgreward.replay.bag`.
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from sgreward.errors import ConfigError
-from sgreward.replay._bag_schema import BagSensor, _number, _read
-from sgreward.replay.actions import _Row, check_inputs_per_action
+from sgreward.replay._bag_schema import BagSensor, as_number, read_field
+from sgreward.replay.actions import Row, check_inputs_per_action
 
 #: Default seconds of stamps held to merge topics in stamp order.
 REORDER_WINDOW = 1.0
@@ -36,7 +36,7 @@ INPUTS_RANGE = (1, 10**9)
 
 
 @dataclass(order=True)
-class _Pending:
+class Pending:
     """A message's values, waiting in the reorder window (ordered by stamp, then clock)."""
 
     stamp: int
@@ -47,7 +47,7 @@ class _Pending:
     values: list[float] | str = dataclasses.field(compare=False)  # readings, or a label
 
 
-class _SkipMessage(Exception):
+class SkipMessage(Exception):
     """A bad message: why (``reason``, counted), its message, and the sensor's column."""
 
     def __init__(self, reason: str, message: str, column: str | None):
@@ -66,15 +66,15 @@ def label_value(msg: Any, parts: tuple[str | int, ...], where: str, field: str) 
     """The action label a message of the label topic holds (stripped, not empty).
 
     Raises:
-        _SkipMessage: If the field is missing in this message or the label is empty.
+        SkipMessage: If the field is missing in this message or the label is empty.
     """
     try:
-        value = _read(msg, parts)
+        value = read_field(msg, parts)
     except (IndexError, AttributeError) as exc:
-        raise _SkipMessage("missing field", f"{where} field {field!r}: {exc}", None) from None
+        raise SkipMessage("missing field", f"{where} field {field!r}: {exc}", None) from None
     label = str(value).strip()
     if not label:
-        raise _SkipMessage("empty label", f"{where}: empty action label", None)
+        raise SkipMessage("empty label", f"{where}: empty action label", None)
     return label
 
 
@@ -95,29 +95,29 @@ def sensor_values(
         where: The message, for the errors.
 
     Raises:
-        _SkipMessage: If a field is missing in this message (a sequence too short), not
+        SkipMessage: If a field is missing in this message (a sequence too short), not
             a number, or not finite.
     """
     values = []
     for j, parts in columns:
         field = sensors[j].field
         try:
-            v = _number(_read(msg, parts))
+            v = as_number(read_field(msg, parts))
         except (IndexError, AttributeError, TypeError) as exc:
-            raise _SkipMessage(
+            raise SkipMessage(
                 "missing field" if not isinstance(exc, TypeError) else "not a number",
                 f"{where} field {field!r}: {exc}",
                 names[j],
             ) from None
         if not math.isfinite(v):
-            raise _SkipMessage(
+            raise SkipMessage(
                 "not finite", f"{where} field {field!r}: {v!r} is not a finite number", names[j]
             )
         values.append(v)
     return values
 
 
-class _Reorder:
+class Reorder:
     """The topics' messages merged in stamp order through a reorder window.
 
     A message is held until a stamp ``window`` seconds later has been seen (with
@@ -129,7 +129,7 @@ class _Reorder:
         self.reorder_window = reorder_window
         self.use_stamps = use_stamps
         self.window = int(reorder_window * 1e9)
-        self.heap: list[_Pending] = []
+        self.heap: list[Pending] = []
         self.released = -(2**63)
         self.newest = -(2**63)
         self.seq = 0
@@ -139,18 +139,18 @@ class _Reorder:
         """Refuse a stamp out of order on its topic, or too late for the window.
 
         Raises:
-            _SkipMessage: If so (reason "out of order").
+            SkipMessage: If so (reason "out of order").
         """
         previous = self.last_stamp.get(topic)
         if previous is not None and stamp < previous:
-            raise _SkipMessage(
+            raise SkipMessage(
                 "out of order",
                 f"{where}: stamp {stamp / 1e9!r} s is before the previous one on the "
                 f"topic, {previous / 1e9!r} s (out of order)",
                 None,
             )
         if stamp < self.released:
-            raise _SkipMessage(
+            raise SkipMessage(
                 "out of order",
                 f"{where}: stamp {stamp / 1e9!r} s comes after inputs up to "
                 f"{self.released / 1e9!r} s were made (later than the reorder window of "
@@ -163,11 +163,11 @@ class _Reorder:
     ) -> None:
         """Hold a checked message's values."""
         self.last_stamp[topic] = stamp
-        heapq.heappush(self.heap, _Pending(stamp, clock, self.seq, topic, number, values))
+        heapq.heappush(self.heap, Pending(stamp, clock, self.seq, topic, number, values))
         self.seq += 1
         self.newest = max(self.newest, stamp)
 
-    def ready(self) -> Iterator[_Pending]:
+    def ready(self) -> Iterator[Pending]:
         """The held messages the window releases now, in order."""
         while self.heap and (
             not self.use_stamps or self.heap[0].stamp <= self.newest - self.window
@@ -176,15 +176,13 @@ class _Reorder:
             self.released = item.stamp
             yield item
 
-    def drain(self) -> Iterator[_Pending]:
+    def drain(self) -> Iterator[Pending]:
         """Every message still held, in order (the bag has ended)."""
         while self.heap:
             yield heapq.heappop(self.heap)
 
 
-def duration_actions(
-    rows: Iterable[_Row], seconds: float
-) -> Generator[tuple[str, Any], None, None]:
+def duration_actions(rows: Iterable[Row], seconds: float) -> Generator[tuple[str, Any], None, None]:
     """Inputs cut into actions of ``seconds`` each, from the first input's time.
 
     Yields:

@@ -1,7 +1,7 @@
 """The text of a CSV sensor log: bounded physical lines, and the cells of a row.
 
-:class:`_Lines` hands :mod:`csv` the physical lines of a log, each read with a bounded
-``readline`` (a longer line is one bad record, :class:`_LongLine`, never read whole), and
+:class:`Lines` hands :mod:`csv` the physical lines of a log, each read with a bounded
+``readline`` (a longer line is one bad record, :class:`LongLine`, never read whole), and
 gives back the lines of a bad multi-line record so that they are read again;
 :func:`cell_number` reads a sensor's or the time's cell (ASCII decimal numbers only, finite)
 and :func:`undecodable` finds bytes that are not UTF-8. :func:`cell_time` reads a time cell:
@@ -24,7 +24,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-from sgreward.replay.actions import _BadRow
+from sgreward.replay.actions import BadRow
 
 #: A number as a log may hold it: ASCII digits only (``float()`` would also take ``1_0``
 #: and other scripts' digits, which a sensor log never means).
@@ -41,7 +41,7 @@ _STAMP = re.compile(r"\d{4}-\d{2}-\d{2}(?:[T ]\d{2}:\d{2}.*)?", re.ASCII)
 _EPOCH = datetime.datetime(1970, 1, 1, tzinfo=datetime.UTC)
 
 
-class _LongLine(Exception):
+class LongLine(Exception):
     """A physical line longer than the bound (:data:`~sgreward._io.MAX_LINE_CHARS`; skipped)."""
 
     def __init__(self, line: int, limit: int):
@@ -49,7 +49,7 @@ class _LongLine(Exception):
         self.line = line
 
 
-def _reason(exc: Exception, path: Path) -> str:
+def bad_row_reason(exc: Exception, path: Path) -> str:
     """A bad row's message without its ``LOG:LINE: `` prefix (to quote it in another)."""
     text = str(exc)
     prefix = f"{path}:"
@@ -58,10 +58,10 @@ def _reason(exc: Exception, path: Path) -> str:
     return text
 
 
-class _Lines(Iterator[str]):
+class Lines(Iterator[str]):
     """The physical lines of a log, numbered, for :mod:`csv`; lines can be given back.
 
-    Lines are read with a bounded ``readline`` (a longer line raises :class:`_LongLine`
+    Lines are read with a bounded ``readline`` (a longer line raises :class:`LongLine`
     once its rest has been read past), and the lines of the record being parsed are kept
     so that, when the record is bad, all but its first can be read again.
     """
@@ -123,7 +123,7 @@ class _Lines(Iterator[str]):
             number, text = got
         self._taken.append((number, text))
         if text is None:
-            raise _LongLine(number, self._limit)
+            raise LongLine(number, self._limit)
         return text
 
 
@@ -131,7 +131,7 @@ def cell_number(path: Path, row: list[str], j: int, name: str, line: int) -> flo
     """The number in cell ``j`` of a row (column ``name``, on line ``line``).
 
     Raises:
-        _BadRow: If the cell is empty, not a plain decimal number, or not finite.
+        BadRow: If the cell is empty, not a plain decimal number, or not finite.
     """
     cell = row[j].strip()
     if not _NUMBER.fullmatch(cell):
@@ -143,16 +143,16 @@ def cell_number(path: Path, row: list[str], j: int, name: str, line: int) -> flo
             what = f"{cell!r} is not a number: a decimal comma (write {cell.replace(',', '.')!r})"
         else:
             what = f"{cell!r} is not a number (plain decimal digits, '.', 'e' and a sign)"
-        raise _BadRow(f"{path}:{line}: column {name!r}: {what}", name)
+        raise BadRow(f"{path}:{line}: column {name!r}: {what}", name)
     value = float(cell)
     if not math.isfinite(value):  # e.g. 1e999
-        raise _BadRow(f"{path}:{line}: column {name!r}: {cell!r} is not a finite number", name)
+        raise BadRow(f"{path}:{line}: column {name!r}: {cell!r} is not a finite number", name)
     return value
 
 
 def undecodable(
     path: Path, header: tuple[str, ...] | None, row: list[str], line: int
-) -> _BadRow | None:
+) -> BadRow | None:
     """A row's first byte that is not UTF-8, as a bad row naming its column (or None)."""
     for j, cell in enumerate(row):
         found = _ESCAPED.search(cell)
@@ -160,7 +160,7 @@ def undecodable(
             byte = ord(found.group()) - 0xDC00
             column = header[j] if header and j < len(header) else None
             where = f"column {column!r}: " if column else f"field {j + 1}: "
-            return _BadRow(
+            return BadRow(
                 f"{path}:{line}: {where}byte 0x{byte:02x} is not UTF-8 (save the log as UTF-8)",
                 column,
             )
@@ -239,14 +239,14 @@ def cell_time(path: Path, row: list[str], j: int, name: str, line: int) -> tuple
         ``(seconds, stamped)``: ``stamped`` is whether the cell was a date and time.
 
     Raises:
-        _BadRow: If the cell is empty, neither a number nor a date and time, or not finite.
+        BadRow: If the cell is empty, neither a number nor a date and time, or not finite.
     """
     cell = row[j].strip()
     if _NUMBER.fullmatch(cell) or not cell or _SPECIAL.fullmatch(cell):
         return cell_number(path, row, j, name, line), False
     seconds = parse_stamp(cell)
     if seconds is None:
-        raise _BadRow(
+        raise BadRow(
             f"{path}:{line}: column {name!r}: {cell!r} is not a number of seconds nor a date "
             "and time (such as 2020-03-09 10:14:33 or ISO 8601 2020-03-09T10:14:33.5+01:00)",
             name,

@@ -3,10 +3,10 @@
 What a replay of a sensor log or a bag shares, whatever reads its rows
 (:mod:`sgreward.replay.log`, a CSV; :mod:`sgreward.replay.bag`, a ROS 2 bag): rows are
 grouped into actions by a fixed count (``inputs_per_action``, Table 2's 100 inputs per
-action in the paper) or by runs of equal labels (:meth:`_ActionReplay._actions`), each
+action in the paper) or by runs of equal labels (:meth:`ActionReplay._actions`), each
 action is evaluated by a :class:`~sgreward.RewardGenerator` (Eqs. 1-17) whose state carries
 over from action to action, in one block or, for a very long action, input by input
-through the streaming API (:class:`_Action`), and recorded as an :class:`ActionRecord`
+through the streaming API (:class:`Action`), and recorded as an :class:`ActionRecord`
 with the sensors that were warming up (:func:`warming_up`, Eq. 5's history) during it,
 and, when asked (``explain``), which indicators of each dangerous sensor fell below 0.5
 (:attr:`ActionRecord.why`: Eq. 1's ``E_M``, Eq. 4's ``E_P``, Eq. 7's ``E_T``).
@@ -112,7 +112,7 @@ def warming_up(spec: SensorSpec, seen: int) -> bool:
     return seen < need
 
 
-def _sensor_specs(generator: object) -> list[tuple[SensorSpec, int]] | None:
+def sensor_specs(generator: object) -> list[tuple[SensorSpec, int]] | None:
     """``(spec, inputs in its history)`` per sensor, if the generator shows its sensors."""
     sensors = getattr(generator, "sensors", None)
     if not isinstance(sensors, list):
@@ -126,17 +126,17 @@ def _sensor_specs(generator: object) -> list[tuple[SensorSpec, int]] | None:
     return out
 
 
-_Row = tuple[list[float], int, float | None, str | None]
+Row = tuple[list[float], int, float | None, str | None]
 
 
-class _SensorNames:
+class SensorNames:
     """Stands in for a generator where only the sensor names are needed (:func:`read_blocks`)."""
 
     def __init__(self, names: tuple[str, ...]):
         self.sensor_names = names
 
 
-class _BadRow(Exception):
+class BadRow(Exception):
     """A malformed row; carries its ``LOG.csv:LINE: ...`` message and column."""
 
     def __init__(self, message: str, column: str | None):
@@ -162,7 +162,7 @@ def explain(result: ActionEvaluation, names: tuple[str, ...]) -> str:
     return "; ".join(parts)
 
 
-class _Action:
+class Action:
     """The rows of the action being read: a buffer, or an open streaming action."""
 
     def __init__(self, generator: SGRGenerator, chunk_rows: int, trace: bool = False):
@@ -212,7 +212,7 @@ class _Action:
         return self.generator.evaluate_action(block)
 
 
-class _ActionReplay(Iterator[ActionRecord]):
+class ActionReplay(Iterator[ActionRecord]):
     """A replay's actions, evaluated one by one as its rows are read (the shared part).
 
     A subclass sets the attributes below in its ``__init__`` (then calls
@@ -236,7 +236,7 @@ class _ActionReplay(Iterator[ActionRecord]):
 
     def _init_warmup(self) -> None:
         """Each sensor's spec and inputs already seen, for :func:`warming_up`."""
-        found = _sensor_specs(self.generator)
+        found = sensor_specs(self.generator)
         self._specs = [] if found is None else [spec for spec, _ in found]
         self._seen = [] if found is None else [n for _, n in found]
 
@@ -260,7 +260,7 @@ class _ActionReplay(Iterator[ActionRecord]):
         """What the source adds to ``summary.json`` (a CSV log: nothing)."""
         return {}
 
-    def _bad(self, exc: _BadRow) -> None:
+    def _bad(self, exc: BadRow) -> None:
         """A bad row: raise (naming it), or with ``skip_bad`` count it and keep its message."""
         if not self.skip_bad:
             raise SensorInputError(
@@ -271,7 +271,7 @@ class _ActionReplay(Iterator[ActionRecord]):
         if len(self.skipped_examples) < MAX_SKIPPED_EXAMPLES:
             self.skipped_examples.append(str(exc))
 
-    def _record(self, action: _Action) -> ActionRecord:
+    def _record(self, action: Action) -> ActionRecord:
         """Evaluate an action's rows (Eqs. 1-17) and record it, with its warm-up flags."""
         try:
             result = action.finish()
@@ -299,7 +299,7 @@ class _ActionReplay(Iterator[ActionRecord]):
         self.actions += 1
         return record
 
-    def _rows(self) -> Generator[_Row, None, None]:
+    def _rows(self) -> Generator[Row, None, None]:
         """The source's good rows: ``(values, line, time, label)`` (a subclass reads them)."""
         raise NotImplementedError
 
@@ -323,7 +323,7 @@ class _ActionReplay(Iterator[ActionRecord]):
 
     def _run(self) -> Generator[ActionRecord, None, None]:
         """The replay: the grouped rows fed to the generator, one record per action."""
-        action = _Action(self.generator, self.chunk_rows, self.explain)
+        action = Action(self.generator, self.chunk_rows, self.explain)
         for kind, item in self._actions():
             if kind == "row":
                 values, line, t, label = item
@@ -331,7 +331,7 @@ class _ActionReplay(Iterator[ActionRecord]):
                 action.add(values, line, t)
             else:
                 yield self._record(action)
-                action = _Action(self.generator, self.chunk_rows, self.explain)
+                action = Action(self.generator, self.chunk_rows, self.explain)
 
     def blocks(self) -> Generator[tuple[FloatArray, int, int], None, None]:
         """The log's actions as raw blocks, without evaluating them.

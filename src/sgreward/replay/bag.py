@@ -63,28 +63,28 @@ from typing import Any
 
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
-from sgreward.replay._bag_file import BagDamaged, TopicInfo, _Bag, inspect_bag, is_bag, open_bag
+from sgreward.replay._bag_file import BagDamaged, BagFile, TopicInfo, inspect_bag, is_bag, open_bag
 from sgreward.replay._bag_schema import NUMERIC_TYPES as NUMERIC_TYPES
 from sgreward.replay._bag_schema import (
     BagSensor,
-    _stamp,
     bag_sensors,
     check_sources,
+    has_stamp,
     parse_field,
 )
 from sgreward.replay._bag_schema import numeric_fields as numeric_fields
 from sgreward.replay._bag_stream import REORDER_WINDOW as REORDER_WINDOW
 from sgreward.replay._bag_stream import (
-    _Pending,
-    _Reorder,
-    _SkipMessage,
+    Pending,
+    Reorder,
+    SkipMessage,
     check_cuts,
     duration_actions,
     header_stamp,
     label_value,
     sensor_values,
 )
-from sgreward.replay.actions import CHUNK_ROWS, _BadRow, _Row, _SensorNames
+from sgreward.replay.actions import CHUNK_ROWS, BadRow, Row, SensorNames
 from sgreward.replay.log import LogReplay
 
 __all__ = [
@@ -225,10 +225,10 @@ class BagReplay(LogReplay):
 
     def _skip(self, reason: str, message: str, column: str | None) -> None:
         """A bad message: refused, or skipped and counted by reason."""
-        self._bad(_BadRow(message, column))
+        self._bad(BadRow(message, column))
         self.skipped_reasons[reason] = self.skipped_reasons.get(reason, 0) + 1
 
-    def _rows(self) -> Generator[_Row, None, None]:
+    def _rows(self) -> Generator[Row, None, None]:
         """The bag's inputs: ``(values, line, time, label)`` per clock message (sample and hold).
 
         The topics and fields are checked first
@@ -255,18 +255,18 @@ class BagReplay(LogReplay):
                 topics.append(self.action_topic)
             self._held = [None] * len(self.sensor_names)
             self._label = None
-            order = _Reorder(self.reorder_window, stamped)
+            order = Reorder(self.reorder_window, stamped)
             if stamped:
                 self.time_source = "header stamps"
             else:
-                bare = sorted(t for t in per_topic if not _stamp(bag.typestore, types[t]))
+                bare = sorted(t for t in per_topic if not has_stamp(bag.typestore, types[t]))
                 self.time_source = f"receive time (no header on {', '.join(bare)})"
             try:
                 for conn, received, raw in bag.messages(topics):
-                    skip: _SkipMessage | None = None
+                    skip: SkipMessage | None = None
                     try:
                         self._take(bag, conn, received, raw, per_topic, order)
-                    except _SkipMessage as exc:
+                    except SkipMessage as exc:
                         skip = exc
                     if skip is not None:
                         self._skip(skip.reason, str(skip), skip.column)
@@ -289,12 +289,12 @@ class BagReplay(LogReplay):
 
     def _take(
         self,
-        bag: _Bag,
+        bag: BagFile,
         conn: Any,
         received: int,
         raw: bytes,
         per_topic: _PerTopic,
-        order: _Reorder,
+        order: Reorder,
     ) -> None:
         """Read one message (counted) and hold its values in the reorder window.
 
@@ -303,7 +303,7 @@ class BagReplay(LogReplay):
         stamped 0 switches every topic to the receive time.
 
         Raises:
-            _SkipMessage: If it cannot be decoded, has a stamp of 0, lacks a field, holds
+            SkipMessage: If it cannot be decoded, has a stamp of 0, lacks a field, holds
                 no finite number, or comes out of order.
         """
         topic = conn.topic
@@ -314,7 +314,7 @@ class BagReplay(LogReplay):
         try:
             msg = bag.deserialize(raw, conn.msgtype)
         except Exception as exc:
-            raise _SkipMessage("undecodable", f"{where}: cannot decode it: {exc}", None) from None
+            raise SkipMessage("undecodable", f"{where}: cannot decode it: {exc}", None) from None
         stamp = received
         if order.use_stamps and topic in per_topic:
             stamp = header_stamp(msg)
@@ -323,7 +323,7 @@ class BagReplay(LogReplay):
                 self.time_source = "receive time (the header stamps are unset, 0)"
                 stamp = received
             elif stamp == 0:
-                raise _SkipMessage("zero stamp", f"{where}: header stamp is 0 (unset)", None)
+                raise SkipMessage("zero stamp", f"{where}: header stamp is 0 (unset)", None)
         values: list[float] | str
         if topic == self.action_topic:
             values = label_value(msg, self._label_parts, where, self.action_field)
@@ -334,7 +334,7 @@ class BagReplay(LogReplay):
         order.check(topic, stamp, where)
         order.push(stamp, topic == self.clock_topic, topic, number, values)
 
-    def _apply(self, item: _Pending, per_topic: _PerTopic) -> _Row | None:
+    def _apply(self, item: Pending, per_topic: _PerTopic) -> Row | None:
         """A released message: a new label, held values, and for a clock message an input.
 
         No input is made before every sensor has a value (``waiting``) or, with an
@@ -417,7 +417,7 @@ def read_bag_blocks(
     """A bag's actions as raw blocks (``reader.blocks()``), read as :func:`evaluate_bag` reads."""
     here = locals()  # the keyword options, named as BagReading's fields
     options = {name: here[name] for name in _OPTIONS}
-    names = _SensorNames(tuple(s.name for s in sensors))
+    names = SensorNames(tuple(s.name for s in sensors))
     reading = _reading(reading, options, "read_bag_blocks")
     return BagReplay(path, names, sensors, reading)  # type: ignore[arg-type]
 

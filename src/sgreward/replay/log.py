@@ -50,9 +50,9 @@ from sgreward._io import MAX_LINE_CHARS, log_name, open_log
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay._csv_text import (
-    _Lines,
-    _LongLine,
-    _reason,
+    Lines,
+    LongLine,
+    bad_row_reason,
     cell_number,
     cell_time,
     check_delimiter,
@@ -64,12 +64,7 @@ from sgreward.replay._csv_text import (
 )
 from sgreward.replay.actions import CHUNK_ROWS as CHUNK_ROWS
 from sgreward.replay.actions import MAX_SKIPPED_EXAMPLES as MAX_SKIPPED_EXAMPLES
-from sgreward.replay.actions import _Action as _Action
-from sgreward.replay.actions import _ActionReplay, check_inputs_per_action
-from sgreward.replay.actions import _BadRow as _BadRow
-from sgreward.replay.actions import _Row as _Row
-from sgreward.replay.actions import _sensor_specs as _sensor_specs
-from sgreward.replay.actions import _SensorNames as _SensorNames
+from sgreward.replay.actions import ActionReplay, BadRow, Row, SensorNames, check_inputs_per_action
 
 __all__ = ["LogReplay", "evaluate_log", "read_blocks", "read_header"]
 
@@ -83,7 +78,7 @@ class _Columns(NamedTuple):
     time: int | None
 
 
-class LogReplay(_ActionReplay):
+class LogReplay(ActionReplay):
     """The actions of a sensor log, evaluated one by one as the file is streamed.
 
     Build it with :func:`evaluate_log`. Iterating reads the file; the counters below are
@@ -163,7 +158,7 @@ class LogReplay(_ActionReplay):
     def _open(self) -> IO[str]:
         return open_log(self._source)
 
-    def _rows(self) -> Generator[_Row, None, None]:
+    def _rows(self) -> Generator[Row, None, None]:
         """Parse the file: ``(values, line, time, label)`` per good row, bad rows handled.
 
         A row's line is the first physical line of its record (a quoted field may hold
@@ -172,7 +167,7 @@ class LogReplay(_ActionReplay):
         again, so an unterminated quote costs one line, never the rest of the file.
         """
         with self._open() as f:
-            lines = _Lines(f, MAX_LINE_CHARS)  # the bound as it is now
+            lines = Lines(f, MAX_LINE_CHARS)  # the bound as it is now
             if self.delimiter is None:
                 self.delimiter = detect_delimiter(lines.peek())
             reader = csv.reader(lines, delimiter=self.delimiter, strict=True)
@@ -184,8 +179,8 @@ class LogReplay(_ActionReplay):
                     row = next(reader)
                 except StopIteration:
                     break
-                except (csv.Error, _LongLine) as exc:
-                    bad = _BadRow(f"{self.path}:{line}: cannot parse the row: {exc}", None)
+                except (csv.Error, LongLine) as exc:
+                    bad = BadRow(f"{self.path}:{line}: cannot parse the row: {exc}", None)
                     self.rows += 1
                     self._bad(self._first_line_only(lines, line, bad))
                     continue
@@ -194,7 +189,7 @@ class LogReplay(_ActionReplay):
                 self.rows += 1
                 try:
                     parsed = self._parse_row(row, line, columns)
-                except _BadRow as exc:
+                except BadRow as exc:
                     self._bad(self._first_line_only(lines, line, exc))
                     continue
                 yield parsed
@@ -214,7 +209,7 @@ class LogReplay(_ActionReplay):
                 f"{self.path}:1: the file is empty; expected a header row naming the "
                 f"sensor columns {list(names)}"
             ) from None
-        except (csv.Error, _LongLine) as exc:
+        except (csv.Error, LongLine) as exc:
             raise SensorInputError(f"{self.path}:1: cannot parse the header: {exc}") from None
         bad_header = undecodable(self.path, self.header, header, 1)
         if bad_header is not None:
@@ -242,11 +237,11 @@ class LogReplay(_ActionReplay):
         )
         return _Columns(header, list(zip(sensor_idx, names, strict=True)), act_idx, time_idx)
 
-    def _parse_row(self, row: list[str], line: int, columns: _Columns) -> _Row:
+    def _parse_row(self, row: list[str], line: int, columns: _Columns) -> Row:
         """One data row: its sensors' values, time and label.
 
         Raises:
-            _BadRow: If a cell is not UTF-8, the row ragged, a value not a finite number
+            BadRow: If a cell is not UTF-8, the row ragged, a value not a finite number
                 or the label empty.
         """
         header, time_idx, act_idx = columns.header, columns.time, columns.action
@@ -257,12 +252,12 @@ class LogReplay(_ActionReplay):
         if len(row) != width:
             if len(row) < width:
                 missing = header[len(row)]
-                raise _BadRow(
+                raise BadRow(
                     f"{self.path}:{line}: column {missing!r}: missing (ragged row: "
                     f"{len(row)} fields, the header has {width})",
                     missing,
                 )
-            raise _BadRow(
+            raise BadRow(
                 f"{self.path}:{line}: ragged row: {len(row)} fields, the header "
                 f"has {width} (field {width + 1} has no column)",
                 None,
@@ -277,21 +272,21 @@ class LogReplay(_ActionReplay):
         if act_idx is not None:
             label = row[act_idx].strip()
             if not label:
-                raise _BadRow(
+                raise BadRow(
                     f"{self.path}:{line}: column {header[act_idx]!r}: empty action label",
                     header[act_idx],
                 )
         return values, line, t, label
 
-    def _first_line_only(self, lines: _Lines, line: int, exc: _BadRow) -> _BadRow:
+    def _first_line_only(self, lines: Lines, line: int, exc: BadRow) -> BadRow:
         """A bad record: if it spans several lines, only its first is bad; reread the rest."""
         last = lines.give_back_all_but_first()
         if last is None:
             return exc
-        return _BadRow(
+        return BadRow(
             f"{self.path}:{line}: a quoted field opens on this line and the record it starts "
-            f"(lines {line}-{last}) is not a valid row ({_reason(exc, self.path)}); only line "
-            f"{line} is taken as bad",
+            f"(lines {line}-{last}) is not a valid row ({bad_row_reason(exc, self.path)}); "
+            f"only line {line} is taken as bad",
             exc.column,
         )
 
@@ -311,7 +306,7 @@ def read_blocks(
     (``rows``, ``skipped``) are those of :class:`LogReplay`. A ``time_column`` is read as
     :func:`evaluate_log` reads it (numbers or dates and times; a bad cell is a bad row).
     """
-    names = _SensorNames(tuple(sensor_names))
+    names = SensorNames(tuple(sensor_names))
     return LogReplay(
         path, names, inputs_per_action, action_column, skip_bad, time_column,  # type: ignore[arg-type]
         delimiter=delimiter,
@@ -354,13 +349,13 @@ def read_header(path: str | os.PathLike[str], delimiter: str | None = None) -> H
         raise ConfigError(f"--delimiter: {exc}", field="delimiter") from None
     name = log_name(path)
     with open_log(path) as fh:
-        lines = _Lines(fh, MAX_LINE_CHARS)
+        lines = Lines(fh, MAX_LINE_CHARS)
         found = given or detect_delimiter(lines.peek())
         reader = csv.reader(lines, delimiter=found, strict=True)
         try:
             names = [h.strip() for h in next(reader, [])]
             first = next(reader, [])
-        except (csv.Error, _LongLine) as exc:
+        except (csv.Error, LongLine) as exc:
             raise SensorInputError(f"{name}:1: cannot parse the header: {exc}") from None
     other = other_delimiter(names, found)
     if other is not None:
