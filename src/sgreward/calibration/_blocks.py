@@ -30,17 +30,14 @@ the thresholds were the conservative bound).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from sgreward._types import FloatArray
 from sgreward.calibration._tail import MIN_BOUND_ACTIONS, tail_quantile
-
-if TYPE_CHECKING:
-    from sgreward.calibration.fit import SensorCalibration
 
 __all__ = ["BLOCKS", "BlockEstimate", "block_estimate", "statistics"]
 
@@ -117,7 +114,22 @@ def block_estimate(
     return BlockEstimate(tuple(rates), tuple(sizes), mean, max(rates))
 
 
-def statistics(sensors: Sequence[SensorCalibration]) -> list[tuple[FloatArray, str]]:
+class _Calibrated(Protocol):
+    """What :func:`statistics` reads of a :class:`sgreward.calibration.fit.SensorCalibration`."""
+
+    @property
+    def kind(self) -> str: ...
+    @property
+    def maxima(self) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+    @property
+    def methods(self) -> Mapping[str, str]: ...
+    @property
+    def direction(self) -> str: ...
+    @property
+    def mu_min(self) -> FloatArray | None: ...
+
+
+def statistics(sensors: Sequence[_Calibrated]) -> list[tuple[FloatArray, str]]:
     """Per test that can fire, its per-action statistic (oriented to fire above), its method."""
     out: list[tuple[FloatArray, str]] = []
     for s in sensors:

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from sgreward._io import output_folder
-from sgreward.cli import bounded_int
+from sgreward.cli._args import bounded_int
 from sgreward.engines import ENGINES
 from sgreward.envs.maps import MAP_NAMES, resolve_map
 from sgreward.experiment.report import write_reproduction

@@ -8,7 +8,7 @@ import time
 from typing import Any
 
 from sgreward._io import output_folder
-from sgreward.cli import bounded_int
+from sgreward.cli._args import bounded_int
 from sgreward.cli._sweep import add_backend_options
 from sgreward.sweep.search import load_search, run_search
 

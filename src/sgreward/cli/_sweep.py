@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from sgreward._io import output_folder, write_atomic
-from sgreward.cli import bounded_int
+from sgreward.cli._args import bounded_int
 from sgreward.errors import ConfigError
 from sgreward.sweep import BACKENDS, load_sweep, run_sweep, write_sweep
 from sgreward.sweep.run import check_scheduler

@@ -26,26 +26,48 @@ import json
 import math
 import os
 import stat
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from sgreward.errors import SGRError
 from sgreward.experiment.probes import BranchProbe
 from sgreward.experiment.runner import RunResult
-
-if TYPE_CHECKING:
-    from sgreward.sweep.run import Task
+from sgreward.experiment.settings import ExperimentSettings
 
 __all__ = [
     "FORMAT",
+    "Task",
     "TaskFileError",
     "decode_task",
     "encode_task",
     "package_digest",
     "read_task_file",
 ]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One (cell, seed): every design of the cell trained at one seed.
+
+    Attributes:
+        key: Hash of what the task runs (its result file is ``tasks/<key>.json``).
+        seed: The seed.
+        settings: The cell's settings, restricted to this seed.
+        config: The SGR config.
+        grid: The map.
+        cost: A rough relative cost, to start the slow tasks first.
+    """
+
+    key: str
+    seed: int
+    settings: ExperimentSettings
+    config: Any
+    grid: Any
+    cost: float
+
 
 FORMAT = "sgreward-task/1"
 #: dtypes a task file may hold, by kind.

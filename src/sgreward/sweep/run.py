@@ -48,8 +48,8 @@ from sgreward._progress import Progress
 from sgreward.config import dump_config
 from sgreward.errors import ConfigError
 from sgreward.experiment.runner import ExperimentResult, RunResult, default_jobs, run_one
-from sgreward.experiment.settings import ExperimentSettings
 from sgreward.sweep._taskfile import (
+    Task,
     TaskFileError,
     decode_task,
     encode_task,
@@ -66,27 +66,6 @@ SCHEDULER_TIMEOUT = 10.0
 _ADDRESS = re.compile(r"^(tcp|tls|ucx|ws|wss|inproc)://[^\s/]+$")
 #: Readings that only change how runs are read, not what is trained.
 _ANALYSIS_READINGS = ("label", "probe")
-
-
-@dataclass(frozen=True)
-class Task:
-    """One (cell, seed): every design of the cell trained at one seed.
-
-    Attributes:
-        key: Hash of what the task runs (its result file is ``tasks/<key>.json``).
-        seed: The seed.
-        settings: The cell's settings, restricted to this seed.
-        config: The SGR config.
-        grid: The map.
-        cost: A rough relative cost, to start the slow tasks first.
-    """
-
-    key: str
-    seed: int
-    settings: ExperimentSettings
-    config: Any
-    grid: Any
-    cost: float
 
 
 @dataclass(frozen=True)
