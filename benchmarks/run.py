@@ -77,8 +77,8 @@ def time_generator(gen: Any, blocks: list[Any]) -> float:
 def goal1_svr(n: int = 400, rounds: int = 7) -> dict[str, float]:
     from sklearn.svm import SVR
 
-    from sgreward.core.predictors import training_pairs
     from sgreward.core._svr_estimator import SCALE, fit_rbf_svr, fit_svr_stream
+    from sgreward.core.predictors import training_pairs
 
     rng = np.random.default_rng(0)
     streams = [2.0 + 0.5 * rng.uniform(-1, 1, 100) for _ in range(n)]  # paved vibration, raw

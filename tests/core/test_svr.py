@@ -12,10 +12,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sgreward.core.predictors import training_pairs
 from sgreward.core._rbf_kernel import exp_float32, exp_neg, q_matrix, rbf_expansion
 from sgreward.core._svr_estimator import fit_rbf_svr
 from sgreward.core._svr_solver import _order_key, solve_epsilon_svr
+from sgreward.core.predictors import training_pairs
 
 _ARGS = np.concatenate(
     [

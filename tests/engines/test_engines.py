@@ -12,9 +12,9 @@ from sgreward import (
     make_generator,
     paper_config,
 )
-from sgreward.core.predictors import training_pairs
 from sgreward.core._svr_estimator import fit_rbf_svr
 from sgreward.core._svr_solver import solve_epsilon_svr
+from sgreward.core.predictors import training_pairs
 from sgreward.engines import SGRGenerator
 from sgreward.engines._reference import ReferenceGenerator
 from sgreward.envs import default_map

@@ -19,8 +19,8 @@ from sgreward import (
 )
 from sgreward.envs import named_map, sensor_block
 from sgreward.experiment import ExperimentSettings, run_one
-from sgreward.experiment.fidelity import fidelity
 from sgreward.experiment._paper import PAPER_EVALUATIONS, PAPER_REWARDS
+from sgreward.experiment.fidelity import fidelity
 from sgreward.experiment.probes import branch_transition, probe_key
 from sgreward.experiment.settings import (
     PAPER_BRANCHES,

@@ -26,8 +26,8 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E
 
 from _support import within  # noqa: E402
 from _support.bags import STAMPED, STORAGES, TS, write_bag  # noqa: E402
-from sgreward.replay.bag import BagReading, BagSensor, inspect_bag, read_bag_blocks  # noqa: E402
 from sgreward.replay._bag_schema import MAX_FIELDS_VISITED  # noqa: E402
+from sgreward.replay.bag import BagReading, BagSensor, inspect_bag, read_bag_blocks  # noqa: E402
 
 ROWS = np.random.default_rng(34).uniform(0.0, 5.0, (400, 3))
 

@@ -15,8 +15,8 @@ import pytest
 
 from sgreward.cli import main
 from sgreward.sweep import load_sweep, run_sweep, write_sweep
-from sgreward.sweep.run import _task_for
 from sgreward.sweep._taskfile import TaskFileError, decode_task, encode_task, read_task_file
+from sgreward.sweep.run import _task_for
 
 TINY = """
 [sweep]
