@@ -28,7 +28,6 @@ import copy
 import dataclasses
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -42,6 +41,7 @@ from sgreward._validation import (
     check_work,
     config_error,
 )
+from sgreward.core._config import GeneratorConfig
 from sgreward.core._savefile import FORMAT, META, SavedFile, encode
 from sgreward.core.action import begin_packed, evaluate_packed, observe_packed
 from sgreward.core.evaluation import ActionEvaluation, ActionTrace, SensorState, learned_state
@@ -65,9 +65,6 @@ from sgreward.core.state import (
 )
 from sgreward.errors import ActionStateError, ConfigError, SensorInputError
 from sgreward.registry import integration_class
-
-if TYPE_CHECKING:
-    from sgreward.config import SGRConfig
 
 __all__ = [
     "DEFAULT_GAMMA_E",
@@ -141,7 +138,9 @@ class RewardGenerator:
         self._traces: list[FloatArray] | None = None
 
     @classmethod
-    def from_config(cls, config: SGRConfig, integration: str | None = None) -> RewardGenerator:
+    def from_config(
+        cls, config: GeneratorConfig, integration: str | None = None
+    ) -> RewardGenerator:
         """Build a generator from a validated config.
 
         Args:
