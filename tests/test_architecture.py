@@ -5,7 +5,6 @@ from __future__ import annotations
 import ast
 import importlib
 import re
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -25,55 +24,138 @@ def _modules() -> dict[str, Path]:
     return out
 
 
-def _runtime_imports(path: Path, modules: dict[str, Path]) -> set[str]:
-    """Modules of the package imported at module level (``TYPE_CHECKING`` blocks excluded)."""
-    tree = ast.parse(path.read_text())
-    found: set[str] = set()
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
 
-    def walk(node: ast.AST) -> Iterator[ast.AST]:
-        yield node
+
+def _resolve(me: str, path: Path, level: int, module: str | None) -> str:
+    """The absolute name of ``from <level dots><module> import ...`` in module ``me``."""
+    if level == 0:
+        return module or ""
+    package = me.split(".") if path.name == "__init__.py" else me.split(".")[:-1]
+    package = package[: len(package) - level + 1]
+    return ".".join(package + ([module] if module else []))
+
+
+def _kind(stack: list[ast.AST]) -> str:
+    """Where an import sits: ``type`` (a TYPE_CHECKING block), ``func`` or ``top``."""
+    if any(isinstance(s, ast.If) and "TYPE_CHECKING" in ast.unparse(s.test) for s in stack):
+        return "type"
+    if any(isinstance(s, ast.FunctionDef | ast.AsyncFunctionDef) for s in stack):
+        return "func"
+    return "top"
+
+
+def _imports(me: str, path: Path, modules: dict[str, Path]) -> list[tuple[str, str, int, str]]:
+    """Every import of the package's modules by ``me``: ``(target, name, line, kind)``.
+
+    Walks the whole tree: module level, ``if TYPE_CHECKING:`` blocks, ``try:`` blocks and
+    function bodies; relative imports are resolved, and ``from pkg import sub`` is an edge to
+    the module ``pkg.sub``. A parent package's ``__init__`` running on import is not an edge.
+    """
+    out: list[tuple[str, str, int, str]] = []
+
+    def owner(name: str) -> str:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name
+
+    def visit(node: ast.AST, stack: list[ast.AST]) -> None:
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                target = owner(alias.name)
+                if target.startswith("sgreward"):
+                    out.append((target, alias.name, node.lineno, _kind(stack)))
+        elif isinstance(node, ast.ImportFrom):
+            base = _resolve(me, path, node.level, node.module)
+            for alias in node.names:
+                full = f"{base}.{alias.name}"
+                target = full if full in modules else owner(base)
+                if target.startswith("sgreward"):
+                    out.append((target, alias.name, node.lineno, _kind(stack)))
         for child in ast.iter_child_nodes(node):
-            if not isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
-                yield from walk(child)  # imports inside functions run late, by design
+            visit(child, [*stack, node])
 
-    for node in tree.body:
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            continue
-        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
-            continue
-        for sub in walk(node):
-            names: list[str] = []
-            if isinstance(sub, ast.Import):
-                names = [alias.name for alias in sub.names]
-            elif isinstance(sub, ast.ImportFrom) and sub.module and sub.level == 0:
-                names = [f"{sub.module}.{alias.name}" for alias in sub.names] + [sub.module]
-            for name in names:
-                while name and name not in modules:
-                    name = name.rpartition(".")[0]
-                if name.startswith("sgreward"):
-                    found.add(name)
+    visit(ast.parse(path.read_text()), [])
+    return out
+
+
+def _strongly_connected(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The cycles of ``graph``: its strongly connected components of more than one module."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def strong(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            strong(v)
     return found
 
 
-def test_no_import_cycles():
+def test_no_import_cycles_of_any_kind():
+    """No cycle, counting TYPE_CHECKING blocks and imports inside functions."""
     modules = _modules()
-    graph = {name: _runtime_imports(path, modules) - {name} for name, path in modules.items()}
-    state: dict[str, int] = {}
-    cycles = []
+    edges = {name: _imports(name, path, modules) for name, path in modules.items()}
+    graph = {name: {e[0] for e in found} - {name} for name, found in edges.items()}
+    cycles = _strongly_connected(graph)
+    detail = [
+        f"{a} -> {target} [{kind}] {modules[a].name}:{line}"
+        for component in cycles
+        for a in component
+        for target, _, line, kind in edges[a]
+        if target in component and target != a
+    ]
+    assert cycles == [], "\n".join(detail)
 
-    def visit(node: str, stack: list[str]) -> None:
-        state[node] = 1
-        for nxt in sorted(graph.get(node, ())):
-            if state.get(nxt) == 1:
-                cycles.append([*stack[stack.index(nxt) :], nxt])
-            elif nxt not in state:
-                visit(nxt, [*stack, nxt])
-        state[node] = 2
 
-    for name in sorted(graph):
-        if name not in state:
-            visit(name, [name])
-    assert cycles == [], cycles
+def test_no_cross_module_private_imports():
+    """No module imports another module's ``_name``, nor a private module of another package.
+
+    ``from sgreward.replay._rows import Row`` inside sgreward.replay is the pattern: private
+    modules hold public names, imported only from their own package (``sgreward._x``, the
+    foundation modules, from anywhere).
+    """
+    modules = _modules()
+    found = []
+    for me, path in modules.items():
+        my_package = me if path.name == "__init__.py" else me.rpartition(".")[0]
+        for target, name, line, _ in _imports(me, path, modules):
+            where = f"{path.relative_to(PACKAGE.parent)}:{line}"
+            if _private(name.rpartition(".")[2]) and target != me:
+                found.append(f"{where} imports {name} from {target}")
+            parts = target.split(".")
+            for k, part in enumerate(parts[2:], start=2):  # sgreward.P._m: P's private module
+                if _private(part):
+                    owner_package = ".".join(parts[:k])
+                    inside = my_package == owner_package or my_package.startswith(
+                        owner_package + "."
+                    )
+                    if not inside:
+                        found.append(f"{where} imports {target}, private to {owner_package}")
+    assert found == [], "\n".join(found)
 
 
 def test_modules_are_at_most_500_lines():
@@ -112,6 +194,32 @@ OLD_MODULES = (
     "core.rbf",
     "core.svr",
     "core.svr_fit",
+    # 0.4's implementation modules, private since (the old paths have no shim):
+    "core.svr_solver",
+    "core.svr_estimator",
+    "core.rbf_kernel",
+    "core.savefile",
+    "calibration.blocks",
+    "calibration.maxima",
+    "calibration.tail",
+    "calibration.thresholds",
+    "replay.csv_text",
+    "replay.bag_file",
+    "replay.bag_schema",
+    "replay.bag_stream",
+    "experiment.paper",
+    "experiment.plots",
+    "experiment.record",
+    "sweep.report",
+    "sweep.taskfile",
+    "engines.reference",
+    "cli.calibrate",
+    "cli.compile",
+    "cli.evaluate",
+    "cli.inspect",
+    "cli.reproduce",
+    "cli.search",
+    "cli.sweep",
 )
 OLD_NAMES = (
     "DEFAULT_GAMMA_E", "ENGINES", "Integration", "Predictor", "SensorState", "combine",
@@ -162,7 +270,9 @@ def test_one_toml_writer():
     for name, path in _modules().items():
         if name == "sgreward._toml":
             continue
-        tree = ast.parse(path.read_text())
+        source = path.read_text()
+        tree = ast.parse(source)
+        ours = "from sgreward._toml import dumps" in source
         for node in ast.walk(tree):
             if isinstance(node, ast.Import | ast.ImportFrom):
                 mods = (
@@ -177,7 +287,7 @@ def test_one_toml_writer():
                 isinstance(node, ast.FunctionDef)
                 and node.name != "read_toml"
                 and re.search(r"toml|dump_config", node.name)
-                and "_toml.dumps" not in ast.unparse(node)
+                and not (ours and re.search(r"(?<![\w.])dumps\(", ast.unparse(node)))
             ):
                 writers.append(f"{name}.{node.name} does not use sgreward._toml")
     assert writers == []
@@ -218,3 +328,30 @@ def test_public_api_is_generated_from_one_table_and_small():
         for alias in sub.names
     }
     assert typed == set(api)
+
+
+TESTS = Path(__file__).resolve().parent
+#: Names of a tracker item, not of what a file tests.
+TRACKER_NAMES = re.compile(r"issue|redesign|reliabil|campaign|rl_conventions|_\d+[_.]")
+TEST_FOLDERS = {
+    "core", "engines", "gym", "envs", "replay", "calibration", "experiment", "sweep", "cli",
+    "fuzz", "e2e",
+}  # fmt: skip
+
+
+def test_test_layout():
+    """Tests mirror the package; no file is named after a tracker item; slow is the e2e folder."""
+    files = [
+        p
+        for p in TESTS.rglob("test_*.py")
+        if not {"data", "_support"} & set(p.relative_to(TESTS).parts)
+    ]
+    names = [p.name for p in files]
+    assert len(names) == len(set(names)), "test file basenames must be unique (no __init__.py)"
+    for path in files:
+        folder = path.relative_to(TESTS).parts[:-1]
+        assert folder == () or (len(folder) == 1 and folder[0] in TEST_FOLDERS), path
+        assert not TRACKER_NAMES.search(path.name), path
+        if folder != ("e2e",):
+            assert not re.search(r"pytest\.mark\.slow\b", path.read_text()), f"{path}: slow is e2e"
+    assert [p.parent.name for p in TESTS.rglob("__init__.py")] == ["_support"]
