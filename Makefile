@@ -9,7 +9,7 @@ SKAB   ?= ../shared/datasets/skab
 # newest releases (make test-latest).
 LOCK   ?= requirements/test-lock.txt
 CONSTRAIN := $(if $(LOCK),-c $(LOCK))
-EXTRAS := test,sb3,mujoco,dask,optuna,docs,ros
+EXTRAS := test,sb3,mujoco,dask,optuna,docs,ros,reference
 
 .PHONY: help install test test-fast test-e2e test-latest lock lint typecheck pytest reproduce search bench bench-rl skab sweeps paper-calibrated ant-config demo-ant clean
 

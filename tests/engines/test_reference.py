@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -71,3 +72,13 @@ def test_evaluate_on_the_reference_engine_with_a_huge_cell(tmp_path, config_toml
          "--engine", "reference", "--out", str(tmp_path / "out"), "--no-plot"]
     )  # fmt: skip
     assert status == 0
+
+
+def test_reference_engine_without_scikit_learn_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "sklearn", None)
+    monkeypatch.setitem(sys.modules, "sklearn.svm", None)
+    with pytest.raises(ConfigError, match=r"pip install 'sgreward\[reference\]'") as info:
+        make_generator(sgreward.paper_config(), engine="reference")
+    assert info.value.field == "engine"
+    assert "\n" not in str(info.value)
+    make_generator(sgreward.paper_config())  # the fast engine needs no scikit-learn

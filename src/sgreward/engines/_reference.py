@@ -112,6 +112,17 @@ def _fit_svr(spec: SensorSpec, inputs: Sequence[float]) -> object | None:
     return model
 
 
+def _need_sklearn() -> None:
+    """Refuse at construction, in one line, when the ``reference`` extra is not installed."""
+    try:
+        import sklearn.svm  # noqa: F401
+    except ImportError:
+        raise ConfigError(
+            "the reference engine needs scikit-learn: pip install 'sgreward[reference]'",
+            field="engine",
+        ) from None
+
+
 class ReferenceGenerator:
     """Literal per-input SGR with the streaming API of :class:`~sgreward.RewardGenerator`.
 
@@ -126,7 +137,8 @@ class ReferenceGenerator:
         rho: Eq. 16's constant. x: Eq. 15's ``(x1, x2, x3, x4)``.
 
     Raises:
-        ConfigError: If a sensor's predictor is not an SVR.
+        ConfigError: If a sensor's predictor is not an SVR, or scikit-learn is not installed
+            (``pip install 'sgreward[reference]'``).
     """
 
     def __init__(
@@ -139,6 +151,7 @@ class ReferenceGenerator:
         delta_update: str = "input",
         delta_scope: str = "run",
     ):
+        _need_sklearn()
         for spec in sensors:
             if spec.predictor.kind != "svr":
                 raise ConfigError(
