@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -123,16 +123,53 @@ def check_integer(
     return value
 
 
-def check_choice(owner: str, field: str, value: object, allowed: tuple[str, ...]) -> str:
-    """Check that ``value`` is one of the strings ``allowed``.
+@overload
+def check_choice(
+    owner: str,
+    field: str,
+    value: object,
+    allowed: tuple[str, ...],
+    *,
+    optional: Literal[False] = False,
+    why: str = "",
+) -> str: ...
+
+
+@overload
+def check_choice(
+    owner: str,
+    field: str,
+    value: object,
+    allowed: tuple[str, ...],
+    *,
+    optional: bool,
+    why: str = "",
+) -> str | None: ...
+
+
+def check_choice(
+    owner: str,
+    field: str,
+    value: object,
+    allowed: tuple[str, ...],
+    *,
+    optional: bool = False,
+    why: str = "",
+) -> str | None:
+    """Check that ``value`` is one of the strings ``allowed`` (or ``None``, if ``optional``).
+
+    The one "must be one of" of the package: ``"<owner>: <field> must be one of a, b, got
+    'x'"``, ``"must be None or one of"`` when optional, and `` (why)`` appended if given.
 
     Raises:
         ConfigError: Naming the field and the allowed values.
     """
+    if optional and value is None:
+        return None
     if not isinstance(value, str) or value not in allowed:
-        raise config_error(
-            owner, field, f"{field} must be one of {', '.join(allowed)}, got {value!r}"
-        )
+        choices = ("None or " if optional else "") + f"one of {', '.join(allowed)}"
+        reason = f" ({why})" if why else ""
+        raise config_error(owner, field, f"{field} must be {choices}, got {value!r}{reason}")
     return value
 
 

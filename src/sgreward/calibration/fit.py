@@ -340,18 +340,8 @@ def fit_calibration(
         SensorInputError: On malformed or non-finite normal data.
     """
     alpha = check_number("calibrate", "false_alarm", false_alarm, gt=0, le=0.5)
-    if directions is not None and directions not in DIRECTION_CHOICES:
-        raise ConfigError(
-            f"calibrate: directions must be one of {', '.join(DIRECTION_CHOICES)}, got "
-            f"{directions!r}",
-            field="directions",
-        )
-    if small_log not in SMALL_LOG_CHOICES:
-        raise ConfigError(
-            f"calibrate: small_log must be one of {', '.join(SMALL_LOG_CHOICES)}, got "
-            f"{small_log!r}",
-            field="small_log",
-        )
+    check_choice("calibrate", "directions", directions, DIRECTION_CHOICES, optional=True)
+    check_choice("calibrate", "small_log", small_log, SMALL_LOG_CHOICES)
     cons = TailFit(small_log == "bound", bool(fast_tails))
     base = paper_config() if base is None else base
     templates = {spec.name: spec for spec in base.sensors}

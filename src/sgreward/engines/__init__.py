@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
-from sgreward._validation import config_error
+from sgreward._validation import check_choice
 from sgreward.core.generator import ActionEvaluation, RewardGenerator
 
 if TYPE_CHECKING:
@@ -87,12 +87,8 @@ def make_generator(
     Raises:
         ConfigError: On an unknown engine or integration.
     """
-    if engine == "fast":
+    if check_choice("make_generator", "engine", engine, ENGINES) == "fast":
         return RewardGenerator.from_config(config, integration)
-    if engine == "reference":
-        from sgreward.engines._reference import ReferenceGenerator
+    from sgreward.engines._reference import ReferenceGenerator
 
-        return ReferenceGenerator.from_config(config, integration)
-    raise config_error(
-        "make_generator", "engine", f"engine must be one of {ENGINES}, got {engine!r}"
-    )
+    return ReferenceGenerator.from_config(config, integration)

@@ -22,7 +22,7 @@ from gymnasium.error import ResetNeeded
 from numpy.typing import NDArray
 
 from sgreward._jit import jit
-from sgreward._validation import check_integer, check_number, config_error
+from sgreward._validation import check_choice, check_integer, check_number, config_error
 from sgreward.envs.maps import (
     ACTION_NAMES,
     GridMap,
@@ -264,22 +264,11 @@ class PathGridEnv(gymnasium.Env[NDArray[np.int64], np.int64]):
         self.max_steps = check_integer(_OWNER, "max_steps", max_steps, ge=1)
         self.step_reward = check_number(_OWNER, "step_reward", step_reward)
         self.goal_reward = check_number(_OWNER, "goal_reward", goal_reward)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise config_error(
-                _OWNER,
-                "render_mode",
-                f"render_mode must be None or one of {self.metadata['render_modes']}, "
-                f"got {render_mode!r}",
-            )
-        self.render_mode = render_mode
-        if collision_duration not in COLLISION_DURATIONS:
-            raise config_error(
-                _OWNER,
-                "collision_duration",
-                f"collision_duration must be one of {', '.join(COLLISION_DURATIONS)}, "
-                f"got {collision_duration!r}",
-            )
-        self.collision_duration: str = collision_duration
+        modes = tuple(self.metadata["render_modes"])
+        self.render_mode = check_choice(_OWNER, "render_mode", render_mode, modes, optional=True)
+        self.collision_duration: str = check_choice(
+            _OWNER, "collision_duration", collision_duration, COLLISION_DURATIONS
+        )
 
         n_rows, n_cols = grid.shape
         self.action_space = spaces.Discrete(len(ACTION_NAMES))

@@ -227,10 +227,7 @@ class ExperimentSettings:
 
         if not isinstance(self.readings, Interpretation):
             raise config_error(owner, "readings", "readings must be an Interpretation")
-        if self.engine not in ENGINES:
-            raise config_error(
-                owner, "engine", f"engine must be one of {ENGINES}, got {self.engine!r}"
-            )
+        check_choice(owner, "engine", self.engine, ENGINES)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready settings."""

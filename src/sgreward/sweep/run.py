@@ -45,6 +45,7 @@ from sgreward._io import folder_lock, remove_stale_temp_files, write_atomic
 from sgreward._jit import SOURCES_HASH
 from sgreward._pool import map_unordered
 from sgreward._progress import Progress
+from sgreward._validation import check_choice
 from sgreward.config import dump_config
 from sgreward.errors import ConfigError
 from sgreward.experiment.runner import ExperimentResult, RunResult, default_jobs, run_one
@@ -271,8 +272,7 @@ def run_sweep(
     if scheduler is not None:
         backend = "dask"
         check_scheduler(scheduler)
-    if backend not in BACKENDS:
-        raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}", field="backend")
+    check_choice("run_sweep", "backend", backend, BACKENDS)
     workers = default_jobs() if jobs is None else max(1, int(jobs))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
