@@ -355,3 +355,39 @@ def test_test_layout():
         if folder != ("e2e",):
             assert not re.search(r"pytest\.mark\.slow\b", path.read_text()), f"{path}: slow is e2e"
     assert [p.parent.name for p in TESTS.rglob("__init__.py")] == ["_support"]
+
+
+#: The package's layers, lowest first: a module imports only from its own layer or below
+#: (all kinds of import, as for the cycles). The first matching prefix places a module.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    (
+        "_types", "_jit", "errors", "_validation", "_toml", "_io", "_pool", "_progress",
+        "_version", "_envs_registration",
+    ),
+    ("core", "registry"),
+    ("config", "engines"),
+    ("envs", "agents", "gym", "replay", "calibration", "manual", "testing"),
+    ("experiment", "sb3"),
+    ("sweep",),
+    ("cli", "_warmup", "__main__", ""),
+)  # fmt: skip
+
+
+def _layer(module: str) -> int:
+    rest = module.removeprefix("sgreward").removeprefix(".")
+    head = rest.split(".")[0]
+    for k, names in enumerate(LAYERS):
+        if head in names:
+            return k
+    raise AssertionError(f"{module} is in no layer: place it in LAYERS")
+
+
+def test_a_lower_layer_never_imports_a_higher_one():
+    modules = _modules()
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}:{line} ({kind}): {me} imports {target}"
+        for me, path in modules.items()
+        for target, _, line, kind in _imports(me, path, modules)
+        if _layer(target) > _layer(me)
+    ]
+    assert found == [], "\n".join(found)

@@ -18,18 +18,13 @@ environment's module, nor MuJoCo, is imported until one is made).
 from __future__ import annotations
 
 import importlib
-import importlib.metadata
 import warnings
 from typing import TYPE_CHECKING, Any
 
 from sgreward._envs_registration import register_envs
+from sgreward._version import __version__
 
 register_envs()  # the Gymnasium ids, on import
-
-try:  # the one version source is the package metadata (pyproject.toml)
-    __version__ = importlib.metadata.version("sgreward")
-except importlib.metadata.PackageNotFoundError:  # pragma: no cover - run from a bare source tree
-    __version__ = "0+unknown"
 
 #: The public API: name -> the module that defines it (``None``: a subpackage).
 _API: dict[str, str | None] = {

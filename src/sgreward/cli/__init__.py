@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
-from sgreward import __version__
+from sgreward._version import __version__
 from sgreward.cli._args import Parser, bounded_int
 from sgreward.errors import SGRError, Terminated
 

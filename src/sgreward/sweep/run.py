@@ -40,12 +40,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sgreward import __version__
 from sgreward._io import folder_lock, remove_stale_temp_files, write_atomic
 from sgreward._jit import SOURCES_HASH
 from sgreward._pool import map_unordered
 from sgreward._progress import Progress
 from sgreward._validation import check_choice
+from sgreward._version import __version__
 from sgreward.config import dump_config
 from sgreward.errors import ConfigError
 from sgreward.experiment.runner import ExperimentResult, RunResult, default_jobs, run_one
