@@ -80,7 +80,7 @@ def test_a_cold_numba_cache_announces_the_compile_first(tmp_path):
 
 _KINDS_COMPILED = """
 import numpy as np, sgreward
-from sgreward.core import linear_solver, svr_solver
+from sgreward.core import _svr_solver as svr_solver, linear_solver
 cfg = sgreward.paper_config()
 cfg = cfg.with_predictor(kind="{kind}")
 gen = sgreward.RewardGenerator.from_config(cfg)
