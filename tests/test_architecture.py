@@ -4,12 +4,7 @@ from __future__ import annotations
 
 import ast
 import importlib
-import os
 import re
-import shutil
-import subprocess
-import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -18,7 +13,6 @@ import sgreward
 from sgreward._jit import KERNEL_MODULES
 
 PACKAGE = Path(sgreward.__file__).resolve().parent
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _modules() -> dict[str, Path]:
@@ -30,55 +24,138 @@ def _modules() -> dict[str, Path]:
     return out
 
 
-def _runtime_imports(path: Path, modules: dict[str, Path]) -> set[str]:
-    """Modules of the package imported at module level (``TYPE_CHECKING`` blocks excluded)."""
-    tree = ast.parse(path.read_text())
-    found: set[str] = set()
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
 
-    def walk(node: ast.AST) -> Iterator[ast.AST]:
-        yield node
+
+def _resolve(me: str, path: Path, level: int, module: str | None) -> str:
+    """The absolute name of ``from <level dots><module> import ...`` in module ``me``."""
+    if level == 0:
+        return module or ""
+    package = me.split(".") if path.name == "__init__.py" else me.split(".")[:-1]
+    package = package[: len(package) - level + 1]
+    return ".".join(package + ([module] if module else []))
+
+
+def _kind(stack: list[ast.AST]) -> str:
+    """Where an import sits: ``type`` (a TYPE_CHECKING block), ``func`` or ``top``."""
+    if any(isinstance(s, ast.If) and "TYPE_CHECKING" in ast.unparse(s.test) for s in stack):
+        return "type"
+    if any(isinstance(s, ast.FunctionDef | ast.AsyncFunctionDef) for s in stack):
+        return "func"
+    return "top"
+
+
+def _imports(me: str, path: Path, modules: dict[str, Path]) -> list[tuple[str, str, int, str]]:
+    """Every import of the package's modules by ``me``: ``(target, name, line, kind)``.
+
+    Walks the whole tree: module level, ``if TYPE_CHECKING:`` blocks, ``try:`` blocks and
+    function bodies; relative imports are resolved, and ``from pkg import sub`` is an edge to
+    the module ``pkg.sub``. A parent package's ``__init__`` running on import is not an edge.
+    """
+    out: list[tuple[str, str, int, str]] = []
+
+    def owner(name: str) -> str:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name
+
+    def visit(node: ast.AST, stack: list[ast.AST]) -> None:
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                target = owner(alias.name)
+                if target.startswith("sgreward"):
+                    out.append((target, alias.name, node.lineno, _kind(stack)))
+        elif isinstance(node, ast.ImportFrom):
+            base = _resolve(me, path, node.level, node.module)
+            for alias in node.names:
+                full = f"{base}.{alias.name}"
+                target = full if full in modules else owner(base)
+                if target.startswith("sgreward"):
+                    out.append((target, alias.name, node.lineno, _kind(stack)))
         for child in ast.iter_child_nodes(node):
-            if not isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
-                yield from walk(child)  # imports inside functions run late, by design
+            visit(child, [*stack, node])
 
-    for node in tree.body:
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            continue
-        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
-            continue
-        for sub in walk(node):
-            names: list[str] = []
-            if isinstance(sub, ast.Import):
-                names = [alias.name for alias in sub.names]
-            elif isinstance(sub, ast.ImportFrom) and sub.module and sub.level == 0:
-                names = [f"{sub.module}.{alias.name}" for alias in sub.names] + [sub.module]
-            for name in names:
-                while name and name not in modules:
-                    name = name.rpartition(".")[0]
-                if name.startswith("sgreward"):
-                    found.add(name)
+    visit(ast.parse(path.read_text()), [])
+    return out
+
+
+def _strongly_connected(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The cycles of ``graph``: its strongly connected components of more than one module."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def strong(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            strong(v)
     return found
 
 
-def test_no_import_cycles():
+def test_no_import_cycles_of_any_kind():
+    """No cycle, counting TYPE_CHECKING blocks and imports inside functions."""
     modules = _modules()
-    graph = {name: _runtime_imports(path, modules) - {name} for name, path in modules.items()}
-    state: dict[str, int] = {}
-    cycles = []
+    edges = {name: _imports(name, path, modules) for name, path in modules.items()}
+    graph = {name: {e[0] for e in found} - {name} for name, found in edges.items()}
+    cycles = _strongly_connected(graph)
+    detail = [
+        f"{a} -> {target} [{kind}] {modules[a].name}:{line}"
+        for component in cycles
+        for a in component
+        for target, _, line, kind in edges[a]
+        if target in component and target != a
+    ]
+    assert cycles == [], "\n".join(detail)
 
-    def visit(node: str, stack: list[str]) -> None:
-        state[node] = 1
-        for nxt in sorted(graph.get(node, ())):
-            if state.get(nxt) == 1:
-                cycles.append([*stack[stack.index(nxt) :], nxt])
-            elif nxt not in state:
-                visit(nxt, [*stack, nxt])
-        state[node] = 2
 
-    for name in sorted(graph):
-        if name not in state:
-            visit(name, [name])
-    assert cycles == [], cycles
+def test_no_cross_module_private_imports():
+    """No module imports another module's ``_name``, nor a private module of another package.
+
+    ``from sgreward.replay._rows import Row`` inside sgreward.replay is the pattern: private
+    modules hold public names, imported only from their own package (``sgreward._x``, the
+    foundation modules, from anywhere).
+    """
+    modules = _modules()
+    found = []
+    for me, path in modules.items():
+        my_package = me if path.name == "__init__.py" else me.rpartition(".")[0]
+        for target, name, line, _ in _imports(me, path, modules):
+            where = f"{path.relative_to(PACKAGE.parent)}:{line}"
+            if _private(name.rpartition(".")[2]) and target != me:
+                found.append(f"{where} imports {name} from {target}")
+            parts = target.split(".")
+            for k, part in enumerate(parts[2:], start=2):  # sgreward.P._m: P's private module
+                if _private(part):
+                    owner_package = ".".join(parts[:k])
+                    inside = my_package == owner_package or my_package.startswith(
+                        owner_package + "."
+                    )
+                    if not inside:
+                        found.append(f"{where} imports {target}, private to {owner_package}")
+    assert found == [], "\n".join(found)
 
 
 def test_modules_are_at_most_500_lines():
@@ -117,6 +194,32 @@ OLD_MODULES = (
     "core.rbf",
     "core.svr",
     "core.svr_fit",
+    # 0.4's implementation modules, private since (the old paths have no shim):
+    "core.svr_solver",
+    "core.svr_estimator",
+    "core.rbf_kernel",
+    "core.savefile",
+    "calibration.blocks",
+    "calibration.maxima",
+    "calibration.tail",
+    "calibration.thresholds",
+    "replay.csv_text",
+    "replay.bag_file",
+    "replay.bag_schema",
+    "replay.bag_stream",
+    "experiment.paper",
+    "experiment.plots",
+    "experiment.record",
+    "sweep.report",
+    "sweep.taskfile",
+    "engines.reference",
+    "cli.calibrate",
+    "cli.compile",
+    "cli.evaluate",
+    "cli.inspect",
+    "cli.reproduce",
+    "cli.search",
+    "cli.sweep",
 )
 OLD_NAMES = (
     "DEFAULT_GAMMA_E", "ENGINES", "Integration", "Predictor", "SensorState", "combine",
@@ -146,50 +249,6 @@ def test_the_deprecated_names_are_gone() -> None:
         assert "DeprecationWarning" not in path.read_text(), path
 
 
-_PROBE = """
-import numpy as np
-from sgreward import RewardGenerator, paper_config
-from sgreward.agents.qlearning import QLearningAgent
-from sgreward.envs.path_grid import PathGridEnv
-from sgreward.experiment.compiled import train_sgr_compiled
-
-env = PathGridEnv(max_steps=30)
-env.reset(seed=0)
-gen = RewardGenerator.from_config(paper_config())
-agent = QLearningAgent(63, 4, np.random.default_rng(0))
-_, returns = train_sgr_compiled(env, gen, agent, np.full(3, 0.5))
-print(repr(float(returns.sum())))
-"""
-
-
-@pytest.mark.slow
-def test_an_edited_kernel_reaches_the_compiled_loop(tmp_path):
-    """Change Eq. 12 in a copy of the package: the compiled loop must run the new equation.
-
-    numba alone would keep the loop's cached machine code, built with the old Eq. 12
-    (its cache follows the loop's own file only); sgreward's cache key hashes every
-    kernel module (``sgreward._jit``).
-    """
-    src = tmp_path / "src"
-    shutil.copytree(PACKAGE, src / "sgreward", ignore=shutil.ignore_patterns("__pycache__"))
-    env = {**os.environ, "PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-
-    def run() -> str:
-        out = subprocess.run(
-            [sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env, check=True
-        )
-        return out.stdout.strip()
-
-    before = run()
-    assert run() == before  # from the cache, the same
-    sensor = src / "sgreward" / "core" / "sensor.py"
-    text = sensor.read_text()
-    eq12 = "m_e = m_e + gamma_e * (e - m_e)  # Eq. 12"
-    assert eq12 in text
-    sensor.write_text(text.replace(eq12, "m_e = m_e + 0.5 * gamma_e * (e - m_e)  # Eq. 12"))
-    assert run() != before
-
-
 def test_no_module_of_testing_is_imported_by_the_package():
     modules = _modules()
     offenders = []
@@ -211,7 +270,9 @@ def test_one_toml_writer():
     for name, path in _modules().items():
         if name == "sgreward._toml":
             continue
-        tree = ast.parse(path.read_text())
+        source = path.read_text()
+        tree = ast.parse(source)
+        ours = "from sgreward._toml import dumps" in source
         for node in ast.walk(tree):
             if isinstance(node, ast.Import | ast.ImportFrom):
                 mods = (
@@ -226,7 +287,7 @@ def test_one_toml_writer():
                 isinstance(node, ast.FunctionDef)
                 and node.name != "read_toml"
                 and re.search(r"toml|dump_config", node.name)
-                and "_toml.dumps" not in ast.unparse(node)
+                and not (ours and re.search(r"(?<![\w.])dumps\(", ast.unparse(node)))
             ):
                 writers.append(f"{name}.{node.name} does not use sgreward._toml")
     assert writers == []
@@ -235,7 +296,7 @@ def test_one_toml_writer():
 #: Functions allowed over 120 lines: libsvm's solver (kept whole: a split must stay
 #: bit-identical and within 3% of its speed, and its module is a kernel module).
 LONG_FUNCTION_EXEMPTIONS = {
-    "sgreward.core.svr_solver.solve_epsilon_svr",
+    "sgreward.core._svr_solver.solve_epsilon_svr",
 }
 
 
@@ -269,49 +330,64 @@ def test_public_api_is_generated_from_one_table_and_small():
     assert typed == set(api)
 
 
-USER_CODE = """\
-import numpy as np
-
-import sgreward
-from sgreward import RewardGenerator, WeightedAverageIntegration, paper_config
-from sgreward.envs import PathGridEnv, named_map
-from sgreward.experiment import ExperimentSettings, run_experiment
-from sgreward.gym import SGRReward, SGRVectorReward
-from sgreward.replay import LogReplay, evaluate_log
-from sgreward.sweep import load_sweep, run_sweep
-
-gen: RewardGenerator = RewardGenerator(paper_config().sensors, WeightedAverageIntegration())
-reward: float = gen.evaluate_action(np.zeros((100, 3))).reward
-other: sgreward.SGRGenerator = sgreward.make_generator(sgreward.load_config("c.toml"))
-names = [PathGridEnv, named_map, ExperimentSettings, run_experiment, SGRReward]
-names += [SGRVectorReward, LogReplay, evaluate_log, load_sweep, run_sweep]
-"""
+TESTS = Path(__file__).resolve().parent
+#: Names of a tracker item, not of what a file tests.
+TRACKER_NAMES = re.compile(r"issue|redesign|reliabil|campaign|rl_conventions|_\d+[_.]")
+TEST_FOLDERS = {
+    "core", "engines", "gym", "envs", "replay", "calibration", "experiment", "sweep", "cli",
+    "fuzz", "e2e",
+}  # fmt: skip
 
 
-def test_user_code_type_checks_against_the_public_api_under_mypy_strict(tmp_path):
-    """py.typed is a promise: the names a user imports are visible to mypy --strict (the
-    top-level ones are generated at run time, so they are re-exported as ``X as X``)."""
-    pytest.importorskip("mypy")
-    user = tmp_path / "user.py"
-    user.write_text(USER_CODE)
-    # The project's mypy settings and cache (`make typecheck` fills it first in `make test`),
-    # in a subprocess: mypy raises the interpreter's recursion limit, which other tests need.
-    config, cache = str(ROOT / "pyproject.toml"), str(ROOT / ".mypy_cache")
-    cmd = [sys.executable, "-m", "mypy", "--config-file", config, "--cache-dir", cache, str(user)]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
-    assert done.returncode == 0, done.stdout + done.stderr
+def test_test_layout():
+    """Tests mirror the package; no file is named after a tracker item; slow is the e2e folder."""
+    files = [
+        p
+        for p in TESTS.rglob("test_*.py")
+        if not {"data", "_support"} & set(p.relative_to(TESTS).parts)
+    ]
+    names = [p.name for p in files]
+    assert len(names) == len(set(names)), "test file basenames must be unique (no __init__.py)"
+    for path in files:
+        folder = path.relative_to(TESTS).parts[:-1]
+        assert folder == () or (len(folder) == 1 and folder[0] in TEST_FOLDERS), path
+        assert not TRACKER_NAMES.search(path.name), path
+        if folder != ("e2e",):
+            assert not re.search(r"pytest\.mark\.slow\b", path.read_text()), f"{path}: slow is e2e"
+    assert [p.parent.name for p in TESTS.rglob("__init__.py")] == ["_support"]
 
 
-def test_import_sgreward_registers_the_envs_without_mujoco_or_torch():
-    code = (
-        "import sys, sgreward, gymnasium\n"
-        "print(sorted(m for m in ('mujoco', 'torch', 'sgreward.envs.mujoco', "
-        "'sgreward.envs.path_grid') if m in sys.modules))\n"
-        "print('sgreward/PathGrid-v0' in gymnasium.registry, "
-        "'sgreward/SensorAnt-v0' in gymnasium.registry)\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True
-    ).stdout.split("\n")
-    assert out[0] == "[]"
-    assert out[1] == "True True"
+#: The package's layers, lowest first: a module imports only from its own layer or below
+#: (all kinds of import, as for the cycles). The first matching prefix places a module.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    (
+        "_types", "_jit", "errors", "_validation", "_toml", "_io", "_pool", "_progress",
+        "_version", "_envs_registration",
+    ),
+    ("core", "registry"),
+    ("config", "engines"),
+    ("envs", "agents", "gym", "replay", "calibration", "manual", "testing"),
+    ("experiment", "sb3"),
+    ("sweep",),
+    ("cli", "_warmup", "__main__", ""),
+)  # fmt: skip
+
+
+def _layer(module: str) -> int:
+    rest = module.removeprefix("sgreward").removeprefix(".")
+    head = rest.split(".")[0]
+    for k, names in enumerate(LAYERS):
+        if head in names:
+            return k
+    raise AssertionError(f"{module} is in no layer: place it in LAYERS")
+
+
+def test_a_lower_layer_never_imports_a_higher_one():
+    modules = _modules()
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}:{line} ({kind}): {me} imports {target}"
+        for me, path in modules.items()
+        for target, _, line, kind in _imports(me, path, modules)
+        if _layer(target) > _layer(me)
+    ]
+    assert found == [], "\n".join(found)

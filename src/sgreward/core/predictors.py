@@ -11,7 +11,7 @@ that the generator step (:mod:`sgreward.core.state`) and the estimators below sh
 
 * ``"svr"``, the paper's: epsilon-SVR with an RBF kernel (Eq. 6: ``f = w^T phi + b``),
   fitted by a compiled transcription of libsvm's solver that gives scikit-learn's ``SVR``
-  solution (:mod:`sgreward.core.svr_solver`); its support vectors are windows of the stream, so
+  solution (:mod:`sgreward.core._svr_solver`); its support vectors are windows of the stream, so
   a fit keeps only the stream and one dual coefficient per pair;
 * ``"linear"``: a ridge-regularised linear autoregression, for users without the compute
   for an SVR;
@@ -34,10 +34,10 @@ from numpy.typing import NDArray
 from sgreward._jit import jit
 from sgreward._types import FloatArray
 from sgreward._validation import check_integer, check_number, config_error
+from sgreward.core._rbf_kernel import rbf_expansion
+from sgreward.core._svr_estimator import SCALE, fit_svr_stream
+from sgreward.core._svr_solver import MAX_SVR_ITERATIONS
 from sgreward.core.linear_solver import fit_linear
-from sgreward.core.rbf_kernel import rbf_expansion
-from sgreward.core.svr_estimator import SCALE, fit_svr_stream
-from sgreward.core.svr_solver import MAX_SVR_ITERATIONS
 
 __all__ = [
     "FIT_ON",
@@ -72,19 +72,14 @@ UNITS: tuple[str, ...] = ("range", "raw")
 KIND_CODES: dict[str, int] = {"svr": 0, "linear": 1, "last": 2}
 _SVR, _LINEAR, _LAST = 0, 1, 2
 
-#: The compile switches ``(svr, linear, own)`` of the kernels: ``None`` leaves that code out
-#: of the compiled kernel (numba prunes a branch on a ``None`` argument before typing it),
-#: ``True`` compiles it in; a first call compiles only what it needs. ``svr`` and
-#: ``linear``: those predictor kinds; ``own``: predictors fitted on the action's own inputs
-#: (``fit_on = "action"``).
+#: The kernels' compile switches ``(svr, linear, own)``: ``None`` leaves that code out (numba
+#: prunes a branch on a ``None`` argument before typing it), ``True`` compiles it in. ``own``:
+#: predictors fitted on the action's own inputs (``fit_on = "action"``).
 KindSwitches = tuple[bool | None, bool | None, bool | None]
 
 
 def kind_switches(kinds: Iterable[int], own: bool = False) -> KindSwitches:
-    """The :data:`KindSwitches` for predictors of these :data:`KIND_CODES`.
-
-    ``own``: whether a predictor (not last-value) is fitted on the action's own inputs.
-    """
+    """The :data:`KindSwitches` of these :data:`KIND_CODES` (``own``: see the switches)."""
     codes = set(kinds)
     return (
         True if _SVR in codes else None,
@@ -143,7 +138,7 @@ def fit_predictor(
         window: ``L``.
         c: SVR ``C``.
         epsilon: SVR tube width.
-        gamma: SVR RBF coefficient, or :data:`sgreward.core.svr_estimator.SCALE`.
+        gamma: SVR RBF coefficient, or :data:`sgreward.core._svr_estimator.SCALE`.
         ridge: Linear L2 penalty.
         coef: Output: the SVR's support vectors' dual coefficients, or the linear ``a``.
         index: Output: the SVR's support vectors' pair indices (support vector ``k`` is the
@@ -240,11 +235,7 @@ def _predict_svr_stream(
     out: NDArray[np.float64],
     first: int,
 ) -> None:
-    """:func:`predict_stream` for the SVR: ``sum_q alpha_q exp(-gamma |w - sv_q|^2) + b``.
-
-    Windows unlike the one before are computed (in sample order); the others copy its
-    prediction (the same operations).
-    """
+    """:func:`predict_stream` for the SVR (a repeated window copies the prediction)."""
     n_windows = stream.shape[0] - window + 1
     distinct = np.empty(n_windows, dtype=np.int64)
     repeat = np.zeros(n_windows, dtype=np.bool_)
@@ -496,7 +487,7 @@ class PredictorSpec:
 
     @property
     def gamma_code(self) -> float:
-        """``gamma`` as the kernels take it (:data:`~sgreward.core.svr_estimator.SCALE`: scale)."""
+        """``gamma`` as the kernels take it (:data:`~sgreward.core._svr_estimator.SCALE`: scale)."""
         return SCALE if self.gamma == "scale" else float(self.gamma)
 
     def build(self) -> Predictor:

@@ -55,12 +55,8 @@ __all__ = [
 #: Fits kept per sensor for reuse (deterministic streams repeat their histories).
 CACHE_SLOTS = 8
 
-#: When Eq. 3 updates the threshold (a reading of the paper, see the docs): ``"input"``,
-#: at every input with the running mean of Eq. 2 (Eq. 1 then sees the threshold move within
-#: an action); ``"action"``, once per action with the action's mean; ``"action_inputs"``,
-#: once per action as ``n`` steps of Eq. 3 with the action's mean (the same distance as
-#: ``"input"`` on a steady action). Both per-action readings apply the update when the next
-#: action begins, so Eq. 1 uses the threshold of the action's start throughout.
+#: When Eq. 3 updates the threshold (a reading of the paper, docs/reproducing.md): at every
+#: input, once per action (at the next action's start), or as ``n`` such steps then.
 DELTA_UPDATES: tuple[str, ...] = ("input", "action", "action_inputs")
 #: How long the threshold learns before it restarts from ``delta0``: the whole ``"run"``,
 #: one ``"episode"`` (a trial of the paper, :func:`begin_episode`), or one ``"action"``.
@@ -82,33 +78,13 @@ _FIT_ON_ACTION = 1
 class GeneratorState(NamedTuple):
     """A generator's constants and learned state, one row per sensor.
 
-    Constants: ``par[i]`` = ``(lo, span, max, N, beta, S, k, gamma_t, C, epsilon, gamma,
-    ridge, low, high, delta0, direction)``, where the predictor sees ``(x - lo) / span``:
-    ``(min, max - min)``,
-    or ``(0, 1)`` for ``units = "raw"``; readings saturate at ``[low, high]``
-    (:attr:`~sgreward.core.sensor.SensorSpec.clip_bounds`); and ``gamma`` is
-    :data:`sgreward.core.svr_estimator.SCALE` for ``"scale"``; ``ipar[i]`` = ``(L, H, kind,
-    fit_on)`` (``fit_on`` an index of :data:`~sgreward.core.predictors.FIT_ON`);
-    ``glob`` = ``(gamma_e, frozen, update, scope)``:
-    while ``frozen`` is 1 the thresholds (Eq. 3) and the predictors' fits stay as they are;
-    ``update`` and ``scope`` index :data:`DELTA_UPDATES` and :data:`DELTA_SCOPES`.
-
-    Learned state: ``hist (n, W)`` with ``hist_len (n,)``: the last ``H`` inputs; ``delta``
-    (Eq. 3) and ``d`` (Eq. 8); ``slot (n,)``: the cache slot of the current fit (-1 before
-    the first). Fit cache per sensor and slot ``(n, K, ...)``: ``cache_len`` (0: empty),
-    ``cache_hist`` (the raw history fitted on, the cache key), ``cache_scaled`` (the same,
-    scaled: the SVR's support vectors are its windows), ``cache_coef``, ``cache_index`` and
-    ``cache_terms`` (the fit's coefficients, support vector indices and their number),
-    ``cache_b`` (intercept, gamma), ``cache_next`` (the slot to overwrite).
-
-    The current action: ``total`` and ``inputs`` (sum and count, Eq. 2), ``m_e`` (Eq. 12),
-    ``active`` (some input had ``m > 0``, Eq. 11).
-
-    The linear predictor's running sums over the history (fit on the history only):
-    ``lin (n, Lmax + 3)``, ``[r, sum c, T_0 .. T_L]`` of
-    :mod:`sgreward.core.linear_solver` (``c`` the scaled history less ``r``, its mean when
-    the sums were last recomputed), and ``lin_age (n,)``: inputs added since then.
-    ``scratch (2, cap)``: work space of :func:`observe_block`.
+    Constants ``par``, ``ipar`` (by column: the ``_LO`` ... ``_FIT_ON`` indices above) and
+    ``glob`` (``gamma_e``, frozen, the Eq. 3 reading); the learned state: the last ``H``
+    inputs (``hist``, ``hist_len``), ``delta`` (Eq. 3), ``d`` (Eq. 8), the fit cache
+    (``slot``, ``cache_*``), the current action (``total``, ``inputs``, ``m_e``, ``active``,
+    Eqs. 2, 11, 12), the linear predictor's running sums (``lin``, ``lin_age``) and the
+    work space ``scratch``. docs/architecture.md ("The generator's state") gives every
+    field's shape and meaning.
     """
 
     par: FloatArray
@@ -362,18 +338,9 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
             if _incremental(st.ipar, i, n) and linear is not None:
                 need = fit_work(n, window)
                 work = st.scratch[0, :need] if st.scratch.shape[1] >= need else np.empty(need)
-                b, g, terms = (
-                    fit_from_sums(
-                        scaled,
-                        window,
-                        st.par[i, _RIDGE],
-                        st.lin[i],
-                        st.cache_coef[i, slot],
-                        work,
-                    ),
-                    0.0,
-                    window,
-                )
+                ridge, coef = st.par[i, _RIDGE], st.cache_coef[i, slot]
+                b = fit_from_sums(scaled, window, ridge, st.lin[i], coef, work)
+                g, terms = 0.0, window
             else:
                 b, g, terms = fit_predictor(
                     kind, scaled, window, st.par[i, _C], st.par[i, _EPS], st.par[i, _GAMMA],

@@ -12,7 +12,7 @@ own state (:func:`~sgreward.core.state.begin_action`,
 (:func:`~sgreward.core.integration.integrate_row`) and the agent
 (:func:`~sgreward.agents.qlearning.epsilon_greedy`,
 :func:`~sgreward.agents.qlearning.q_update`) and the branch record
-(:func:`~sgreward.experiment.record.record_step`), drawing from the same NumPy generators in
+(:func:`~sgreward.experiment._record.record_step`), drawing from the same NumPy generators in
 the same order (numba shares NumPy's bit generators). So its actions, returns, Q-table and
 final SGR state equal the Python loop's bit for bit (``tests/test_compiled.py``).
 """
@@ -38,8 +38,8 @@ from sgreward.core.state import (
     switches,
 )
 from sgreward.envs.path_grid import SENSOR_NAMES, GridArrays, PathGridEnv, fill_sensor_rows
+from sgreward.experiment._record import RecorderArrays, record_step
 from sgreward.experiment.probes import BranchRecorder
-from sgreward.experiment.record import RecorderArrays, record_step
 
 __all__ = ["TRIALS_PER_CALL", "LoopSettings", "supports_compiled", "train_sgr_compiled"]
 

@@ -140,7 +140,7 @@ def check_generator(owner: str, generator: object) -> SGRGenerator:
 
     Accepts any :class:`~sgreward.SGRGenerator` (``isinstance``): a
     :class:`~sgreward.RewardGenerator` or a
-    :class:`~sgreward.engines.reference.ReferenceGenerator` (see
+    :class:`~sgreward.engines._reference.ReferenceGenerator` (see
     :func:`sgreward.make_generator`).
 
     Raises:

@@ -7,7 +7,7 @@ share their tasks: every run measures both readings.
 
 Tasks are keyed by a hash of what they run (config, settings, map, seed, sgreward's
 version, the compiled kernels' sources and numba's version, and every source file of the
-package, :func:`~sgreward.sweep.taskfile.package_digest`: code edited anywhere runs every
+package, :func:`~sgreward.sweep._taskfile.package_digest`: code edited anywhere runs every
 task again), and each result is written under
 ``DIR/tasks/<key>.json`` atomically as soon as it arrives, so a sweep that was killed
 resumes with the missing tasks only, and results never depend on the backend, the number
@@ -15,7 +15,7 @@ of workers or the order in which tasks finished. ``DIR/sweep.json`` ties the fol
 sweep file's digest: a changed sweep file is refused unless ``allow_changed`` is set (then
 tasks whose key is unchanged are reused).
 
-Task files are plain JSON data, never code (:mod:`sgreward.sweep.taskfile`): every array
+Task files are plain JSON data, never code (:mod:`sgreward.sweep._taskfile`): every array
 with its dtype and shape, and a SHA-256 digest of the canonical payload and the task key.
 A file that fails any check (digest, key, schema, the task's methods, seed and trials, a
 size bound, a regular file) is not trusted: its task runs again, and the count is printed
@@ -40,23 +40,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sgreward import __version__
 from sgreward._io import folder_lock, remove_stale_temp_files, write_atomic
 from sgreward._jit import SOURCES_HASH
 from sgreward._pool import map_unordered
 from sgreward._progress import Progress
+from sgreward._validation import check_choice
+from sgreward._version import __version__
 from sgreward.config import dump_config
 from sgreward.errors import ConfigError
 from sgreward.experiment.runner import ExperimentResult, RunResult, default_jobs, run_one
-from sgreward.experiment.settings import ExperimentSettings
-from sgreward.sweep.spec import Cell, SweepSpec
-from sgreward.sweep.taskfile import (
+from sgreward.sweep._taskfile import (
+    Task,
     TaskFileError,
     decode_task,
     encode_task,
     package_digest,
     read_task_file,
 )
+from sgreward.sweep.spec import Cell, SweepSpec
 
 __all__ = ["BACKENDS", "SweepResult", "Task", "run_sweep", "run_task"]
 
@@ -66,27 +67,6 @@ SCHEDULER_TIMEOUT = 10.0
 _ADDRESS = re.compile(r"^(tcp|tls|ucx|ws|wss|inproc)://[^\s/]+$")
 #: Readings that only change how runs are read, not what is trained.
 _ANALYSIS_READINGS = ("label", "probe")
-
-
-@dataclass(frozen=True)
-class Task:
-    """One (cell, seed): every design of the cell trained at one seed.
-
-    Attributes:
-        key: Hash of what the task runs (its result file is ``tasks/<key>.json``).
-        seed: The seed.
-        settings: The cell's settings, restricted to this seed.
-        config: The SGR config.
-        grid: The map.
-        cost: A rough relative cost, to start the slow tasks first.
-    """
-
-    key: str
-    seed: int
-    settings: ExperimentSettings
-    config: Any
-    grid: Any
-    cost: float
 
 
 @dataclass(frozen=True)
@@ -292,8 +272,7 @@ def run_sweep(
     if scheduler is not None:
         backend = "dask"
         check_scheduler(scheduler)
-    if backend not in BACKENDS:
-        raise ConfigError(f"backend must be one of {BACKENDS}, got {backend!r}", field="backend")
+    check_choice("run_sweep", "backend", backend, BACKENDS)
     workers = default_jobs() if jobs is None else max(1, int(jobs))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
