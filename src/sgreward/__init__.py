@@ -39,9 +39,9 @@ _API: dict[str, str | None] = {
     "paper_config": "sgreward.config",
     "SensorSpec": "sgreward.core.sensor",
     "PredictorSpec": "sgreward.core.predictors",
-    "SVRPredictor": "sgreward.core.predictors",
-    "LinearARPredictor": "sgreward.core.predictors",
-    "LastValuePredictor": "sgreward.core.predictors",
+    "SVRPredictor": "sgreward.core.estimators",
+    "LinearARPredictor": "sgreward.core.estimators",
+    "LastValuePredictor": "sgreward.core.estimators",
     "LogarithmicIntegration": "sgreward.core.integration",
     "WeightedAverageIntegration": "sgreward.core.integration",
     "calibrate": "sgreward.calibration.fit",
@@ -84,6 +84,9 @@ if TYPE_CHECKING:  # the names as mypy and IDEs see them (a test checks them aga
     from sgreward.config import dump_config as dump_config
     from sgreward.config import load_config as load_config
     from sgreward.config import paper_config as paper_config
+    from sgreward.core.estimators import LastValuePredictor as LastValuePredictor
+    from sgreward.core.estimators import LinearARPredictor as LinearARPredictor
+    from sgreward.core.estimators import SVRPredictor as SVRPredictor
     from sgreward.core.generator import ActionEvaluation as ActionEvaluation
     from sgreward.core.generator import ActionTrace as ActionTrace
     from sgreward.core.generator import RewardGenerator as RewardGenerator
@@ -91,10 +94,7 @@ if TYPE_CHECKING:  # the names as mypy and IDEs see them (a test checks them aga
     from sgreward.core.integration import (
         WeightedAverageIntegration as WeightedAverageIntegration,
     )
-    from sgreward.core.predictors import LastValuePredictor as LastValuePredictor
-    from sgreward.core.predictors import LinearARPredictor as LinearARPredictor
     from sgreward.core.predictors import PredictorSpec as PredictorSpec
-    from sgreward.core.predictors import SVRPredictor as SVRPredictor
     from sgreward.core.sensor import SensorSpec as SensorSpec
     from sgreward.engines import SGRGenerator as SGRGenerator
     from sgreward.engines import make_generator as make_generator

@@ -20,9 +20,10 @@ def warm_up() -> float:
     start = time.perf_counter()
     from sgreward.agents.qlearning import QLearningAgent
     from sgreward.config import paper_config
+    from sgreward.core.estimators import LinearARPredictor, SVRPredictor
     from sgreward.core.generator import RewardGenerator
     from sgreward.core.indicators import combine, magnitude, no_input, predictability
-    from sgreward.core.predictors import LinearARPredictor, SVRPredictor, sliding_windows
+    from sgreward.core.predictors import sliding_windows
     from sgreward.core.stacked import StackedGenerators
     from sgreward.envs.path_grid import PathGridEnv
     from sgreward.experiment.compiled import train_sgr_compiled

@@ -12,6 +12,7 @@ __all__ = [
     "ConfigError",
     "InvalidActionError",
     "MapError",
+    "NotFittedError",
     "SGRError",
     "SavedStateError",
     "SensorInputError",
@@ -91,6 +92,13 @@ class MapError(SGRError, ValueError):
 
 class InvalidActionError(SGRError, ValueError):
     """An environment was given an action outside its action space."""
+
+
+class NotFittedError(SGRError, ValueError, AttributeError):
+    """An estimator was asked to predict before it was fitted.
+
+    Both a ``ValueError`` and an ``AttributeError``, as scikit-learn's is.
+    """
 
 
 class ActionStateError(SGRError, RuntimeError):

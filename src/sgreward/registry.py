@@ -17,6 +17,7 @@ import dataclasses
 import importlib
 from typing import Any
 
+from sgreward.core.estimators import LastValuePredictor, LinearARPredictor, SVRPredictor
 from sgreward.core.integration import (
     Integration,
     LogarithmicIntegration,
@@ -24,11 +25,6 @@ from sgreward.core.integration import (
 )
 from sgreward.core.predictors import (
     PREDICTORS as _PREDICTOR_KINDS,
-)
-from sgreward.core.predictors import (
-    LastValuePredictor,
-    LinearARPredictor,
-    SVRPredictor,
 )
 
 __all__ = [

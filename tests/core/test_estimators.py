@@ -17,7 +17,9 @@ from sgreward import (
     RewardGenerator,
     SVRPredictor,
 )
+from sgreward.core.estimators import estimator_for
 from sgreward.core.predictors import training_pairs
+from sgreward.errors import NotFittedError
 
 
 def _stream(seed: int = 0, n: int = 100) -> np.ndarray:
@@ -79,7 +81,7 @@ def test_last_value():
     [("svr", SVRPredictor), ("linear", LinearARPredictor), ("last", LastValuePredictor)],
 )
 def test_spec_builds(kind, cls):
-    built = PredictorSpec(kind=kind, window=3, history=10).build()
+    built = estimator_for(PredictorSpec(kind=kind, window=3, history=10))
     assert isinstance(built, cls)
     assert built.window == 3
 
@@ -101,3 +103,25 @@ def test_linear_predictor_without_ridge_on_a_constant_stream():
     gen = RewardGenerator([CONFIG.sensors[0], linear, CONFIG.sensors[2]])
     for _ in range(5):  # raised LinAlgError on every action after the first before
         assert np.isfinite(gen.evaluate_action(PAVED).reward)
+
+
+@pytest.mark.parametrize(
+    ("cls", "own"),
+    [
+        (SVRPredictor, {"c", "epsilon", "gamma"}),
+        (LinearARPredictor, {"ridge"}),
+        (LastValuePredictor, set()),
+    ],
+)
+def test_each_estimator_holds_only_its_own_parameters(cls, own):
+    assert set(vars(cls())) == {"window"} | own
+
+
+@pytest.mark.parametrize("cls", [SVRPredictor, LinearARPredictor])
+def test_predicting_before_fitting_says_so(cls):
+    pred = cls(window=3)
+    with pytest.raises(NotFittedError, match=f"{cls.__name__} is not fitted yet; call fit"):
+        pred.predict(np.zeros((2, 3)))
+    with pytest.raises(AttributeError):  # scikit-learn's convention: also an AttributeError
+        pred.predict(np.zeros((2, 3)))
+    assert LastValuePredictor(window=3).predict(np.array([[1.0, 2.0, 3.0]])).tolist() == [3.0]

@@ -12,7 +12,7 @@ import pytest
 import sgreward
 from sgreward import ConfigError, PredictorSpec, RewardGenerator, SensorSpec
 from sgreward.config import config_from_dict, dump_config
-from sgreward.core.predictors import LinearARPredictor, SVRPredictor
+from sgreward.core.estimators import LinearARPredictor, SVRPredictor
 from sgreward.engines import make_generator
 
 

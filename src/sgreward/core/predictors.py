@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,14 +47,11 @@ __all__ = [
     "PREDICTORS",
     "UNITS",
     "KindSwitches",
-    "LastValuePredictor",
-    "LinearARPredictor",
-    "Predictor",
     "PredictorSpec",
-    "SVRPredictor",
     "fit_predictor",
     "kind_switches",
     "predict_stream",
+    "predict_windows",
     "sliding_windows",
     "training_pairs",
 ]
@@ -269,7 +266,7 @@ def _predict_svr_stream(
 
 
 @jit
-def _predict_windows(
+def predict_windows(
     kind: int,
     windows: NDArray[np.float64],
     support: NDArray[np.float64],
@@ -291,131 +288,7 @@ def _predict_windows(
     return out
 
 
-# ---------------------------------------------------------------------- spec and estimators
-@runtime_checkable
-class Predictor(Protocol):
-    """What an input predictor offers (the estimators below)."""
-
-    @property
-    def window(self) -> int:
-        """Number ``L`` of past inputs a prediction uses."""
-        ...
-
-    def fit(self, stream: FloatArray) -> Predictor:
-        """Fit on the (window, next input) pairs of ``stream`` (shape ``(n,)``, scaled)."""
-        ...
-
-    def predict(self, windows: FloatArray) -> FloatArray:
-        """Predict the input following each window: ``(n, window) -> (n,)``, scaled."""
-        ...
-
-
-class _KernelPredictor:
-    """An estimator over :func:`fit_predictor` and :func:`predict_stream` (one kind)."""
-
-    _kind = _SVR
-
-    def __init__(self, window: int, c: float, epsilon: float, gamma: float | str, ridge: float):
-        self.window = window
-        self.c = c
-        self.epsilon = epsilon
-        self.gamma = gamma
-        self.ridge = ridge
-
-    def fit(self, stream: FloatArray) -> _KernelPredictor:
-        """Fit on the (window, next) pairs of ``stream``; needs ``len(stream) > window``.
-
-        Returns:
-            The estimator, with ``support_`` (the stream), ``coef_`` and ``index_`` (the
-            coefficients, and for the SVR the support vectors' pair indices), ``intercept_``
-            and ``gamma_`` set.
-        """
-        x = np.ascontiguousarray(stream, dtype=np.float64)
-        if x.ndim != 1 or x.shape[0] <= self.window:
-            raise config_error(
-                type(self).__name__,
-                "stream",
-                f"fit needs a 1-D stream longer than window ({self.window}), got {x.shape}",
-            )
-        size = max(x.shape[0] - self.window, self.window)
-        coef, index = np.zeros(size), np.zeros(size, dtype=np.int64)
-        gamma = SCALE if self.gamma == "scale" else float(self.gamma)
-        self.intercept_, self.gamma_, n_terms = fit_predictor(
-            self._kind, x, self.window, self.c, self.epsilon, gamma, self.ridge, coef, index,
-            *kind_switches([self._kind])[:2],
-        )  # fmt: skip
-        self.support_ = x
-        self.coef_, self.index_ = coef[:n_terms].copy(), index[:n_terms].copy()
-        return self
-
-    def predict(self, windows: FloatArray) -> FloatArray:
-        """Eq. 6 for each window: ``(n, L) -> (n,)``, in the units of the fitted stream."""
-        w = np.ascontiguousarray(windows, dtype=np.float64)
-        if self._kind == _LAST:
-            coef, index, support = np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0)
-            b = g = 0.0
-        else:
-            coef, index, support = self.coef_, self.index_, self.support_
-            b, g = self.intercept_, self.gamma_
-        svr = kind_switches([self._kind])[0]
-        return _predict_windows(self._kind, w, support, coef, index, coef.shape[0], b, g, svr)
-
-
-class SVRPredictor(_KernelPredictor):
-    """The paper's predictor: epsilon-SVR with an RBF kernel (Eqs. 5-6).
-
-    Args:
-        window: Feature window ``L`` (>= 1).
-        c: Regularisation ``C`` (> 0).
-        epsilon: Width of the insensitive tube (>= 0), in the stream's units.
-        gamma: RBF coefficient (> 0) or ``"scale"`` (scikit-learn's ``1 / (L var(X))``).
-    """
-
-    _kind = _SVR
-
-    def __init__(
-        self, window: int = 5, c: float = 1.0, epsilon: float = 0.1, gamma: float | str = "scale"
-    ):
-        super().__init__(window, c, epsilon, gamma, 0.0)
-
-    @property
-    def support_vectors_(self) -> FloatArray:
-        """The windows that are support vectors, shape ``(n_sv, L)``, in sample order."""
-        return sliding_windows(self.support_[:-1], self.window)[self.index_]
-
-    @property
-    def dual_coef_(self) -> FloatArray:
-        """The support vectors' dual coefficients, shape ``(n_sv,)``."""
-        return self.coef_
-
-
-class LinearARPredictor(_KernelPredictor):
-    """Ridge-regularised linear autoregression ``f = a^T x + b``; cheap, closed form.
-
-    Args:
-        window: Feature window ``L`` (>= 1).
-        ridge: L2 penalty on ``a`` (>= 0), in the stream's units.
-    """
-
-    _kind = _LINEAR
-
-    def __init__(self, window: int = 5, ridge: float = 1e-3):
-        super().__init__(window, 1.0, 0.0, 1.0, ridge)
-
-
-class LastValuePredictor(_KernelPredictor):
-    """Predicts that the next input equals the last one; fitting learns nothing.
-
-    Args:
-        window: Feature window ``L`` (>= 1); only the last input of a window is used.
-    """
-
-    _kind = _LAST
-
-    def __init__(self, window: int = 1):
-        super().__init__(window, 1.0, 0.0, 1.0, 0.0)
-
-
+# ---------------------------------------------------------------------- the spec
 @dataclass(frozen=True)
 class PredictorSpec:
     """Settings of a sensor's input predictor (Eqs. 5-6), validated on construction.
@@ -489,11 +362,3 @@ class PredictorSpec:
     def gamma_code(self) -> float:
         """``gamma`` as the kernels take it (:data:`~sgreward.core._svr_estimator.SCALE`: scale)."""
         return SCALE if self.gamma == "scale" else float(self.gamma)
-
-    def build(self) -> Predictor:
-        """A fresh, unfitted estimator with these settings."""
-        if self.kind == "svr":
-            return SVRPredictor(self.window, self.c, self.epsilon, self.gamma)
-        if self.kind == "linear":
-            return LinearARPredictor(self.window, self.ridge)
-        return LastValuePredictor(self.window)
