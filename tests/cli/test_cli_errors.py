@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
+from _support.cli_files import one_line as _one_line
+from _support.cli_files import write_sweep as _write
 from sgreward.cli import main
 
 
@@ -75,32 +75,6 @@ def test_argument_errors_are_two_lines(argv, capsys):
     assert len(err) == 2, err
     assert ": error: " in err[0]
     assert err[1].endswith("--help')")
-
-
-TINY = """
-[sweep]
-seeds = 2
-methods = ["Manual2", "PropSGR"]
-
-[settings]
-trials = {trials}
-probes = 3
-
-[vary]
-gamma_e = {values}
-"""
-
-
-def _write(tmp_path: Path, trials: int = 40, values: str = "[0.01, 0.02]", name: str = "t") -> Path:
-    path = tmp_path / f"{name}.toml"
-    path.write_text(TINY.format(trials=trials, values=values))
-    return path
-
-
-def _one_line(err: str) -> str:
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def test_an_unreachable_scheduler_is_one_line_and_no_debris(tmp_path, monkeypatch, capsys):

@@ -13,6 +13,8 @@ import pytest
 import sgreward
 import sgreward.envs
 from _support import ROOT
+from _support.cli_files import one_line as _one_line
+from _support.cli_files import write_sweep as _write
 from sgreward import (
     ConfigError,
 )
@@ -113,32 +115,6 @@ def test_a_full_disk_names_the_result_file(tmp_path):
     assert "disk or the quota is full" in str(info.value)
     with contextlib.suppress(OSError):
         fh.close()
-
-
-TINY = """
-[sweep]
-seeds = 2
-methods = ["Manual2", "PropSGR"]
-
-[settings]
-trials = {trials}
-probes = 3
-
-[vary]
-gamma_e = {values}
-"""
-
-
-def _write(tmp_path: Path, trials: int = 40, values: str = "[0.01, 0.02]", name: str = "t") -> Path:
-    path = tmp_path / f"{name}.toml"
-    path.write_text(TINY.format(trials=trials, values=values))
-    return path
-
-
-def _one_line(err: str) -> str:
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def test_a_full_disk_is_one_line_naming_the_file_and_leaves_no_debris(

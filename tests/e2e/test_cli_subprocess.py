@@ -2,44 +2,22 @@
 
 from __future__ import annotations
 
-import csv
 import io
 import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
+from _support.cli_files import log_rows as _rows
+from _support.cli_files import one_line as _one_line
+from _support.cli_files import write_log as _write
+from _support.cli_files import write_sweep as _write_sweep
 from sgreward import (
     SensorInputError,
     dump_config,
     paper_config,
 )
-
-NAMES = ("vibration", "temperature", "collision")
-
-
-def _rows(n: int, seed: int = 3) -> list[list[str]]:
-    rng = np.random.default_rng(seed)
-    return [
-        [f"{0.02 * i:.2f}", "ok", f"{rng.uniform(1, 9):.3f}", f"{rng.uniform(20, 70):.3f}", "0"]
-        for i in range(n)
-    ]
-
-
-def _write(path: Path, rows: list[list[str]], raw: dict[int, str] | None = None) -> Path:
-    """A log of ``rows``; ``raw[i]`` replaces data row ``i`` by a literal line."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["time", "note", *NAMES])
-    for i, row in enumerate(rows):
-        if raw and i in raw:
-            buf.write(raw[i] + "\n")
-        else:
-            w.writerow(row)
-    path.write_text(buf.getvalue(), encoding="utf-8")
-    return path
 
 
 @pytest.fixture
@@ -68,12 +46,6 @@ def test_stdin_is_read_and_bounded(tmp_path, config_file):
         stream.read()
 
 
-def _one_line(err: str) -> str:
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    return lines[0]
-
-
 def test_a_scheduler_that_is_not_an_address_is_one_line_and_no_debris(tmp_path):
     """Old code: a 52-line traceback; sweep.json and tasks/ were left behind."""
     pytest.importorskip("dask.distributed")
@@ -88,25 +60,3 @@ def test_a_scheduler_that_is_not_an_address_is_one_line_and_no_debris(tmp_path):
     line = _one_line(done.stderr)
     assert "--scheduler 'not a url': not a scheduler address" in line
     assert not out.exists()
-
-
-TINY_VARY = """
-[sweep]
-seeds = 2
-methods = ["Manual2", "PropSGR"]
-
-[settings]
-trials = {trials}
-probes = 3
-
-[vary]
-gamma_e = {values}
-"""
-
-
-def _write_sweep(
-    tmp_path: Path, trials: int = 40, values: str = "[0.01, 0.02]", name: str = "t"
-) -> Path:
-    path = tmp_path / f"{name}.toml"
-    path.write_text(TINY_VARY.format(trials=trials, values=values))
-    return path

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import csv
-import io
 import os
 import subprocess
 import sys
@@ -12,10 +10,13 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
 from _support import within as _within
+from _support.cli_files import log_rows as _rows
+from _support.cli_files import one_line as _one_line
+from _support.cli_files import write_log as _write
+from _support.cli_files import write_sweep as _write_sweep
 from sgreward import (
     ConfigError,
     dump_config,
@@ -126,31 +127,6 @@ def test_an_out_folder_in_use_is_refused_at_once(tmp_path):
         pass
 
 
-NAMES = ("vibration", "temperature", "collision")
-
-
-def _rows(n: int, seed: int = 3) -> list[list[str]]:
-    rng = np.random.default_rng(seed)
-    return [
-        [f"{0.02 * i:.2f}", "ok", f"{rng.uniform(1, 9):.3f}", f"{rng.uniform(20, 70):.3f}", "0"]
-        for i in range(n)
-    ]
-
-
-def _write(path: Path, rows: list[list[str]], raw: dict[int, str] | None = None) -> Path:
-    """A log of ``rows``; ``raw[i]`` replaces data row ``i`` by a literal line."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["time", "note", *NAMES])
-    for i, row in enumerate(rows):
-        if raw and i in raw:
-            buf.write(raw[i] + "\n")
-        else:
-            w.writerow(row)
-    path.write_text(buf.getvalue(), encoding="utf-8")
-    return path
-
-
 @pytest.fixture
 def config_file(tmp_path: Path) -> Path:
     path = tmp_path / "paper.toml"
@@ -173,12 +149,6 @@ def test_two_evaluates_on_one_out_do_not_both_write(tmp_path, config_file):
     assert child.returncode == 2
     assert child.stderr.count("\n") == 1, child.stderr
     assert "in use by another run" in child.stderr
-
-
-def _one_line(err: str) -> str:
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 # ------------------------------------------------------------------ locks
@@ -219,25 +189,3 @@ def test_two_sweeps_on_one_out_never_both_succeed(tmp_path):
     rows = (out / "results.csv").read_text().splitlines()
     gammas = {r.split(",")[2] for r in rows[1:]}
     assert gammas == ({"0.01", "0.02"} if winner == first else {"0.03", "0.04"})
-
-
-TINY_VARY = """
-[sweep]
-seeds = 2
-methods = ["Manual2", "PropSGR"]
-
-[settings]
-trials = {trials}
-probes = 3
-
-[vary]
-gamma_e = {values}
-"""
-
-
-def _write_sweep(
-    tmp_path: Path, trials: int = 40, values: str = "[0.01, 0.02]", name: str = "t"
-) -> Path:
-    path = tmp_path / f"{name}.toml"
-    path.write_text(TINY_VARY.format(trials=trials, values=values))
-    return path

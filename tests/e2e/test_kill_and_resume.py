@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from _support.cli_files import write_sweep as _write_sweep
 from sgreward._io import LOCK_NAME, folder_lock
 
 pytest.importorskip("optuna")
@@ -146,28 +147,6 @@ def test_search_killed_after_a_trial_resumes_to_the_same_result(tmp_path):
     assert [t["values"] for t in a["screened"]] == [t["values"] for t in b["screened"]]
     assert [t["score"] for t in a["screened"]] == [t["score"] for t in b["screened"]]
     assert a["chosen"]["values"] == b["chosen"]["values"]
-
-
-TINY_VARY = """
-[sweep]
-seeds = 2
-methods = ["Manual2", "PropSGR"]
-
-[settings]
-trials = {trials}
-probes = 3
-
-[vary]
-gamma_e = {values}
-"""
-
-
-def _write_sweep(
-    tmp_path: Path, trials: int = 40, values: str = "[0.01, 0.02]", name: str = "t"
-) -> Path:
-    path = tmp_path / f"{name}.toml"
-    path.write_text(TINY_VARY.format(trials=trials, values=values))
-    return path
 
 
 # ------------------------------------------------------------------ orphans

@@ -9,41 +9,19 @@ import csv
 import io
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import sgreward
 import sgreward.envs
+from _support.cli_files import NAMES
+from _support.cli_files import log_rows as _rows
+from _support.cli_files import write_log as _write
 from sgreward import (
     RewardGenerator,
     SensorInputError,
     paper_config,
 )
 from sgreward.replay import evaluate_log
-
-NAMES = ("vibration", "temperature", "collision")
-
-
-def _rows(n: int, seed: int = 3) -> list[list[str]]:
-    rng = np.random.default_rng(seed)
-    return [
-        [f"{0.02 * i:.2f}", "ok", f"{rng.uniform(1, 9):.3f}", f"{rng.uniform(20, 70):.3f}", "0"]
-        for i in range(n)
-    ]
-
-
-def _write(path: Path, rows: list[list[str]], raw: dict[int, str] | None = None) -> Path:
-    """A log of ``rows``; ``raw[i]`` replaces data row ``i`` by a literal line."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["time", "note", *NAMES])
-    for i, row in enumerate(rows):
-        if raw and i in raw:
-            buf.write(raw[i] + "\n")
-        else:
-            w.writerow(row)
-    path.write_text(buf.getvalue(), encoding="utf-8")
-    return path
 
 
 def _generator() -> RewardGenerator:
