@@ -27,25 +27,9 @@ from sgreward.cli import main
 from sgreward.sweep.search import load_search, run_search
 
 optuna = pytest.importorskip("optuna")
+from _support.studies import TOY  # noqa: E402  (after the skip)
+
 optuna.logging.set_verbosity(optuna.logging.WARNING)
-
-
-TOY = """
-[search]
-trials = 2
-seeds = 1
-confirm_seeds = 1
-confirm_top = 0
-sampler_seed = 5
-
-[settings]
-trials = 4
-max_steps = 20
-probes = 2
-
-[space]
-delta_scope = ["run", "episode"]
-"""
 
 
 def within(seconds: int) -> contextlib.AbstractContextManager[None]:
