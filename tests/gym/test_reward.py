@@ -145,7 +145,8 @@ def test_malformed_block_names_env_and_step(block: Any, pattern: str) -> None:
 
 
 def test_bad_arguments() -> None:
-    with pytest.raises(ConfigError, match="mode must be 'add'"):
+    expected = r"mode must be one of add, replace, cost, got 'multiply' \(add: r = r_env"
+    with pytest.raises(ConfigError, match=expected):
         SGRReward(gym.make(ENV_ID), paper_generator(), mode="multiply")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match=r"or make_generator\(config\)"):
         SGRReward(gym.make(ENV_ID), 3)  # type: ignore[arg-type]

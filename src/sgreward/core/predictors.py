@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from sgreward._jit import jit
 from sgreward._types import FloatArray
-from sgreward._validation import check_integer, check_number, config_error
+from sgreward._validation import check_choice, check_integer, check_number, config_error
 from sgreward.core._rbf_kernel import rbf_expansion
 from sgreward.core._svr_estimator import SCALE, fit_svr_stream
 from sgreward.core._svr_solver import MAX_SVR_ITERATIONS
@@ -327,10 +327,7 @@ class PredictorSpec:
 
     def __post_init__(self) -> None:
         owner = "PredictorSpec"
-        if self.kind not in PREDICTORS:
-            raise config_error(
-                owner, "kind", f"kind must be one of {', '.join(PREDICTORS)}, got {self.kind!r}"
-            )
+        check_choice(owner, "kind", self.kind, PREDICTORS)
         check_integer(owner, "window", self.window, ge=1, le=1000, why="features per sample")
         check_integer(
             owner, "history", self.history, ge=1, le=MAX_HISTORY,
@@ -349,14 +346,8 @@ class PredictorSpec:
                 )
             check_number(owner, "gamma", self.gamma, gt=0, le=1e12, why="the RBF coefficient")
         check_number(owner, "ridge", self.ridge, ge=0, le=1e12, why="the L2 penalty")
-        if self.units not in UNITS:
-            raise config_error(
-                owner, "units", f"units must be one of {', '.join(UNITS)}, got {self.units!r}"
-            )
-        if self.fit_on not in FIT_ON:
-            raise config_error(
-                owner, "fit_on", f"fit_on must be one of {', '.join(FIT_ON)}, got {self.fit_on!r}"
-            )
+        check_choice(owner, "units", self.units, UNITS)
+        check_choice(owner, "fit_on", self.fit_on, FIT_ON)
 
     @property
     def gamma_code(self) -> float:

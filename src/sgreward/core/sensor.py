@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sgreward._jit import jit
-from sgreward._validation import check_number, config_error
+from sgreward._validation import check_choice, check_number, config_error
 from sgreward.core.indicators import (
     BELOW_LN2,
     combine_indicators,
@@ -137,20 +137,10 @@ class SensorSpec:
         check_number(owner, "s", self.s, gt=0, le=1e30, why="Eq. 4's tolerance, squared units")
         check_number(owner, "k", self.k, gt=0, le=1e15, why="Eq. 7's time constant, in inputs")
         check_number(owner, "gamma_t", self.gamma_t, ge=0, le=1, why="Eq. 8's attenuation")
-        if self.out_of_range not in OUT_OF_RANGE:
-            raise config_error(
-                owner,
-                "out_of_range",
-                f"out_of_range must be one of {', '.join(OUT_OF_RANGE)}, got {self.out_of_range!r}",
-            )
+        check_choice(owner, "out_of_range", self.out_of_range, OUT_OF_RANGE)
         if not isinstance(self.predictor, PredictorSpec):
             raise config_error(owner, "predictor", "predictor must be a PredictorSpec")
-        if self.direction not in DIRECTIONS:
-            raise config_error(
-                owner,
-                "direction",
-                f"direction must be one of {', '.join(DIRECTIONS)}, got {self.direction!r}",
-            )
+        check_choice(owner, "direction", self.direction, DIRECTIONS)
         for key in ("topic", "field"):
             value = getattr(self, key)
             if value is not None and (not isinstance(value, str) or not value.strip()):

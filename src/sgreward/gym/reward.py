@@ -28,12 +28,12 @@ import warnings
 import weakref
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Literal, SupportsFloat, TypedDict
+from typing import Any, Literal, SupportsFloat, TypedDict, cast
 
 import gymnasium as gym
 from gymnasium.envs.registration import EnvSpec
 
-from sgreward._validation import check_number
+from sgreward._validation import check_choice, check_number
 from sgreward.config import SGRConfig, load_config, paper_config
 from sgreward.core.generator import ActionEvaluation, RewardGenerator
 from sgreward.engines import SGRGenerator, make_generator
@@ -93,14 +93,9 @@ def check_mode(owner: str, mode: object) -> Mode:
     Raises:
         ConfigError: If ``mode`` is not one of :data:`REWARD_MODES`.
     """
-    for known in REWARD_MODES:
-        if mode == known:
-            return known
-    raise ConfigError(
-        f"{owner}: mode must be 'add' (r_env + w M*), 'replace' (w M*) or 'cost' (r_env, "
-        f"with info['cost'] = -w M*), got {mode!r}",
-        field="mode",
-    )
+    why = "add: r = r_env + w M*; replace: r = w M*; cost: r = r_env, info['cost'] = -w M*"
+    checked = check_choice(owner, "mode", mode, REWARD_MODES, why=why)
+    return cast(Mode, checked)
 
 
 def check_weight(owner: str, weight: object) -> float:
