@@ -44,7 +44,8 @@ from sgreward.core.action import begin_packed, evaluate_packed, observe_packed
 from sgreward.core.evaluation import ActionEvaluation, ActionTrace, SensorState, learned_state
 from sgreward.core.inputs import ReadingRules
 from sgreward.core.integration import Integration, LogarithmicIntegration
-from sgreward.core.packed import pack
+from sgreward.core.packed import PackedState, pack, views
+from sgreward.core.predictors import KindSwitches
 from sgreward.core.sensor import TRACE_FIELDS, SensorSpec
 from sgreward.core.state import (
     DELTA_SCOPES,
@@ -199,6 +200,19 @@ class RewardGenerator:
         return self._state
 
     @property
+    def packed(self) -> PackedState:
+        """The buffers the compiled kernels take (:mod:`sgreward.core.packed`)."""
+        return self._packed
+
+    def kernel_constants(self) -> tuple[FloatArray, int, FloatArray, KindSwitches, int]:
+        """A step's other inputs: rules table, integration code, its constants, switches, reach."""
+        return self._rule_table, self._method, self._params, self._switches, self._reach
+
+    def adopt_packed(self, packed: PackedState) -> None:
+        """Run on ``packed``, buffers holding this state's values (a stack's slices)."""
+        self._state, self._packed = views(self._state, packed), packed
+
+    @property
     def sensors(self) -> list[SensorState]:
         """A view of each sensor's learned state, in column order."""
         return [SensorState(self._state, i, s) for i, s in enumerate(self.specs)]
@@ -335,9 +349,8 @@ class RewardGenerator:
     def evaluate_reward(self, block: SensorReadings) -> float:
         """``evaluate_action(block).reward``, without making the :class:`ActionEvaluation`.
 
-        The same step on the same state, for an agent's step (the RL wrappers), where the
-        evaluation's arrays would cost as much as the step; :meth:`last_evaluation` makes
-        it on demand. Raises as :meth:`evaluate_action` does.
+        For an agent's step (the RL wrappers); :meth:`last_evaluation` makes the evaluation
+        on demand. Raises as :meth:`evaluate_action` does.
         """
         reward, _ = self._run(block, False)
         if self._method < 0:  # an integration without a kernel

@@ -22,12 +22,12 @@ from sgreward._jit import Bound
 from sgreward._types import BoolArray, FloatArray, IntArray
 from sgreward.core.action import evaluate_envs
 from sgreward.core.generator import RewardGenerator
-from sgreward.core.packed import PackedState, stack, views
+from sgreward.core.packed import PackedState, stack
 from sgreward.core.state import scratch_width
 
 __all__ = ["StackedGenerators"]
 
-_PACKED, _METHOD = operator.attrgetter("_packed"), operator.attrgetter("_method")
+_PACKED, _INTEGRATION = operator.attrgetter("packed"), operator.attrgetter("integration")
 
 
 class StackedGenerators:
@@ -56,23 +56,25 @@ class StackedGenerators:
         if len(self._parts) != len(gens):
             return False  # (map and operator: C loops, 1 us for 16 generators, not 6)
         same = all(map(operator.is_, map(_PACKED, gens), self._parts))
-        return same and list(map(_METHOD, gens)) == self._method_list
+        return same and all(map(operator.is_, map(_INTEGRATION, gens), self._integrations))
 
     def _restack(self) -> None:
         gens = self.generators
-        self._stacked, self._parts = stack([g._state for g in gens], [g._packed for g in gens])
+        self._stacked, self._parts = stack([g.state for g in gens], [g.packed for g in gens])
         for g, part in zip(gens, self._parts, strict=True):
-            g._state, g._packed = views(g._state, part), part
-        self._rules = np.stack([g._rule_table for g in gens])
-        self._method_list = [g._method for g in gens]
-        self._methods = np.array(self._method_list, dtype=np.int64)
+            g.adopt_packed(part)
+        rules, methods, params, kinds, reach = zip(
+            *(g.kernel_constants() for g in gens), strict=True
+        )
+        self._integrations = [g.integration for g in gens]
+        self._rules = np.stack(rules)
+        self._methods = np.array(methods, dtype=np.int64)
         # an integration without a kernel is stacked: its M* comes back NaN
         self.uncompiled = bool((self._methods < 0).any())
-        self._params = np.stack([g._params for g in gens])
-        self._reach = max(g._reach for g in gens)  # scratch beyond the inputs
-        self._fit_width = max(scratch_width(g._state.ipar, 0) for g in gens)  # a fit's
+        self._params = np.stack(params)
+        self._reach = max(reach)  # scratch beyond the inputs
+        self._fit_width = max(scratch_width(g.state.ipar, 0) for g in gens)  # a fit's
         self._evaluate = Bound(evaluate_envs)
-        kinds = [g._switches for g in gens]
         self._switches = tuple(True if any(k[j] for k in kinds) else None for j in range(3))
 
     def evaluate(self, blocks: FloatArray, stepped: BoolArray) -> tuple[int, FloatArray, IntArray]:
