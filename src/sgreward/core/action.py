@@ -108,8 +108,6 @@ def evaluate_rows(
         return False, math.nan
     begin_action(st, svr, linear)
     observe_block(st, rows, trace, svr, linear, own)
-    if method < 0:
-        return True, math.nan
     return True, integrate_row(method, params, st.m_e, st.active)
 
 
@@ -144,8 +142,6 @@ def observe_rows(
     observe_block(st, rows, trace, svr, linear, own)
     for j in range(counts.shape[0]):
         clipped[j] += counts[j]
-    if method < 0:
-        return True, math.nan
     return True, integrate_row(method, params, st.m_e, st.active)
 
 
@@ -265,9 +261,7 @@ def evaluate_envs(
         st = unpack(floats, ints, flags, layouts[e], scratch[e])
         begin_action(st, svr, linear)
         observe_block(st, rows[e], trace, svr, linear, own)
-        out[e, 0] = (
-            integrate_row(methods[e], params[e], st.m_e, st.active) if methods[e] >= 0 else math.nan
-        )
+        out[e, 0] = integrate_row(methods[e], params[e], st.m_e, st.active)
         for j in range(n_sensors):
             out[e, 1 + j] = st.m_e[j]
             out[e, 1 + n_sensors + j] = 1.0 if st.active[j] else 0.0

@@ -279,7 +279,7 @@ class RewardGenerator:
         if not self._in_action:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
         block = self._rules.as_block(readings, single=True)  # one input: scratch has room
-        trace = self._no_trace if self._traces is None else self._trace(1)
+        trace = self._trace(1)
         accepted, reward = self._observe(
             *self._packed, self._state.scratch, block, self._rule_table, trace, self._method,
             self._params, self._clipped, *self._switches,
@@ -371,13 +371,12 @@ class RewardGenerator:
             )
         data = self._rules.as_block(block, single=False)
         n_in = data.shape[0]
-        if n_in + self._reach > self._state.scratch.shape[1]:
-            self.prepare(n_in)
+        self.prepare(n_in)
         self._traces = [] if trace else None
         clipped = np.empty(len(self.sensor_names), dtype=np.int64)
         accepted, reward = self._evaluate(
             *self._packed, self._state.scratch, data, self._rule_table,
-            self._trace(n_in) if trace else self._no_trace, self._method, self._params,
+            self._trace(n_in), self._method, self._params,
             clipped, *self._switches,
         )  # fmt: skip
         if not accepted:

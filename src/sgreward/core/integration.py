@@ -140,11 +140,14 @@ def integrate_row(
     """``M*`` of one action by the integration ``kind`` (:data:`INTEGRATION_CODES`).
 
     Args:
-        kind: 0 for Eqs. 16-17 (``params[0]`` = rho), 1 for Eqs. 13-15 (``params`` = x1..x4).
+        kind: 0 for Eqs. 16-17 (``params[0]`` = rho), 1 for Eqs. 13-15 (``params`` = x1..x4),
+            -1 for a method without a kernel (``M*`` is then NaN: the caller integrates).
         params: The method's constants, shape ``(4,)``.
         ev: ``M_E`` per sensor, shape ``(n_sensors,)``.
         mask: Active sensors, shape ``(n_sensors,)``.
     """
+    if kind < 0:
+        return math.nan
     if kind == 0:
         return log_integration_row(ev, mask, params[0])
     return weighted_average_row(ev, mask, params[0], params[1], params[2], params[3])

@@ -92,26 +92,22 @@ def batch_info(
             out[f"_{key}"] = mask.copy()
         return out
 
-    names = list(sensor_names)
     if mask.all():  # every env stepped: nothing to mask; copies that share no memory
+        reward, env_reward, inputs = sgr.copy(), env_rewards.copy(), n_inputs.copy()
         by_sensor, flags = evaluations.T.copy(), active.T.copy()
-        return masked(
-            {
-                "reward": sgr.copy(),
-                "evaluations": masked({n: by_sensor[j] for j, n in enumerate(names)}),
-                "active": masked({n: flags[j] for j, n in enumerate(names)}),
-                "env_reward": env_rewards.copy(),
-                "n_inputs": n_inputs.copy(),
-            }
-        )
-    keep = mask.astype(np.float64)
+    else:  # the other envs' entries are 0
+        reward, env_reward = np.where(mask, sgr, 0.0), np.where(mask, env_rewards, 0.0)
+        inputs = np.where(mask, n_inputs, 0)
+        by_sensor = (evaluations * mask.astype(np.float64)[:, None]).T.copy()
+        flags = (active & mask[:, None]).T.copy()
+    names = list(sensor_names)
     return masked(
         {
-            "reward": np.where(mask, sgr, 0.0),
-            "evaluations": masked({n: evaluations[:, j] * keep for j, n in enumerate(names)}),
-            "active": masked({n: active[:, j] & mask for j, n in enumerate(names)}),
-            "env_reward": np.where(mask, env_rewards, 0.0),
-            "n_inputs": np.where(mask, n_inputs, 0),
+            "reward": reward,
+            "evaluations": masked({n: by_sensor[j] for j, n in enumerate(names)}),
+            "active": masked({n: flags[j] for j, n in enumerate(names)}),
+            "env_reward": env_reward,
+            "n_inputs": inputs,
         }
     )
 
