@@ -1,4 +1,4 @@
-"""Files the command-line tests write: a small CSV log and a tiny sweep, and stderr's line."""
+"""Files the command-line and sweep tests write (a CSV log, sweep and search files)."""
 
 from __future__ import annotations
 
@@ -22,6 +22,53 @@ probes = 3
 
 [vary]
 gamma_e = {values}
+"""
+
+#: A tiny search of the search tests (3 trials over two readings).
+SEARCH_TOY = """
+[search]
+trials = 3
+seeds = 2
+confirm_seeds = 2
+confirm_top = 1
+sampler_seed = 5
+
+[settings]
+trials = 6
+max_steps = 20
+probes = 2
+
+[space]
+delta_scope = ["run", "episode"]
+"experiment.truncation" = ["bootstrap", "terminal"]
+"""
+
+#: A two-seed sweep of two designs over ``gamma_e`` (``{trials}``, ``{methods}``).
+METHODS_SWEEP = """
+[sweep]
+seeds = 2
+methods = {methods}
+
+[settings]
+trials = {trials}
+probes = 3
+
+[vary]
+gamma_e = [0.01, 0.02]
+"""
+
+#: A one-seed, one-task sweep of a few trials.
+ONE_TASK_SWEEP = """
+[sweep]
+seeds = 1
+
+[settings]
+trials = 3
+max_steps = 20
+probes = 2
+
+[vary]
+delta_scope = ["run"]
 """
 
 
@@ -62,3 +109,12 @@ def one_line(err: str) -> str:
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
     return lines[0]
+
+
+def write_methods_sweep(
+    tmp_path: Path, trials: int = 50, methods: str = '["Manual2", "PropSGR"]'
+) -> Path:
+    """:data:`METHODS_SWEEP` with these trials and designs, as ``tmp_path / "tiny.toml"``."""
+    path = tmp_path / "tiny.toml"
+    path.write_text(METHODS_SWEEP.format(trials=trials, methods=methods))
+    return path

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 import sgreward
+from _support.cli_files import ONE_TASK_SWEEP as SWEEP
 from sgreward.sweep import load_sweep
 from sgreward.sweep.run import _cell_tasks
 
@@ -105,20 +106,6 @@ def test_a_generator_compiles_only_the_predictor_kinds_it_uses(kind, expected, t
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
     )
     assert out.stdout.split("\n")[-2] == expected
-
-
-SWEEP = """
-[sweep]
-seeds = 1
-
-[settings]
-trials = 3
-max_steps = 20
-probes = 2
-
-[vary]
-delta_scope = ["run"]
-"""
 
 
 #: Prints the key of the sweep's one task, computed by the package on PYTHONPATH.

@@ -2,23 +2,19 @@
 
 from __future__ import annotations
 
-import contextlib
 import os
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
-from typing import Any
 
 import pytest
 
-from _support import within as _within
 from _support.cli_files import log_rows as _rows
 from _support.cli_files import one_line as _one_line
 from _support.cli_files import write_log as _write
 from _support.cli_files import write_sweep as _write_sweep
 from sgreward import (
-    ConfigError,
     dump_config,
     paper_config,
 )
@@ -28,27 +24,10 @@ from sgreward.sweep.search import load_search, run_search
 
 optuna = pytest.importorskip("optuna")
 from _support.studies import TOY  # noqa: E402  (after the skip)
+from _support.studies import refused_in_one_line as _refused  # noqa: E402
+from _support.studies import write_file as _file  # noqa: E402
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
-
-
-def within(seconds: int) -> contextlib.AbstractContextManager[None]:
-    """:func:`conftest.within`, for a loop that might never end."""
-    return _within(seconds, "a loop that never ends")
-
-
-def _file(tmp_path: Path, name: str, text: str) -> Path:
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
-def _refused(run: Any) -> str:
-    with within(120), pytest.raises(ConfigError) as info:
-        run()
-    text = str(info.value)
-    assert "\n" not in text
-    return text
 
 
 # ------------------------------------------------------------------ 7: the folder's lock

@@ -13,24 +13,12 @@ from pathlib import Path
 
 import pytest
 
+from _support.cli_files import METHODS_SWEEP as TINY
+from _support.cli_files import SEARCH_TOY as TOY
 from _support.cli_files import write_sweep as _write_sweep
 from sgreward._io import LOCK_NAME, folder_lock
 
 pytest.importorskip("optuna")
-
-
-TINY = """
-[sweep]
-seeds = 2
-methods = {methods}
-
-[settings]
-trials = {trials}
-probes = 3
-
-[vary]
-gamma_e = [0.01, 0.02]
-"""
 
 
 def test_killed_sweep_resumes_with_the_missing_tasks_only(tmp_path):
@@ -79,25 +67,6 @@ def test_killed_sweep_resumes_with_the_missing_tasks_only(tmp_path):
         check=True,
     )
     assert (out / "results.csv").read_bytes() == (clean / "results.csv").read_bytes()
-
-
-TOY = """
-[search]
-trials = 3
-seeds = 2
-confirm_seeds = 2
-confirm_top = 1
-sampler_seed = 5
-
-[settings]
-trials = 6
-max_steps = 20
-probes = 2
-
-[space]
-delta_scope = ["run", "episode"]
-"experiment.truncation" = ["bootstrap", "terminal"]
-"""
 
 
 def _toy(tmp_path: Path) -> Path:

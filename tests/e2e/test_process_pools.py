@@ -3,35 +3,16 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
 import sgreward
+from _support.cli_files import write_methods_sweep as _write
 from sgreward.cli import main
 from sgreward.envs import default_map
 from sgreward.experiment import ExperimentSettings, run_experiment
 from sgreward.experiment.report import write_reproduction
 from sgreward.sweep import load_sweep, run_sweep, write_sweep
-
-TINY = """
-[sweep]
-seeds = 2
-methods = {methods}
-
-[settings]
-trials = {trials}
-probes = 3
-
-[vary]
-gamma_e = [0.01, 0.02]
-"""
-
-
-def _write(tmp_path: Path, trials: int = 50, methods: str = '["Manual2", "PropSGR"]') -> Path:
-    path = tmp_path / "tiny.toml"
-    path.write_text(TINY.format(trials=trials, methods=methods))
-    return path
 
 
 def test_loky_and_dask_give_identical_results_csv(tmp_path):

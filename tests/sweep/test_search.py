@@ -10,29 +10,13 @@ from pathlib import Path
 import pytest
 
 from _support import ROOT
+from _support.cli_files import SEARCH_TOY as TOY
 from sgreward import ConfigError
 from sgreward.sweep import load_sweep
 from sgreward.sweep.search import load_search, run_search, search_from_dict
 
 pytest.importorskip("optuna")
 
-TOY = """
-[search]
-trials = 3
-seeds = 2
-confirm_seeds = 2
-confirm_top = 1
-sampler_seed = 5
-
-[settings]
-trials = 6
-max_steps = 20
-probes = 2
-
-[space]
-delta_scope = ["run", "episode"]
-"experiment.truncation" = ["bootstrap", "terminal"]
-"""
 START = 'start = [{ delta_scope = "episode", "experiment.truncation" = "terminal" }]\n'
 
 

@@ -7,7 +7,6 @@ before the first trial, in one line naming the file.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import sqlite3
 from pathlib import Path
@@ -15,8 +14,6 @@ from typing import Any
 
 import pytest
 
-from _support import within as _within
-from sgreward import ConfigError
 from sgreward.cli import main
 from sgreward.experiment.fidelity import RESULTS
 from sgreward.sweep import search as search_module
@@ -27,31 +24,14 @@ optuna = pytest.importorskip("optuna")
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 from _support.studies import TOY, our_trial  # noqa: E402
+from _support.studies import refused_in_one_line as _refused  # noqa: E402
+from _support.studies import write_file as _file  # noqa: E402
 
 OTHER = TOY.replace('delta_scope = ["run", "episode"]', "gamma_e = [0.01, 0.02]")
 
 
-def within(seconds: int) -> contextlib.AbstractContextManager[None]:
-    """:func:`conftest.within`, for a loop that might never end."""
-    return _within(seconds, "a loop that never ends")
-
-
-def _file(tmp_path: Path, name: str, text: str) -> Path:
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
 def _storage(out: Path) -> str:
     return f"sqlite:///{(out / 'study.sqlite3').resolve()}"
-
-
-def _refused(run: Any) -> str:
-    with within(120), pytest.raises(ConfigError) as info:
-        run()
-    text = str(info.value)
-    assert "\n" not in text
-    return text
 
 
 # ------------------------------------------------------- 8: the search file's digest

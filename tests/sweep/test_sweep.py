@@ -6,35 +6,16 @@ import csv
 import json
 import sys
 import tracemalloc
-from pathlib import Path
 
 import pytest
 
 from _support import ROOT
+from _support.cli_files import write_methods_sweep as _write
 from sgreward.errors import ConfigError
 from sgreward.experiment.fidelity import rank_key
 from sgreward.sweep import load_sweep, run_sweep, sweep_from_dict, write_sweep
 from sgreward.sweep._report import cell_summaries
 from sgreward.sweep.run import _task_for
-
-TINY = """
-[sweep]
-seeds = 2
-methods = {methods}
-
-[settings]
-trials = {trials}
-probes = 3
-
-[vary]
-gamma_e = [0.01, 0.02]
-"""
-
-
-def _write(tmp_path: Path, trials: int = 50, methods: str = '["Manual2", "PropSGR"]') -> Path:
-    path = tmp_path / "tiny.toml"
-    path.write_text(TINY.format(trials=trials, methods=methods))
-    return path
 
 
 def test_shipped_sweep_files_load():

@@ -13,22 +13,11 @@ from pathlib import Path
 import pytest
 
 import sgreward
+from _support.cli_files import ONE_TASK_SWEEP as SWEEP
 from sgreward.sweep import load_sweep, run_sweep
 from sgreward.sweep._taskfile import package_digest
 
 PACKAGE = Path(sgreward.__file__).resolve().parent
-SWEEP = """
-[sweep]
-seeds = 1
-
-[settings]
-trials = 3
-max_steps = 20
-probes = 2
-
-[vary]
-delta_scope = ["run"]
-"""
 
 
 def _copy(tmp_path: Path, name: str) -> Path:
