@@ -293,11 +293,8 @@ def test_one_toml_writer():
     assert writers == []
 
 
-#: Functions allowed over 120 lines: libsvm's solver (kept whole: a split must stay
-#: bit-identical and within 3% of its speed, and its module is a kernel module).
-LONG_FUNCTION_EXEMPTIONS = {
-    "sgreward.core._svr_solver.solve_epsilon_svr",
-}
+#: Functions allowed over 120 lines: none (libsvm's solver was the last, split in 0.4).
+LONG_FUNCTION_EXEMPTIONS: set[str] = set()
 
 
 def test_no_function_over_120_lines():

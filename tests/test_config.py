@@ -62,7 +62,7 @@ def test_round_trip(tmp_path):
 def test_integration_override(paper_config):
     gen = RewardGenerator.from_config(paper_config, "weighted_average")
     assert gen.integration == paper_config.weighted_average
-    with pytest.raises(ConfigError, match="unknown integration 'median'"):
+    with pytest.raises(ConfigError, match=r"method must be one of .*, got 'median'"):
         RewardGenerator.from_config(paper_config, "median")
 
 

@@ -1,4 +1,4 @@
-"""File helpers shared by the command lines: output folders, atomic file sets, sensor logs.
+"""File helpers shared by the command lines: output folders, atomic file sets, input files.
 
 Results are first written under temporary names in their final folder and renamed into
 place only when every file is complete, so an error, Ctrl-C or SIGTERM leaves no partial
@@ -10,17 +10,15 @@ final file, not the temporary one.
 
 An output folder in use by one run is refused to every other run at once
 (:func:`folder_lock`: ``fcntl.flock`` on ``DIR/.sgreward.lock``, which the kernel releases
-even when the holder is killed). Sensor logs are opened in one way for every reader
-(:func:`open_log`): regular files only, or ``-`` for standard input (at most
-:data:`MAX_STDIN_BYTES`), so that a device or a FIFO is refused instead of read forever;
-other inputs (a bag's files) are checked the same way (:func:`check_regular`,
-:func:`read_regular`: regular files only, sizes checked before reading).
+even when the holder is killed). Input files (a bag's files, a search's study) are read
+only where they are regular files (:func:`check_regular`, :func:`read_regular`: sizes
+checked before reading), so that a device or a FIFO is refused instead of read forever;
+sensor logs are opened the same way by :func:`sgreward.replay._source.open_log`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import csv
 import errno
 import io
 import os
@@ -31,36 +29,25 @@ import tempfile
 import threading
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 from sgreward.errors import ConfigError, SensorInputError
 
 __all__ = [
     "LOCK_NAME",
-    "MAX_LINE_CHARS",
-    "MAX_STDIN_BYTES",
-    "STDIN",
     "TempFiles",
     "check_regular",
     "check_writable",
     "folder_lock",
-    "log_header",
-    "log_name",
-    "open_log",
     "output_folder",
     "read_regular",
+    "refuse_irregular",
     "remove_stale_temp_files",
     "write_atomic",
 ]
 
 #: The lock file of an output folder in use (removed again when the run ends).
 LOCK_NAME = ".sgreward.lock"
-#: The log name that means standard input.
-STDIN = "-"
-#: Most bytes read from standard input (a regular file has no bound: it ends).
-MAX_STDIN_BYTES = 1 << 30
-#: Longest line of a log, in characters (a longer one is a bad record of its own).
-MAX_LINE_CHARS = 1 << 20
 
 _TEMP = re.compile(r"^\..+\.(\d+)\.[^.]+\.tmp$")
 
@@ -347,36 +334,6 @@ def output_folder(out: Path, replaces: bool = True) -> Iterator[Path]:
         raise
 
 
-def log_name(path: str | os.PathLike[str]) -> str:
-    """How messages name a log: its path, or ``<stdin>`` for ``-``."""
-    return "<stdin>" if os.fspath(path) == STDIN else os.fspath(path)
-
-
-class _BoundedReader(io.RawIOBase):
-    """A binary stream that refuses to read more than ``limit`` bytes."""
-
-    def __init__(self, raw: IO[bytes], limit: int, name: str):
-        self._raw = raw
-        self._left = limit
-        self._limit = limit
-        self._name = name
-
-    def readable(self) -> bool:
-        return True
-
-    def readinto(self, buffer: Any) -> int:
-        view = memoryview(buffer).cast("B")
-        data = self._raw.read(min(len(view), self._left + 1))
-        if len(data) > self._left:
-            raise SensorInputError(
-                f"{self._name}: more than {self._limit} bytes on standard input; pass the "
-                "log as a file instead"
-            )
-        self._left -= len(data)
-        view[: len(data)] = data
-        return len(data)
-
-
 def _kind(mode: int) -> str:
     for test, name in (
         (stat.S_ISDIR, "a directory"),
@@ -390,7 +347,7 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
-def _refuse_irregular(path: object, info: os.stat_result, hint: str, limit: int = -1) -> None:
+def refuse_irregular(path: object, info: os.stat_result, hint: str, limit: int = -1) -> None:
     """Refuse what is not a regular file (or is larger than ``limit`` bytes), naming it."""
     if not stat.S_ISREG(info.st_mode):
         raise SensorInputError(f"{path}: not a regular file ({_kind(info.st_mode)}); {hint}")
@@ -410,7 +367,7 @@ def check_regular(path: str | os.PathLike[str], hint: str, limit: int = -1) -> i
         info = os.stat(path)
     except OSError as exc:
         raise SensorInputError(f"{path}: cannot read it: {exc.strerror}; {hint}") from None
-    _refuse_irregular(path, info, hint, limit)
+    refuse_irregular(path, info, hint, limit)
     return info.st_size
 
 
@@ -426,7 +383,7 @@ def read_regular(path: str | os.PathLike[str], limit: int, hint: str) -> bytes:
     except OSError as exc:
         raise SensorInputError(f"{path}: cannot read it: {exc.strerror}; {hint}") from None
     try:
-        _refuse_irregular(path, os.fstat(fd), hint, limit)
+        refuse_irregular(path, os.fstat(fd), hint, limit)
     except BaseException:
         os.close(fd)
         raise
@@ -435,52 +392,3 @@ def read_regular(path: str | os.PathLike[str], limit: int, hint: str) -> bytes:
     if len(data) > limit:  # it grew since the check
         raise SensorInputError(f"{path}: more than {limit} bytes; {hint}")
     return data
-
-
-def open_log(path: str | os.PathLike[str], stdin_limit: int = MAX_STDIN_BYTES) -> IO[str]:
-    """Open a CSV sensor log for reading (UTF-8, a BOM skipped).
-
-    Only a regular file is read, or standard input for ``-`` (at most ``stdin_limit``
-    bytes): a device (``/dev/zero``), a FIFO or a directory is refused at once, so no log
-    is read forever.
-
-    Raises:
-        SensorInputError: If the file cannot be opened or is not a regular file, naming it.
-    """
-    # Bytes that are not UTF-8 decode to surrogate escapes instead of failing a whole
-    # decode chunk, so each is reported (or skipped) on its own line (LogReplay._undecodable).
-    if os.fspath(path) == STDIN:
-        raw = io.BufferedReader(_BoundedReader(sys.stdin.buffer, stdin_limit, "<stdin>"))
-        return io.TextIOWrapper(raw, encoding="utf-8-sig", errors="surrogateescape", newline="")
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
-    try:
-        fd = os.open(path, flags)  # non-blocking: opening a FIFO must not wait for a writer
-    except OSError as exc:
-        raise SensorInputError(f"{path}: cannot read the log: {exc.strerror}") from None
-    try:
-        _refuse_irregular(path, os.fstat(fd), "give a log file, or '-' to read standard input")
-        if hasattr(os, "set_blocking"):
-            os.set_blocking(fd, True)
-        return open(fd, newline="", encoding="utf-8-sig", errors="surrogateescape")
-    except BaseException:
-        os.close(fd)
-        raise
-
-
-def log_header(path: str | os.PathLike[str]) -> list[str]:
-    """The column names of a log's header row, as the replay reads them ([] if empty).
-
-    Raises:
-        SensorInputError: If the file cannot be read.
-    """
-    name = log_name(path)
-    with open_log(path) as fh:
-        line = fh.readline(MAX_LINE_CHARS + 1)
-        if len(line) > MAX_LINE_CHARS:
-            raise SensorInputError(
-                f"{name}:1: the header is longer than {MAX_LINE_CHARS} characters"
-            )
-        try:
-            return [h.strip() for h in next(csv.reader([line], strict=True), [])]
-        except csv.Error as exc:
-            raise SensorInputError(f"{name}:1: cannot parse the header: {exc}") from None

@@ -36,6 +36,7 @@ KERNEL_MODULES: tuple[str, ...] = (
     "core/_rbf_kernel.py",
     "core/sensor.py",
     "core/state.py",
+    "core/_svr_shrinking.py",
     "core/_svr_solver.py",
     "core/_svr_estimator.py",
     "envs/path_grid.py",

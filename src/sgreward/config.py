@@ -49,6 +49,7 @@ from typing import Any, TypeVar
 
 from sgreward._toml import dumps
 from sgreward._validation import (
+    check_choice,
     check_name,
     check_number,
     check_threshold_reading,
@@ -141,12 +142,7 @@ class SGRConfig:
             "SGRConfig", self.delta_update, self.delta_scope, DELTA_UPDATES, DELTA_SCOPES
         )
         check_work("SGRConfig", self.sensors)
-        if integration_class(self.integration) is None:
-            raise config_error(
-                "SGRConfig",
-                "method",
-                f"method must be one of {', '.join(INTEGRATIONS)}, got {self.integration!r}",
-            )
+        check_choice("SGRConfig", "method", self.integration, tuple(INTEGRATIONS))
         extra = [getattr(m, "name", None) for m in self.extra_integrations]
         for method, key in zip(self.extra_integrations, extra, strict=True):
             cls = integration_class(key)
@@ -172,13 +168,8 @@ class SGRConfig:
         for method in self.extra_integrations:
             if method.name == chosen:
                 return method  # type: ignore[no-any-return]
-        cls = integration_class(chosen)
-        if cls is not None:
-            return cls()  # type: ignore[no-any-return]  # a registered method's defaults
-        raise ConfigError(
-            f"unknown integration {chosen!r}; choose one of {', '.join(INTEGRATIONS)}",
-            field="method",
-        )
+        cls = integration_class(check_choice("SGRConfig", "method", chosen, tuple(INTEGRATIONS)))
+        return cls()  # type: ignore[no-any-return,misc]  # a registered method's defaults
 
     def replace(self, **changes: Any) -> SGRConfig:
         """A copy with some fields changed (validated again)."""

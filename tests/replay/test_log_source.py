@@ -13,8 +13,9 @@ from sgreward import (
     dump_config,
     paper_config,
 )
-from sgreward._io import log_header, open_log
 from sgreward.cli import main
+from sgreward.replay._source import open_log
+from sgreward.replay.log import read_header
 
 
 # ------------------------------------------------------------------ regular files only
@@ -25,7 +26,7 @@ def test_a_device_is_refused_at_once():
     with pytest.raises(SensorInputError, match=r"not a regular file \(a character device"):
         open_log("/dev/zero")
     with pytest.raises(SensorInputError, match="not a regular file"):
-        log_header("/dev/zero")
+        read_header("/dev/zero")
 
 
 def test_a_fifo_is_refused_at_once_without_a_writer(tmp_path):

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from sgreward._io import STDIN, output_folder
+from sgreward._io import output_folder
 from sgreward.calibration.fit import SMALL_LOG_CHOICES, Calibration, fit_calibration
 from sgreward.calibration.report import capped_lines, support, write_calibration
 from sgreward.cli._evaluate import (
@@ -26,7 +26,7 @@ from sgreward.config import SGRConfig, load_config, paper_config
 from sgreward.core.sensor import SensorSpec
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay.bag import bag_sensors, is_bag, read_bag_blocks
-from sgreward.replay.log import LogReplay, read_blocks, read_header
+from sgreward.replay.log import STDIN, LogReplay, read_blocks, read_header
 
 __all__ = ["add_calibrate_parser", "run_calibrate"]
 

@@ -21,14 +21,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from sgreward._io import STDIN, TempFiles, output_folder
+from sgreward._io import TempFiles, output_folder
 from sgreward.config import SGRConfig, load_config
 from sgreward.core.generator import RewardGenerator
 from sgreward.engines import ENGINES, SGRGenerator, make_generator
 from sgreward.errors import ConfigError
 from sgreward.registry import integration_names
 from sgreward.replay.bag import REORDER_WINDOW, BagReading, bag_sensors, evaluate_bag, is_bag
-from sgreward.replay.log import LogReplay, evaluate_log
+from sgreward.replay.log import STDIN, LogReplay, evaluate_log
 from sgreward.replay.report import write_replay
 
 __all__ = ["add_evaluate_parser", "run_evaluate"]
@@ -270,7 +270,7 @@ def _evaluate_one(
     args: argparse.Namespace, name: str, out: Path, config: SGRConfig, generator: SGRGenerator
 ) -> dict[str, Any]:
     """Evaluate one log into ``out`` and print what it found; its summary."""
-    log = Path(name)  # "-" is standard input (sgreward._io.open_log)
+    log = Path(name)  # "-" is standard input (sgreward.replay._source.open_log)
     bag = name != STDIN and is_bag(log)
     check_action_options(args, bag)
     with output_folder(out):  # checked before reading; removed if the run fails and it is empty

@@ -25,8 +25,11 @@ What differs is only how the work is done, for problems this small:
 * the working-set selection's maxima and minimum are taken over integer keys that order
   as the floats do (:func:`_order_key`): numba vectorizes an integer maximum, not a float
   one. The gradient update computes the next selection's maxima in the same loop;
-* everything per iteration is written out in one function over plain arrays: a compiled
-  call with array arguments costs a reference-count update per array.
+* the two loops of an iteration (the second index, the gradient update) are written out
+  in :func:`solve_epsilon_svr`, and its helpers take numbers: a compiled call with array
+  arguments, even an inlined one, counts a reference to each array (as helpers over
+  arrays, the step and the status updates cost 8% of a fit, measured). Shrinking
+  (:mod:`sgreward.core._svr_shrinking`) runs once per ``min(2 n, 1000)`` iterations.
 
 The exact transcription is the reason it is not faster still: each of libsvm's iterations
 reads the whole active set twice (the second index's objective, with a division per
@@ -44,6 +47,7 @@ from numpy.typing import NDArray
 
 from sgreward._jit import jit
 from sgreward.core._rbf_kernel import bits_float, float_bits, q_matrix
+from sgreward.core._svr_shrinking import FREE, LOWER, UPPER, masks, reconstruct, shrink, unmask
 
 __all__ = ["MAX_SVR_ITERATIONS", "solve_epsilon_svr"]
 
@@ -56,7 +60,6 @@ MAX_SVR_ITERATIONS = 100_000
 #: variables past it are masked out): whole vectors of 4 doubles, two at a time, as LLVM
 #: compiles them for AVX2, so that no loop ends in a scalar remainder.
 _LANES = 8
-_LOWER, _UPPER, _FREE = 0, 1, 2
 
 
 @jit
@@ -142,92 +145,145 @@ def _last_equal(values: NDArray[np.float64], n: int, value: float) -> int:
 
 
 @jit
-def _masks(y: int, status: int) -> tuple[float, float]:
-    """0 or -inf: whether a variable is in I_up (may increase) and in I_low (may decrease)."""
-    up = status != _UPPER if y == 1 else status != _LOWER
-    low = status != _LOWER if y == 1 else status != _UPPER
-    return (0.0 if up else -math.inf), (0.0 if low else -math.inf)
-
-
-@jit
 def _padded(size: int) -> int:
     """``size`` rounded up to a multiple of :data:`_LANES`."""
     return -(-size // _LANES) * _LANES
 
 
 @jit
-def _unmask(
+def _start(
+    x: NDArray[np.float64],
+    target: NDArray[np.float64],
+    epsilon: float,
+    gamma: float,
+    qd: NDArray[np.float64],
     y: NDArray[np.int8],
-    status: NDArray[np.int8],
-    upm: NDArray[np.float64],
-    lowm: NDArray[np.float64],
-    first: int,
-    last: int,
-) -> None:
-    """The masks of :func:`_masks` for positions ``[first, last)`` (unshrunk variables)."""
-    for t in range(first, last):
-        upm[t], lowm[t] = _masks(y[t], status[t])
-
-
-@jit
-def _shrink_candidate(status: int, y: int, g: float, gmax1: float, gmax2: float) -> bool:
-    """``Solver::be_shrunk`` for one variable."""
-    if status == _UPPER:
-        return -g > gmax1 if y == 1 else -g > gmax2
-    if status == _LOWER:
-        return g > gmax2 if y == 1 else g > gmax1
-    return False
-
-
-@jit
-def _reconstruct(
-    q: NDArray[np.float32],
-    status: NDArray[np.int8],
-    alpha: NDArray[np.float64],
-    g: NDArray[np.float64],
-    g_bar: NDArray[np.float64],
     p: NDArray[np.float64],
-    active_size: int,
-) -> None:
-    """``Solver::reconstruct_gradient``: the gradient of the shrunk variables."""
-    l2 = p.shape[0]
-    if active_size == l2:
-        return
-    for j in range(active_size, l2):
-        g[j] = g_bar[j] + p[j]
-    nr_free = 0
-    for j in range(active_size):
-        if status[j] == _FREE:
-            nr_free += 1
-    if nr_free * l2 > 2 * active_size * (l2 - active_size):
-        for i in range(active_size, l2):
-            q_i = q[i]
-            for j in range(active_size):
-                if status[j] == _FREE:
-                    g[i] += alpha[j] * np.float64(q_i[j])
-    else:
-        for i in range(active_size):
-            if status[i] == _FREE:
-                q_i, alpha_i = q[i], alpha[i]
-                for j in range(active_size, l2):
-                    g[j] += alpha_i * np.float64(q_i[j])
+    g: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """The problem at ``alpha = 0``: ``Q``'s diagonal, ``y``, the linear term and gradient.
+
+    Variable ``t`` is ``alpha_t`` (``y = +1``) for ``t < n`` and ``alpha*_{t-n}``
+    (``y = -1``) after. Returns ``|x_t|^2`` per pair, shape ``(n,)``.
+    """
+    n = x.shape[0]
+    x_square = np.empty(n)
+    for t in range(n):
+        s = 0.0
+        for col in range(x.shape[1]):
+            s += x[t, col] * x[t, col]
+        x_square[t] = s
+    for t in range(n):
+        # K(x_t, x_t) as libsvm computes it: exp(-0.0) = 1 unless |x_t|^2 overflowed
+        arg = x_square[t] + x_square[t] - 2.0 * x_square[t]
+        qd[t] = 1.0 if arg == 0.0 else math.exp(-gamma * arg)
+        qd[t + n] = qd[t]
+        p[t], p[t + n] = epsilon - target[t], epsilon + target[t]
+        y[t], y[t + n] = 1, -1
+    for t in range(2 * n):
+        g[t] = p[t]  # alpha = 0: the gradient is the linear term
+    return x_square
+
+
+@jit(inline=True)
+def _two_variable_step(
+    same_sign: bool, qd_i: float, qd_j: float, q_ij: float, g_i: float, g_j: float,
+    alpha_i: float, alpha_j: float, c: float,
+) -> tuple[float, float]:  # fmt: skip
+    """The new ``(alpha_i, alpha_j)`` of the two-variable step (``same_sign``: ``y_i == y_j``).
+
+    Bounds handled as libsvm does, with unit weights (``C_i = C_j = c``).
+
+    Numbers in, numbers out: an inlined helper over arrays counts a reference to each at
+    every iteration (8% of the solver's time, measured).
+    """
+    if not same_sign:
+        quad = qd_i + qd_j + 2.0 * q_ij
+        delta = (-g_i - g_j) / (quad if quad > 0.0 else _TAU)
+        diff = alpha_i - alpha_j
+        alpha_i += delta
+        alpha_j += delta
+        if diff > 0:
+            if alpha_j < 0:
+                alpha_j, alpha_i = 0.0, diff
+        elif alpha_i < 0:
+            alpha_i, alpha_j = 0.0, -diff
+        if diff > c - c:
+            if alpha_i > c:
+                alpha_i, alpha_j = c, c - diff
+        elif alpha_j > c:
+            alpha_j, alpha_i = c, c + diff
+        return alpha_i, alpha_j
+    quad = qd_i + qd_j - 2.0 * q_ij
+    delta = (g_i - g_j) / (quad if quad > 0.0 else _TAU)
+    total = alpha_i + alpha_j
+    alpha_i -= delta
+    alpha_j += delta
+    if total > c:
+        if alpha_i > c:
+            alpha_i, alpha_j = c, total - c
+    elif alpha_j < 0:
+        alpha_j, alpha_i = 0.0, total
+    if total > c:
+        if alpha_j > c:
+            alpha_j, alpha_i = c, total - c
+    elif alpha_i < 0:
+        alpha_i, alpha_j = 0.0, total
+    return alpha_i, alpha_j
+
+
+@jit(inline=True)
+def _status(alpha: float, c: float) -> int:
+    """Libsvm's ``alpha_status`` of a variable: at the upper bound, the lower, or free."""
+    return UPPER if alpha >= c else (LOWER if alpha <= 0.0 else FREE)
 
 
 @jit
-def _swap_columns(
-    q: NDArray[np.float32], first: NDArray[np.int64], second: NDArray[np.int64], m: int
-) -> None:
-    """The column half of ``m`` swaps of ``Solver::swap_index``, row by row.
+def _add_row(g_bar: NDArray[np.float64], q: NDArray[np.float32], v: int, step: float) -> None:
+    """``G_bar += step Q_v``: variable ``v`` reached or left the upper bound (rare)."""
+    for t in range(g_bar.shape[0]):
+        g_bar[t] += step * np.float64(q[v, t])
 
-    Shrinking swaps rows at once (they are contiguous) and columns here, afterwards, in one
-    pass over the rows: a column swap alone walks the matrix with a stride of a row, which
-    for large problems costs a cache and TLB miss per row and swap.
-    """
-    for r in range(q.shape[0]):
-        row = q[r]
-        for k in range(m):
-            t, u = first[k], second[k]
-            row[t], row[u] = row[u], row[t]
+
+@jit
+def _rho(
+    y: NDArray[np.int8], g: NDArray[np.float64], status: NDArray[np.int8], active_size: int
+) -> float:
+    """``Solver::calculate_rho``: the free variables' mean ``y G``, else its bounds' middle."""
+    nr_free = 0
+    ub = math.inf
+    lb = -math.inf
+    sum_free = 0.0
+    for t in range(active_size):
+        yg = y[t] * g[t]
+        if status[t] == UPPER:
+            if y[t] == -1:
+                ub = min(ub, yg)
+            else:
+                lb = max(lb, yg)
+        elif status[t] == LOWER:
+            if y[t] == 1:
+                ub = min(ub, yg)
+            else:
+                lb = max(lb, yg)
+        else:
+            nr_free += 1
+            sum_free += yg
+    return sum_free / nr_free if nr_free > 0 else (ub + lb) / 2.0
+
+
+@jit
+def _dual_coef(alpha: NDArray[np.float64], active_set: NDArray[np.int64]) -> NDArray[np.float64]:
+    """``alpha_t - alpha*_t`` per pair, the variables back in their first order."""
+    l2 = alpha.shape[0]
+    n = l2 // 2
+    alpha_full = np.empty(l2)
+    for t in range(l2):
+        alpha_full[active_set[t]] = alpha[t]
+    coef = np.empty(n)
+    for t in range(n):
+        coef[t] = alpha_full[t] - alpha_full[t + n]
+    return coef
 
 
 @jit
@@ -255,34 +311,14 @@ def solve_epsilon_svr(
         ``(alpha (n,), rho, iterations)``: the dual coefficients ``alpha_i - alpha_i*`` and
         libsvm's ``rho`` (the intercept is ``-rho``).
     """
-    n = x.shape[0]
-    l2 = 2 * n
+    l2 = 2 * x.shape[0]
     l2p = _padded(l2)  # the per-variable arrays' length
-    x_square = np.empty(n)
-    for t in range(n):
-        s = 0.0
-        for col in range(x.shape[1]):
-            s += x[t, col] * x[t, col]
-        x_square[t] = s
-    # Variable t is alpha_t (y = +1) for t < n and alpha*_{t-n} (y = -1) after; shrinking
-    # permutes the variables, and active_set[t] is the variable now at position t.
-    qd = np.ones(l2p)
-    y = np.empty(l2, dtype=np.int8)
-    p = np.empty(l2)
-    g = np.zeros(l2p)
+    # shrinking permutes the variables: active_set[t] is the variable now at position t
+    qd, y, p, g = np.ones(l2p), np.empty(l2, dtype=np.int8), np.empty(l2), np.zeros(l2p)
+    x_square = _start(x, target, epsilon, gamma, qd, y, p, g)
     g_bar = np.zeros(l2)
-    status = np.full(l2, _LOWER, dtype=np.int8)  # alpha = 0 < C: all at the lower bound
-    alpha = np.zeros(l2)
-    active_set = np.arange(l2)
-    for t in range(n):
-        # K(x_t, x_t) as libsvm computes it: exp(-0.0) = 1 unless |x_t|^2 overflowed
-        arg = x_square[t] + x_square[t] - 2.0 * x_square[t]
-        qd[t] = 1.0 if arg == 0.0 else math.exp(-gamma * arg)
-        qd[t + n] = qd[t]
-        p[t], p[t + n] = epsilon - target[t], epsilon + target[t]
-        y[t], y[t + n] = 1, -1
-    for t in range(l2):
-        g[t] = p[t]  # alpha = 0: the gradient is the linear term
+    status = np.full(l2, LOWER, dtype=np.int8)  # alpha = 0 < C: all at the lower bound
+    alpha, active_set = np.zeros(l2), np.arange(l2)
     # An already optimal problem needs no kernel (e.g. every target inside the tube).
     start_optimal = _optimal_at_start(y, g, tol)
     q = np.zeros((1, 1), dtype=np.float32)
@@ -290,21 +326,15 @@ def solve_epsilon_svr(
         q = q_matrix(x, x_square, gamma, l2p)
     # y as a float, and the membership of I_up and I_low as 0 / -inf (-inf for the shrunk
     # variables and the padding too: the loops run past the active set to a whole vector)
-    yf = np.ones(l2p)
-    upm = np.full(l2p, -math.inf)
-    lowm = np.full(l2p, -math.inf)
+    yf, upm, lowm = np.ones(l2p), np.full(l2p, -math.inf), np.full(l2p, -math.inf)
     for t in range(l2):
         yf[t] = y[t]
-    _unmask(y, status, upm, lowm, 0, l2)
-    obj = np.empty(l2p)
-    up_grad = np.empty(l2p)
-    swap_first = np.empty(l2, dtype=np.int64)  # one shrinking's swaps
-    swap_second = np.empty(l2, dtype=np.int64)
+    unmask(y, status, upm, lowm, 0, l2)
+    obj, up_grad = np.empty(l2p), np.empty(l2p)
+    swaps = np.empty((2, l2), dtype=np.int64)  # one shrinking's swaps: (first, second)
     fresh = False  # whether gmax, gmax2 and up_grad are those of the current gradient
     gmax = gmax2 = -math.inf
-    active_size = l2
-    unshrink = False
-    iterations = 0
+    active_size, unshrink, iterations = l2, False, 0
     counter = min(l2, 1000) + 1
     while not start_optimal:
         if max_iter >= 0 and iterations >= max_iter:  # scikit-learn's cap, checked first
@@ -313,56 +343,10 @@ def solve_epsilon_svr(
         if counter == 0:  # Solver::do_shrinking
             counter = min(l2, 1000)
             fresh = False
-            swaps = 0
-            gmax1 = -math.inf  # max { -y_t grad_t | t in I_up }
-            gmax2 = -math.inf  # max { y_t grad_t | t in I_low }
-            for t in range(active_size):
-                if y[t] == 1:
-                    if status[t] != _UPPER and -g[t] >= gmax1:
-                        gmax1 = -g[t]
-                    if status[t] != _LOWER and g[t] >= gmax2:
-                        gmax2 = g[t]
-                else:
-                    if status[t] != _UPPER and -g[t] >= gmax2:
-                        gmax2 = -g[t]
-                    if status[t] != _LOWER and g[t] >= gmax1:
-                        gmax1 = g[t]
-            if not unshrink and gmax1 + gmax2 <= tol * 10:
-                unshrink = True
-                _reconstruct(q, status, alpha, g, g_bar, p, active_size)
-                _unmask(y, status, upm, lowm, active_size, l2)
-                active_size = l2
-            before = active_size
-            t = 0
-            while t < active_size:
-                if _shrink_candidate(status[t], y[t], g[t], gmax1, gmax2):
-                    active_size -= 1
-                    while active_size > t:
-                        u = active_size
-                        if not _shrink_candidate(status[u], y[u], g[u], gmax1, gmax2):
-                            # Solver::swap_index: Q's rows now, its columns below
-                            row_t, row_u = q[t], q[u]
-                            for k in range(l2):
-                                row_t[k], row_u[k] = row_u[k], row_t[k]
-                            swap_first[swaps], swap_second[swaps] = t, u
-                            swaps += 1
-                            y[t], y[u] = y[u], y[t]
-                            status[t], status[u] = status[u], status[t]
-                            active_set[t], active_set[u] = active_set[u], active_set[t]
-                            qd[t], qd[u] = qd[u], qd[t]
-                            g[t], g[u] = g[u], g[t]
-                            alpha[t], alpha[u] = alpha[u], alpha[t]
-                            p[t], p[u] = p[u], p[t]
-                            g_bar[t], g_bar[u] = g_bar[u], g_bar[t]
-                            yf[t], yf[u] = yf[u], yf[t]
-                            upm[t], upm[u] = upm[u], upm[t]
-                            lowm[t], lowm[u] = lowm[u], lowm[t]
-                            break
-                        active_size -= 1
-                t += 1
-            _swap_columns(q, swap_first, swap_second, swaps)
-            for t in range(active_size, before):  # shrunk: out of the loops' maxima
-                upm[t] = lowm[t] = -math.inf
+            active_size, unshrink = shrink(
+                q, y, status, active_set, qd, g, alpha, p, g_bar, yf, upm, lowm, swaps[0],
+                swaps[1], active_size, unshrink, tol,
+            )  # fmt: skip
         # Solver::select_working_set (WSS 3), once or, after reconstructing, twice
         i = j = -1
         for attempt in range(2):
@@ -392,58 +376,25 @@ def solve_epsilon_svr(
                 break
             # optimal on the active set: reconstruct the whole gradient and check again
             if active_size < l2:
-                _reconstruct(q, status, alpha, g, g_bar, p, active_size)
-                _unmask(y, status, upm, lowm, active_size, l2)
+                reconstruct(q, status, alpha, g, g_bar, p, active_size)
+                unmask(y, status, upm, lowm, active_size, l2)
             active_size = l2
             counter = 1  # shrink at the next iteration
         if j == -1:
             break
         iterations += 1
-        # the two-variable step, bounds handled as libsvm does (unit weights: C_i = C_j)
         old_i, old_j = alpha[i], alpha[j]
-        if y[i] != y[j]:
-            quad = qd[i] + qd[j] + 2.0 * np.float64(q[i, j])
-            delta = (-g[i] - g[j]) / (quad if quad > 0.0 else _TAU)
-            diff = alpha[i] - alpha[j]
-            alpha[i] += delta
-            alpha[j] += delta
-            if diff > 0:
-                if alpha[j] < 0:
-                    alpha[j], alpha[i] = 0.0, diff
-            elif alpha[i] < 0:
-                alpha[i], alpha[j] = 0.0, -diff
-            if diff > c - c:
-                if alpha[i] > c:
-                    alpha[i], alpha[j] = c, c - diff
-            elif alpha[j] > c:
-                alpha[j], alpha[i] = c, c + diff
-        else:
-            quad = qd[i] + qd[j] - 2.0 * np.float64(q[i, j])
-            delta = (g[i] - g[j]) / (quad if quad > 0.0 else _TAU)
-            total = alpha[i] + alpha[j]
-            alpha[i] -= delta
-            alpha[j] += delta
-            if total > c:
-                if alpha[i] > c:
-                    alpha[i], alpha[j] = c, total - c
-            elif alpha[j] < 0:
-                alpha[j], alpha[i] = 0.0, total
-            if total > c:
-                if alpha[j] > c:
-                    alpha[j], alpha[i] = c, total - c
-            elif alpha[i] < 0:
-                alpha[i], alpha[j] = 0.0, total
-        d_i, d_j = alpha[i] - old_i, alpha[j] - old_j
-        # alpha_status and G_bar (libsvm updates them after G; neither depends on G)
-        for v, old_status in ((i, status[i]), (j, status[j])):
-            status[v] = _UPPER if alpha[v] >= c else (_LOWER if alpha[v] <= 0.0 else _FREE)
-            upm[v], lowm[v] = _masks(y[v], status[v])
-            was_upper = old_status == _UPPER
-            if was_upper != (status[v] == _UPPER):
-                step = -c if was_upper else c
-                for t in range(l2):
-                    g_bar[t] += step * np.float64(q[v, t])
+        alpha[i], alpha[j] = _two_variable_step(
+            y[i] == y[j], qd[i], qd[j], np.float64(q[i, j]), g[i], g[j], old_i, old_j, c
+        )
+        for v in (i, j):  # alpha_status and G_bar (libsvm updates them after G)
+            was_upper = status[v] == UPPER
+            status[v] = _status(alpha[v], c)
+            upm[v], lowm[v] = masks(y[v], status[v])
+            if was_upper != (status[v] == UPPER):
+                _add_row(g_bar, q, v, -c if was_upper else c)
         # the gradient, and the next selection's maxima with it
+        d_i, d_j = alpha[i] - old_i, alpha[j] - old_j
         up = low = _KEY_MIN
         for t in range(span):  # past the active set: masked, and G is rebuilt on unshrinking
             gt = g[t] + (np.float64(q[i, t]) * d_i + np.float64(q[j, t]) * d_j)
@@ -452,31 +403,4 @@ def solve_epsilon_svr(
             up, low = max(up, key_up), max(low, key_low)
         gmax, gmax2 = _from_key(up), _from_key(low)
         fresh = True
-    # Solver::calculate_rho
-    nr_free = 0
-    ub = math.inf
-    lb = -math.inf
-    sum_free = 0.0
-    for t in range(active_size):
-        yg = y[t] * g[t]
-        if status[t] == _UPPER:
-            if y[t] == -1:
-                ub = min(ub, yg)
-            else:
-                lb = max(lb, yg)
-        elif status[t] == _LOWER:
-            if y[t] == 1:
-                ub = min(ub, yg)
-            else:
-                lb = max(lb, yg)
-        else:
-            nr_free += 1
-            sum_free += yg
-    rho = sum_free / nr_free if nr_free > 0 else (ub + lb) / 2.0
-    alpha_full = np.empty(l2)
-    for t in range(l2):
-        alpha_full[active_set[t]] = alpha[t]
-    coef = np.empty(n)
-    for t in range(n):
-        coef[t] = alpha_full[t] - alpha_full[t + n]
-    return coef, float(rho), iterations
+    return _dual_coef(alpha, active_set), _rho(y, g, status, active_size), iterations

@@ -42,7 +42,7 @@ _EPOCH = datetime.datetime(1970, 1, 1, tzinfo=datetime.UTC)
 
 
 class LongLine(Exception):
-    """A physical line longer than the bound (:data:`~sgreward._io.MAX_LINE_CHARS`; skipped)."""
+    """A physical line over the bound (``replay._source.MAX_LINE_CHARS``; skipped)."""
 
     def __init__(self, line: int, limit: int):
         super().__init__(f"line {line} is longer than {limit} characters")

@@ -46,7 +46,6 @@ from collections.abc import Generator, Iterator
 from pathlib import Path
 from typing import IO, NamedTuple
 
-from sgreward._io import MAX_LINE_CHARS, log_name, open_log
 from sgreward.engines import SGRGenerator
 from sgreward.errors import ConfigError, SensorInputError
 from sgreward.replay._csv_text import (
@@ -62,11 +61,12 @@ from sgreward.replay._csv_text import (
     parse_stamp,
     undecodable,
 )
+from sgreward.replay._source import MAX_LINE_CHARS, STDIN, log_name, open_log
 from sgreward.replay.actions import CHUNK_ROWS as CHUNK_ROWS
 from sgreward.replay.actions import MAX_SKIPPED_EXAMPLES as MAX_SKIPPED_EXAMPLES
 from sgreward.replay.actions import ActionReplay, BadRow, Row, SensorNames, check_inputs_per_action
 
-__all__ = ["LogReplay", "evaluate_log", "read_blocks", "read_header"]
+__all__ = ["STDIN", "LogReplay", "evaluate_log", "read_blocks", "read_header"]
 
 
 class _Columns(NamedTuple):

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from sgreward._validation import check_choice
 from sgreward.config import SGRConfig, config_from_dict, read_toml
 from sgreward.envs.maps import MAP_NAMES, GridMap, resolve_map
 from sgreward.errors import ConfigError
@@ -275,9 +276,7 @@ def sweep_from_dict(data: Mapping[str, Any], source: str | None = None) -> Sweep
     bad = sorted(set(head) - set(_SWEEP_KEYS))
     if bad:
         raise _error(where, f"[sweep]: unknown field(s) {bad} (allowed: {', '.join(_SWEEP_KEYS)})")
-    mode = head.get("mode", "grid")
-    if mode not in MODES:
-        raise _error(where, f"[sweep] mode must be one of {MODES}, got {mode!r}", "mode")
+    mode = check_choice(where, "mode", head.get("mode", "grid"), MODES)
     raw_seeds = head.get("seeds", 3)
     if isinstance(raw_seeds, int) and not isinstance(raw_seeds, bool):
         if not 1 <= raw_seeds <= 10_000:
