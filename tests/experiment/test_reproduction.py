@@ -153,7 +153,7 @@ def test_cli_help_explains():
 def test_settings_validation():
     with pytest.raises(sgreward.ConfigError, match="trials must be >= 1"):
         ExperimentSettings(trials=0)
-    with pytest.raises(sgreward.ConfigError, match="unknown method 'Manual3'"):
+    with pytest.raises(sgreward.ConfigError, match=r"methods must be one of .*, got 'Manual3'"):
         ExperimentSettings(methods=("Manual3",))
 
 

@@ -72,7 +72,7 @@ def test_fields_reach_the_config_the_readings_and_the_settings():
         ({"vary": {"settings.trials": [0]}}, "trials"),
         ({"vary": {"settings.speed": [1]}}, "unknown field(s) ['speed']"),
         ({"vary": {"integration.logarithmic.rh": [1.0]}}, "rh"),
-        ({"sweep": {"methods": ["Manual9"]}}, "unknown method"),
+        ({"sweep": {"methods": ["Manual9"]}}, "PrevSGR, PropSGR, got 'Manual9'"),
     ],
 )
 def test_bad_sweep_files_name_the_problem(doc, message):

@@ -220,11 +220,7 @@ class ExperimentSettings:
         if not self.methods:
             raise config_error(owner, "methods", "methods must not be empty")
         for method in self.methods:
-            if method not in METHODS:
-                raise config_error(
-                    owner, "methods", f"unknown method {method!r}; choose from {', '.join(METHODS)}"
-                )
-
+            check_choice(owner, "methods", method, METHODS)
         if not isinstance(self.readings, Interpretation):
             raise config_error(owner, "readings", "readings must be an Interpretation")
         check_choice(owner, "engine", self.engine, ENGINES)
