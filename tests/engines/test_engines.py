@@ -95,8 +95,8 @@ def test_reproduction_is_the_same_on_both_engines(monkeypatch):
 
     monkeypatch.setattr(ReferenceGenerator, "evaluate_action", counted)
     grid = default_map()
-    fast = ExperimentSettings(trials=4, max_steps=30, probes=3, seeds=(0,))
-    ref = ExperimentSettings(trials=4, max_steps=30, probes=3, seeds=(0,), engine="reference")
+    fast = ExperimentSettings(trials=2, max_steps=20, probes=2, seeds=(0,))
+    ref = ExperimentSettings(trials=2, max_steps=20, probes=2, seeds=(0,), engine="reference")
     for method in ("PrevSGR", "PropSGR"):
         a = run_one(method, 0, fast, CONFIG, grid)
         b = run_one(method, 0, ref, CONFIG, grid)

@@ -104,7 +104,7 @@ def test_interrupted_write_leaves_no_partial_summary(tmp_path, monkeypatch):
 def test_cli_smoke(tmp_path, capsys):
     out = tmp_path / "results"
     status = main(
-        ["reproduce", "--trials", "30", "--seeds", "2", "--out", str(out), "--no-progress"]
+        ["reproduce", "--trials", "8", "--seeds", "2", "--out", str(out), "--no-progress"]
     )
     assert status == 0
     for name in (

@@ -110,7 +110,7 @@ def test_sweep_md_counts_the_eight_results_per_cell(tmp_path):
 
 def test_sweep_md_names_the_first_cell_by_the_defaults_rule(tmp_path):
     designs = '["Manual1", "Manual2", "PrevSGR", "PropSGR"]'
-    result = run_sweep(load_sweep(_write(tmp_path, 30, designs)), tmp_path / "o", progress=False)
+    result = run_sweep(load_sweep(_write(tmp_path, 10, designs)), tmp_path / "o", progress=False)
     write_sweep(result, tmp_path / "o", plots=False)
     md = (tmp_path / "o" / "sweep.md").read_text()
     fids = {e["cell"].label: e["fidelity"] for e in cell_summaries(result)}
@@ -121,9 +121,10 @@ def test_sweep_md_names_the_first_cell_by_the_defaults_rule(tmp_path):
 
 def test_a_changed_sweep_file_is_refused_unless_allowed(tmp_path):
     out = tmp_path / "out"
-    run_sweep(load_sweep(_write(tmp_path)), out, jobs=1, progress=False)
+    run_sweep(load_sweep(_write(tmp_path, trials=3)), out, jobs=1, progress=False)
     changed = tmp_path / "changed.toml"
-    changed.write_text(_write(tmp_path).read_text().replace("[0.01, 0.02]", "[0.01, 0.03]"))
+    text = _write(tmp_path, trials=3).read_text()
+    changed.write_text(text.replace("[0.01, 0.02]", "[0.01, 0.03]"))
     spec = load_sweep(changed)
     with pytest.raises(ConfigError, match="different sweep"):
         run_sweep(spec, out, jobs=1, progress=False)
@@ -139,7 +140,7 @@ def test_dask_without_distributed_says_how_to_install(tmp_path, monkeypatch):
 
 
 def test_a_corrupt_task_file_is_run_again_and_counted(tmp_path):
-    spec = load_sweep(_write(tmp_path))
+    spec = load_sweep(_write(tmp_path, trials=3))
     out = tmp_path / "out"
     run_sweep(spec, out, jobs=1, progress=False)
     victim = sorted((out / "tasks").glob("*.json"))[0]

@@ -42,7 +42,7 @@ def _write(tmp_path: Path, trials: int = 40, values: str = "[0.01, 0.02]", name:
 def finished(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, bytes]:
     """A finished tiny sweep: (sweep file, folder, results.csv)."""
     tmp = tmp_path_factory.mktemp("finished")
-    sweep = _write(tmp)
+    sweep = _write(tmp, trials=5)  # the task files' handling, not learning, is tested
     out = tmp / "out"
     write_sweep(run_sweep(load_sweep(sweep), out, jobs=1, progress=False), out, plots=False)
     return sweep, out, (out / "results.csv").read_bytes()
