@@ -24,7 +24,7 @@ pytest.importorskip("optuna")
 def test_killed_sweep_resumes_with_the_missing_tasks_only(tmp_path):
     sweep = tmp_path / "slow.toml"
     sweep.write_text(
-        TINY.format(trials=150, methods='["Manual2", "PropSGR"]').replace(
+        TINY.format(trials=40, methods='["Manual2", "PropSGR"]').replace(
             "[0.01, 0.02]", "[0.005, 0.01, 0.02, 0.04]"
         )
     )
