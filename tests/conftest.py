@@ -78,6 +78,16 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     warm_up()
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logs_in_the_sessions_tmp(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Keep SB3's logger folders out of /tmp.
+
+    SB3 makes a folder ``tempdir/SB3-<time>`` at every ``learn()`` without a logger of its
+    own (``$SB3_LOGDIR`` overrides it); subprocesses of the tests inherit the variable.
+    """
+    os.environ.setdefault("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3")))
+
+
 @pytest.fixture
 def paper_config() -> sgreward.SGRConfig:
     return sgreward.paper_config()
