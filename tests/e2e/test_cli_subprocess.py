@@ -39,9 +39,9 @@ def test_stdin_is_read_and_bounded(tmp_path, config_file):
     assert done.returncode == 0, done.stderr
     assert "evaluated 5 actions from 25 rows" in done.stdout
     # the bound: more bytes than allowed on stdin is one line naming <stdin>
-    from sgreward import _io
+    from sgreward.replay import _source
 
-    stream = _io._BoundedReader(io.BytesIO(b"x" * 100), 50, "<stdin>")
+    stream = _source._BoundedReader(io.BytesIO(b"x" * 100), 50, "<stdin>")
     with pytest.raises(SensorInputError, match="more than 50 bytes on standard input"):
         stream.read()
 
