@@ -49,7 +49,13 @@ test-fast: $(VENV)/.installed-test  ## the inner loop: pytest without tests/e2e 
 test-e2e: $(VENV)/.installed-test  ## tests/e2e alone: the slow tests (subprocesses, cold compiles, kill-and-resume, the wheel)
 	$(BIN)/python -m pytest -q $(XDIST) -m slow tests/e2e
 
-test: lint typecheck docs pytest  ## everything CI runs: ruff, mypy, the docs, pytest
+# The kernels compile (an empty numba cache: about a minute on one core) while ruff, mypy
+# and the docs take the other core; pytest then loads them from the cache.
+test: $(VENV)/.installed-test  ## everything CI runs: ruff, mypy, the docs, pytest
+	@$(BIN)/python -m sgreward._warmup > $(VENV)/warmup.log 2>&1 & warm=$$!; \
+	$(MAKE) --no-print-directory lint typecheck docs; status=$$?; \
+	wait $$warm || status=$$?; cat $(VENV)/warmup.log; \
+	[ $$status -eq 0 ] && $(MAKE) --no-print-directory pytest
 
 test-latest:  ## make test on the newest releases of everything (in .venv-latest): breakage seen early
 	rm -rf .venv-latest
