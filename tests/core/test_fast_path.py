@@ -141,3 +141,22 @@ def test_a_refused_observe_leaves_the_actions_reward_as_it_was():
         with pytest.raises(SensorInputError):
             gen.observe(np.array([np.inf, 1.0, 1.0]))
         assert gen.end_action().reward == twin.end_action().reward
+
+
+def test_a_fit_from_the_running_sums_stays_in_slot_0_and_predicts_as_a_cached_one_did():
+    """Old code: every action took the next of the 8 cache slots, after a lookup that an RL
+    stream never hits: 8 times the memory per sensor for a fit that costs O(L^3)."""
+    gen = generator()  # window 3, history 30: fitted from the sums from 12 inputs on
+    rows = stream(200)
+    for row in rows[:40]:
+        gen.evaluate_action(row)
+    assert (gen.state.slot == 0).all()
+    rotation = gen.state.cache_next.copy()
+    twin = gen.copy()
+    twin._state.cache_len[:, 1:] = 0  # no other fit to be found: the same rewards
+    for row in rows[40:]:
+        assert gen.evaluate_reward(row) == twin.evaluate_reward(row)
+    assert (gen.state.slot == 0).all()
+    np.testing.assert_array_equal(gen.state.cache_next, rotation)  # no slot taken
+    saved = gen.state.cache_hist[:, 0, : gen.state.cache_len[0, 0]]
+    np.testing.assert_array_equal(saved[:, -1], rows[-2])  # fitted on the history before it

@@ -325,17 +325,21 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
         own = st.ipar[i, _FIT_ON] == _FIT_ON_ACTION  # fitted input by input (observe_block)
         if kind == KIND_LAST or own or n <= window or st.glob[1] != 0.0:  # no fit, or frozen
             continue
-        slot = _find_fit(st.cache_len[i], st.cache_hist[i], st.hist[i, :n])
-        if slot < 0:  # reuse a fit on the same history (fits are deterministic)
-            slot = st.cache_next[i]
-            st.cache_next[i] = (slot + 1) % st.cache_len.shape[1]
+        # a fit from the running sums is made anew in slot 0; another reuses a fit on the
+        # same history if the cache holds one (fits are deterministic)
+        from_sums = _incremental(st.ipar, i, n) and linear is not None
+        slot = 0 if from_sums else _find_fit(st.cache_len[i], st.cache_hist[i], st.hist[i, :n])
+        if from_sums or slot < 0:
+            if not from_sums:
+                slot = st.cache_next[i]
+                st.cache_next[i] = (slot + 1) % st.cache_len.shape[1]
             lo, span = st.par[i, _LO], st.par[i, _SPAN]
             scaled = st.cache_scaled[i, slot, :n]
             for t in range(n):
                 st.cache_hist[i, slot, t] = st.hist[i, t]
                 scaled[t] = (st.hist[i, t] - lo) / span
             st.cache_len[i, slot] = n
-            if _incremental(st.ipar, i, n) and linear is not None:
+            if from_sums:
                 need = fit_work(n, window)
                 work = st.scratch[0, :need] if st.scratch.shape[1] >= need else np.empty(need)
                 ridge, coef = st.par[i, _RIDGE], st.cache_coef[i, slot]
