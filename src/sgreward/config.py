@@ -168,8 +168,9 @@ class SGRConfig:
         for method in self.extra_integrations:
             if method.name == chosen:
                 return method  # type: ignore[no-any-return]
-        cls = integration_class(check_choice("SGRConfig", "method", chosen, tuple(INTEGRATIONS)))
-        return cls()  # type: ignore[no-any-return,misc]  # a registered method's defaults
+        check_choice("SGRConfig", "method", chosen, tuple(INTEGRATIONS))
+        # a registered method's defaults
+        return INTEGRATIONS[chosen]()  # type: ignore[no-any-return]
 
     def replace(self, **changes: Any) -> SGRConfig:
         """A copy with some fields changed (validated again)."""
