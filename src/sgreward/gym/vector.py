@@ -92,7 +92,7 @@ def batch_info(
             out[f"_{key}"] = mask.copy()
         return out
 
-    if mask.all():  # every env stepped: nothing to mask; copies that share no memory
+    if np.count_nonzero(mask) == mask.shape[0]:  # every env stepped: copies, no masking
         reward, env_reward, inputs = sgr.copy(), env_rewards.copy(), n_inputs.copy()
         by_sensor, flags = evaluations.T.copy(), active.T.copy()
     else:  # the other envs' entries are 0
@@ -464,21 +464,27 @@ class SGRVectorReward(VectorWrapper[Any, Any, Any, Any, Any]):
         obs, env_rewards, terminations, truncations, infos = self.env.step(actions)
         self._vector_steps += 1
         r_env = np.asarray(env_rewards, dtype=np.float64).reshape(self.num_envs)
-        stepped = np.ones(self.num_envs, dtype=np.bool_)
+        # (numpy's any() and where() take 1-2 us each on 16 entries: count, and skip
+        # the masking where every env stepped)
+        every = True  # every env stepped (no autoreset step in this one)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             stepped = ~self._autoreset
-            for k in np.flatnonzero(self._autoreset):
-                self._restart(int(k))
-        self._episode_steps[stepped] += 1
+            if np.count_nonzero(self._autoreset):
+                every = False
+                for k in np.flatnonzero(self._autoreset):
+                    self._restart(int(k))
+        else:
+            stepped = np.ones(self.num_envs, dtype=np.bool_)
+        self._episode_steps += stepped
         sgr, ev, act, n_in = self._evaluate(obs, infos, stepped)
-        term = np.where(stepped, self.weight * sgr, 0.0)
+        term = self.weight * sgr if every else np.where(stepped, self.weight * sgr, 0.0)
         if self.mode == "add":
             rewards = r_env + term
         elif self.mode == "replace":
-            rewards = np.where(stepped, term, 0.0)
+            rewards = term.copy() if every else np.where(stepped, term, 0.0)
         else:
             rewards = r_env.copy()
-        if stepped.any():
+        if every or np.count_nonzero(stepped):
             infos = dict(infos)
             infos["sgr"] = batch_info(sgr, ev, act, r_env, n_in, stepped, self.sensor_names)
             infos["_sgr"] = stepped.copy()
