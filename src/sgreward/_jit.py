@@ -159,15 +159,18 @@ class Bound:
     for blocks it has made float64 and C-contiguous.
     """
 
-    __slots__ = ("_entry", "kernel")
+    __slots__ = ("call", "kernel")
 
     def __init__(self, kernel: Callable[..., Any]):
         self.kernel = kernel
-        self._entry: Callable[..., Any] | None = None
+        #: The kernel on these argument types: after the first call, its machine code
+        #: itself (calling ``call`` saves the Python frame of ``__call__``, 0.15 us).
+        self.call: Callable[..., Any] = self._first
+
+    def _first(self, *args: Any) -> Any:
+        types = tuple(numba.typeof(a) for a in args)  # type: ignore[no-untyped-call]
+        self.call = self.kernel.compile(types)  # type: ignore[attr-defined]
+        return self.call(*args)
 
     def __call__(self, *args: Any) -> Any:
-        entry = self._entry
-        if entry is None:
-            types = tuple(numba.typeof(a) for a in args)  # type: ignore[no-untyped-call]
-            entry = self._entry = self.kernel.compile(types)  # type: ignore[attr-defined]
-        return entry(*args)
+        return self.call(*args)

@@ -260,7 +260,7 @@ class RewardGenerator:
         """
         if self._in_action:
             raise ActionStateError("begin_action() called twice; call end_action() first")
-        self._begin(*self._packed, self._state.scratch, *self._switches[:2])
+        self._begin.call(*self._packed, self._state.scratch, *self._switches[:2])
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces = [] if trace else None
         self._in_action = True
@@ -280,7 +280,7 @@ class RewardGenerator:
             raise ActionStateError("observe() called outside an action; call begin_action() first")
         block = self._rules.as_block(readings, single=True)  # one input: scratch has room
         trace = self._trace(1)
-        accepted, reward = self._observe(
+        accepted, reward = self._observe.call(
             *self._packed, self._state.scratch, block, self._rule_table, trace, self._method,
             self._params, self._clipped, *self._switches,
         )  # fmt: skip
@@ -307,7 +307,7 @@ class RewardGenerator:
                 "input (the action stays open)"
             )
         reward = self._observed if self._method >= 0 else 0.0  # M* at the last input
-        result = self._result(reward, self._clipped.copy())
+        result = self._result(reward, self._clipped)  # begin_action makes a fresh one
         self._last_reward = reward
         self._in_action = False
         self._traces = None
@@ -374,7 +374,7 @@ class RewardGenerator:
         self.prepare(n_in)
         self._traces = [] if trace else None
         clipped = np.empty(len(self.sensor_names), dtype=np.int64)
-        accepted, reward = self._evaluate(
+        accepted, reward = self._evaluate.call(
             *self._packed, self._state.scratch, data, self._rule_table,
             self._trace(n_in), self._method, self._params,
             clipped, *self._switches,

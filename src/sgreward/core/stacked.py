@@ -101,7 +101,7 @@ class StackedGenerators:
         assert self._stacked is not None
         blocks = np.ascontiguousarray(blocks)  # the bound kernel's argument types
         stepped = np.ascontiguousarray(stepped, dtype=np.bool_)
-        refused = self._evaluate(
+        refused = self._evaluate.call(
             *self._stacked, self._scratch, blocks, stepped, self._rules, self._methods,
             self._params, out, clipped, *self._switches,
         )  # fmt: skip
