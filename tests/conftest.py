@@ -72,7 +72,14 @@ def pytest_terminal_summary(terminalreporter: Any) -> None:
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
-    """Compile (or load from numba's cache) every kernel the tests call, before any test."""
+    """Compile (or load from numba's cache) every kernel the tests call, before any test.
+
+    Under pytest-xdist the controller does it before the workers start, and a worker
+    loads only the kernels its tests call, when they call them (from the cache the
+    controller filled): loading all of them in every worker took 3-4 s each.
+    """
+    if os.environ.get("PYTEST_XDIST_WORKER") is not None:
+        return
     from sgreward._warmup import warm_up
 
     warm_up()
