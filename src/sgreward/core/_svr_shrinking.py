@@ -39,7 +39,7 @@ def unmask(
     first: int,
     last: int,
 ) -> None:
-    """The masks of :func:`_masks` for positions ``[first, last)`` (unshrunk variables)."""
+    """The masks of :func:`masks` for positions ``[first, last)`` (unshrunk variables)."""
     for t in range(first, last):
         upm[t], lowm[t] = masks(y[t], status[t])
 
