@@ -84,7 +84,7 @@ bench: $(VENV)/.installed-test  ## benchmarks against the reference implementati
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/rl.py --out $(OUT)/bench
 
-bench-rl: $(VENV)/.installed-test  ## SGR's cost beside Hopper-v5, PathGrid and the SensorAnt, as ratios (~3 min)
+bench-rl: $(VENV)/.installed-test  ## SGR's cost beside Hopper-v5, PathGrid and the SensorAnt, as ratios (about 1 min)
 	$(BIN)/python benchmarks/rl.py --out $(OUT)/bench
 
 skab: $(VENV)/.installed  ## calibration on the Skoltech Anomaly Benchmark (SKAB=DIR, a checkout of it)
