@@ -13,29 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _support.cli_files import write_sweep as _write
 from sgreward.cli import main
 from sgreward.sweep import load_sweep, run_sweep, write_sweep
 from sgreward.sweep._taskfile import TaskFileError, decode_task, encode_task, read_task_file
 from sgreward.sweep.run import _task_for
-
-TINY = """
-[sweep]
-seeds = 2
-methods = ["Manual2", "PropSGR"]
-
-[settings]
-trials = {trials}
-probes = 3
-
-[vary]
-gamma_e = {values}
-"""
-
-
-def _write(tmp_path: Path, trials: int = 40, values: str = "[0.01, 0.02]", name: str = "t") -> Path:
-    path = tmp_path / f"{name}.toml"
-    path.write_text(TINY.format(trials=trials, values=values))
-    return path
 
 
 @pytest.fixture(scope="module")
