@@ -339,9 +339,9 @@ def begin_action(st: GeneratorState, svr: bool | None, linear: bool | None) -> N
                 st.cache_hist[i, slot, t] = st.hist[i, t]
                 scaled[t] = (st.hist[i, t] - lo) / span
             st.cache_len[i, slot] = n
-            # the test itself, not from_sums: numba drops the linear fit from the compiled
-            # code where linear is None only for a condition on it written here
-            if _incremental(st.ipar, i, n) and linear is not None:
+            # `linear is not None` written here: numba drops the linear fit from the
+            # compiled code where linear is None only for a condition on it at the call
+            if linear is not None and from_sums:
                 need = fit_work(n, window)
                 work = st.scratch[0, :need] if st.scratch.shape[1] >= need else np.empty(need)
                 ridge, coef = st.par[i, _RIDGE], st.cache_coef[i, slot]
