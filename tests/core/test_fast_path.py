@@ -160,3 +160,77 @@ def test_a_fit_from_the_running_sums_stays_in_slot_0_and_predicts_as_a_cached_on
     np.testing.assert_array_equal(gen.state.cache_next, rotation)  # no slot taken
     saved = gen.state.cache_hist[:, 0, : gen.state.cache_len[0, 0]]
     np.testing.assert_array_equal(saved[:, -1], rows[-2])  # fitted on the history before it
+
+
+@pytest.mark.parametrize("api", ["observe", "evaluate_reward"])
+def test_a_strided_row_after_contiguous_ones_is_read_as_its_values(api):
+    """The bound kernels keep their first call's types: a (n_sensors,) row that is a
+    strided view (``obs[::2]``) is copied before it reaches them. Before, such a row after
+    a contiguous first one was read as contiguous memory: other rewards, silently."""
+    gen, twin = generator(), generator()
+    rows = stream(60)
+    for k, row in enumerate(rows):
+        padded = np.full(2 * row.size, 1e3)
+        padded[::2] = row
+        given = row.copy() if k == 0 else padded[::2]  # the first call: contiguous
+        if api == "observe":
+            gen.begin_action()
+            gen.observe(given)
+            twin.begin_action()
+            twin.observe(row.copy())
+            assert gen.end_action().reward == twin.end_action().reward
+        else:
+            assert gen.evaluate_reward(given) == twin.evaluate_reward(row.copy())
+
+
+def _eager(gen: RewardGenerator) -> RewardGenerator:
+    """``gen`` with its deferred begin_action run at once (what begin_action did before)."""
+    gen.state  # noqa: B018  (reading the state runs it)
+    return gen
+
+
+@pytest.mark.parametrize("kind", ["linear", "svr"])
+def test_begin_action_deferred_to_the_first_observe_gives_the_eager_results(kind):
+    """begin_action's refit runs in the first observe's compiled call; anything that
+    reads or changes the state first (state, freeze, learned_state, ...) runs it before."""
+    deferred, eager = generator(kind), generator(kind)
+    rows = stream(90)
+    for k, row in enumerate(rows):
+        for gen in (deferred, eager):
+            gen.begin_action()
+        _eager(eager)
+        assert eager.state.m_e.tolist() == [0.5] * 3  # Eq. 12: every action starts at 0.5
+        if k == 40:  # frozen between begin_action and the first input: the refit came first
+            for gen in (deferred, eager):
+                gen.freeze()
+        if k == 60:
+            for gen in (deferred, eager):
+                gen.unfreeze()
+        for gen in (deferred, eager):
+            gen.observe(row)
+            gen.observe(row * 1.01)
+        assert deferred.end_action().reward == eager.end_action().reward
+    assert deferred.learned_state().keys() == eager.learned_state().keys()
+    for a, b in zip(deferred.state, eager.state, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_refused_first_input_still_begins_the_action():
+    """As when begin_action ran at once: the refit and M_E <- 0.5 happen, the action stays
+    open with no input, and the next input is its first."""
+    gen, twin = generator(), generator()
+    rows = stream(40)
+    for row in rows[:30]:
+        gen.evaluate_action(row)
+        twin.evaluate_action(row)
+    gen.begin_action()
+    with pytest.raises(SensorInputError):
+        gen.observe(np.array([np.nan, 1.0, 1.0]))
+    with pytest.raises(ActionStateError, match="before any observe"):
+        gen.end_action()
+    np.testing.assert_array_equal(gen.state.m_e, [0.5, 0.5, 0.5])
+    twin.begin_action()
+    _eager(twin)
+    gen.observe(rows[30])
+    twin.observe(rows[30])
+    assert gen.end_action().reward == twin.end_action().reward

@@ -183,12 +183,19 @@ def observe_packed(
     method: int,
     params: FloatArray,
     clipped: IntArray,
+    begin: bool,
     svr: bool | None,
     linear: bool | None,
     own: bool | None,
 ) -> tuple[bool, float]:
-    """:func:`observe_rows` on a packed state."""
+    """:func:`observe_rows` on a packed state, after ``begin_action`` if ``begin``.
+
+    ``begin``: the action's first input, whose ``begin_action`` the generator deferred to
+    it (one compiled call for both); it runs even if the input is then refused.
+    """
     st = unpack(floats, ints, flags, layout, scratch)
+    if begin:
+        begin_action(st, svr, linear)
     return observe_rows(st, block, rules, trace, method, params, clipped, svr, linear, own)
 
 

@@ -125,7 +125,8 @@ class RewardGenerator:
         self._clipped: IntArray = np.zeros(len(specs), dtype=np.int64)
         self._traces: list[FloatArray] | None = None
         self._last_reward: float | None = None
-        self._observed = 0.0
+        self._observed: float | None = None  # M* so far in the open action; None: no input
+        self._begin_due = False  # the open action's begin_action, deferred to its first input
 
     @classmethod
     def from_config(
@@ -197,11 +198,13 @@ class RewardGenerator:
     @property
     def state(self) -> GeneratorState:
         """The learned state in arrays (:class:`sgreward.core.state.GeneratorState`)."""
+        self._settle()
         return self._state
 
     @property
     def packed(self) -> PackedState:
         """The buffers the compiled kernels take (:mod:`sgreward.core.packed`)."""
+        self._settle()
         return self._packed
 
     def kernel_constants(self) -> tuple[FloatArray, int, FloatArray, KindSwitches, int]:
@@ -210,11 +213,13 @@ class RewardGenerator:
 
     def adopt_packed(self, packed: PackedState) -> None:
         """Run on ``packed``, buffers holding this state's values (a stack's slices)."""
+        self._settle()
         self._state, self._packed = views(self._state, packed), packed
 
     @property
     def sensors(self) -> list[SensorState]:
         """A view of each sensor's learned state, in column order."""
+        self._settle()
         return [SensorState(self._state, i, s) for i, s in enumerate(self.specs)]
 
     def prepare(self, n_inputs: int) -> None:
@@ -255,15 +260,25 @@ class RewardGenerator:
         Args:
             trace: Keep per-input traces for :meth:`end_action` to return.
 
+        The refit runs in the same compiled call as the action's first :meth:`observe`
+        (or before anything that reads or changes the state: :attr:`state`, :meth:`freeze`,
+        ...), with the same result.
+
         Raises:
             ActionStateError: If an action is already open.
         """
         if self._in_action:
             raise ActionStateError("begin_action() called twice; call end_action() first")
-        self._begin.call(*self._packed, self._state.scratch, *self._switches[:2])
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces = [] if trace else None
-        self._in_action = True
+        self._observed = None
+        self._in_action = self._begin_due = True
+
+    def _settle(self) -> None:
+        """Run the open action's deferred ``begin_action`` now (see :meth:`begin_action`)."""
+        if self._begin_due:
+            self._begin_due = False
+            self._begin.call(*self._packed, self._state.scratch, *self._switches[:2])
 
     def observe(self, readings: SensorReadings) -> None:
         """Feed one input per sensor into the open action.
@@ -282,8 +297,9 @@ class RewardGenerator:
         trace = self._trace(1)
         accepted, reward = self._observe.call(
             *self._packed, self._state.scratch, block, self._rule_table, trace, self._method,
-            self._params, self._clipped, *self._switches,
+            self._params, self._clipped, self._begin_due, *self._switches,
         )  # fmt: skip
+        self._begin_due = False  # the kernel began the action, even if it refused the input
         if not accepted:
             if self._traces:
                 self._traces.pop()
@@ -301,7 +317,7 @@ class RewardGenerator:
             raise ActionStateError(
                 "end_action() called outside an action; call begin_action() first"
             )
-        if self._state.inputs[0] == 0:
+        if self._observed is None:
             raise ActionStateError(
                 "end_action() called before any observe(); an action needs at least one "
                 "input (the action stays open)"
@@ -403,7 +419,7 @@ class RewardGenerator:
     def reset(self) -> None:
         """Forget everything learned: thresholds, counters, histories, predictors."""
         self._set_state(self._new_state())
-        self._in_action = False
+        self._in_action = self._begin_due = False
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces, self._last_reward = None, None
 
@@ -424,10 +440,12 @@ class RewardGenerator:
         an action exactly as the unfrozen one would with learning paused. Use it to
         evaluate an agent without letting the evaluation episodes teach the reward.
         """
+        self._settle()
         self._state.glob[1] = 1.0
 
     def unfreeze(self) -> None:
         """Leave evaluation mode: thresholds and predictors adapt again."""
+        self._settle()
         self._state.glob[1] = 0.0
 
     def save(self, path: str | Path) -> None:
@@ -488,6 +506,7 @@ class RewardGenerator:
 
         For inspection and tests; :meth:`save` and :meth:`load` restore a generator.
         """
+        self._settle()
         return learned_state(self._state, self.specs)
 
     def __repr__(self) -> str:

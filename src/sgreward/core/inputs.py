@@ -131,8 +131,8 @@ class ReadingRules:
         """
         n = len(self.names)
         if type(readings) is np.ndarray and readings.dtype is _FLOAT64:
-            if readings.shape == (n,):
-                return readings.reshape(1, n)
+            if readings.shape == (n,) and readings.flags.c_contiguous:  # not obs[::2]
+                return readings[None]
             if not single and readings.ndim == 2 and readings.shape[1] == n and readings.size:
                 return np.ascontiguousarray(readings)
         return np.ascontiguousarray(self.check(readings, single=single)[0])
