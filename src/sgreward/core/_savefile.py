@@ -24,6 +24,7 @@ failure is a :class:`~sgreward.errors.SavedStateError` naming the file and the m
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import os
@@ -31,20 +32,20 @@ import stat
 import struct
 import sys
 import zipfile
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import IO, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from sgreward._validation import config_error
 from sgreward.core.integration import Integration
 from sgreward.core.linear_solver import refresh_sums, sums_about
 from sgreward.core.predictors import PredictorSpec
 from sgreward.core.sensor import SensorSpec
 from sgreward.core.state import GeneratorState, keeps_sums, scaled_history
 from sgreward.errors import ConfigError, SavedStateError
-from sgreward.registry import INTEGRATIONS
+from sgreward.registry import INTEGRATIONS, integration_class
 
 __all__ = ["DERIVED", "FORMAT", "META", "OPTIONS", "SavedFile", "Settings", "encode"]
 
@@ -93,13 +94,35 @@ class Settings:
     options: dict[str, str]
 
 
-def encode(meta: Mapping[str, object], state: GeneratorState) -> bytes:
-    """The archive of ``meta`` (JSON-able, with ``"format"``) and ``state``'s saved fields."""
+def encode(settings: Settings, state: GeneratorState) -> bytes:
+    """The archive of ``settings`` (JSON, as :meth:`SavedFile.settings` reads it) and ``state``.
+
+    ``state``'s fields are saved but for those derived from the config or the work space.
+
+    Raises:
+        ConfigError: If the integration is not registered (:mod:`sgreward.registry`).
+    """
     skip = (*DERIVED, *NOT_SAVED)
     arrays = {f"state_{k}": v for k, v in state._asdict().items() if k not in skip}
     buffer = io.BytesIO()
-    np.savez(buffer, meta=np.array(json.dumps(dict(meta))), **arrays)
+    np.savez(buffer, meta=np.array(json.dumps(_meta(settings))), **arrays)
     return buffer.getvalue()
+
+
+def _meta(settings: Settings) -> dict[str, object]:
+    integration = settings.integration
+    if type(integration) is not integration_class(getattr(integration, "name", None)):
+        name = getattr(integration, "name", type(integration).__name__)
+        raise config_error(
+            "RewardGenerator.save", "integration", f"cannot save integration {name!r}"
+        )
+    return {
+        "format": FORMAT,
+        "gamma_e": settings.gamma_e,
+        "integration": {"name": integration.name, **dataclasses.asdict(integration)},  # type: ignore[call-overload]
+        "sensors": [dataclasses.asdict(spec) for spec in settings.specs],
+        "options": dict(settings.options),
+    }
 
 
 def _open_regular(path: str) -> IO[bytes]:

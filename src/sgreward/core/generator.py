@@ -21,7 +21,6 @@ Malformed input raises :class:`~sgreward.errors.SensorInputError` and changes no
 from __future__ import annotations
 
 import copy
-import dataclasses
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -39,7 +38,7 @@ from sgreward._validation import (
     config_error,
 )
 from sgreward.core._config import GeneratorConfig
-from sgreward.core._savefile import FORMAT, META, SavedFile, encode
+from sgreward.core._savefile import META, SavedFile, Settings, encode
 from sgreward.core.action import begin_packed, evaluate_packed, observe_packed
 from sgreward.core.evaluation import ActionEvaluation, ActionTrace, SensorState, learned_state
 from sgreward.core.inputs import ReadingRules
@@ -58,7 +57,6 @@ from sgreward.core.state import (
     with_capacity,
 )
 from sgreward.errors import ActionStateError, ConfigError
-from sgreward.registry import integration_class
 
 __all__ = [
     "DEFAULT_GAMMA_E",
@@ -166,9 +164,8 @@ class RewardGenerator:
 
     def _bind(self) -> None:
         """The kernels this generator calls, bound to its argument types (:class:`Bound`)."""
-        self._evaluate, self._observe, self._begin = (
-            Bound(evaluate_packed), Bound(observe_packed), Bound(begin_packed),
-        )  # fmt: skip
+        kernels = (evaluate_packed, observe_packed, begin_packed)
+        self._evaluate, self._observe, self._begin = (Bound(k) for k in kernels)
 
     def __getstate__(self) -> dict[str, object]:
         """Pickle and deepcopy without the buffers (views would come back as copies)."""
@@ -257,12 +254,11 @@ class RewardGenerator:
     def begin_action(self, trace: bool = False) -> None:
         """Start an action: refit the predictors and reset ``M_E`` to 0.5 (Eq. 12).
 
+        Both run in the first :meth:`observe`'s compiled call (or at once where the state
+        is read or changed first: :attr:`state`, :meth:`freeze`, ...), to the same effect.
+
         Args:
             trace: Keep per-input traces for :meth:`end_action` to return.
-
-        The refit runs in the same compiled call as the action's first :meth:`observe`
-        (or before anything that reads or changes the state: :attr:`state`, :meth:`freeze`,
-        ...), with the same result.
 
         Raises:
             ActionStateError: If an action is already open.
@@ -324,9 +320,7 @@ class RewardGenerator:
             )
         reward = self._observed if self._method >= 0 else 0.0  # M* at the last input
         result = self._result(reward, self._clipped)  # begin_action makes a fresh one
-        self._last_reward = reward
-        self._in_action = False
-        self._traces = None
+        self._last_reward, self._in_action, self._traces = reward, False, None
         return result
 
     def check_block(self, block: SensorReadings) -> FloatArray:
@@ -462,20 +456,9 @@ class RewardGenerator:
         """
         if self._in_action:
             raise ActionStateError("save() inside a streaming action; call end_action() first")
-        integration = self.integration
-        if type(integration) is not integration_class(getattr(integration, "name", None)):
-            name = getattr(integration, "name", type(integration).__name__)
-            raise config_error(
-                "RewardGenerator.save", "integration", f"cannot save integration {name!r}"
-            )
-        meta = {
-            "format": FORMAT,
-            "gamma_e": self.gamma_e,
-            "integration": {"name": integration.name, **dataclasses.asdict(integration)},  # type: ignore[call-overload]
-            "sensors": [dataclasses.asdict(spec) for spec in self.specs],
-            "options": {"delta_update": self.delta_update, "delta_scope": self.delta_scope},
-        }
-        data = encode(meta, self._state)
+        options = {"delta_update": self.delta_update, "delta_scope": self.delta_scope}
+        settings = Settings(self.specs, self.integration, self.gamma_e, options)
+        data = encode(settings, self._state)
         write_atomic(Path(path), data)  # never a half-written file
 
     @classmethod
