@@ -37,16 +37,18 @@ lint: $(VENV)/.installed-test  ## ruff lint and format check
 typecheck: $(VENV)/.installed-test  ## mypy --strict on the package, its examples and benchmarks
 	$(BIN)/mypy
 
-# Both cores, a test file per worker (a file's module-level checks see all of its tests).
-XDIST  := -n 2 --dist loadfile
+# Both cores; a free worker takes tests from the other's queue (worksteal: 96-99 s for
+# test-fast where whole files per worker took 109-112 s). No test depends on another one
+# running in its process.
+XDIST  := -n 2 --dist worksteal
 
 pytest: $(VENV)/.installed-test  ## the test suite alone, on both cores
 	$(BIN)/python -m pytest -q $(XDIST)
 
-test-fast: $(VENV)/.installed-test  ## the inner loop: pytest without tests/e2e (subprocess, cold-compile, kill-and-resume, wheel)
+test-fast: $(VENV)/.installed-test  ## the inner loop: pytest without tests/e2e (subprocess, cold-compile, kill-and-resume, wheel, the doc pages run)
 	$(BIN)/python -m pytest -q $(XDIST) -m "not slow" --ignore=tests/e2e
 
-test-e2e: $(VENV)/.installed-test  ## tests/e2e alone: the slow tests (subprocesses, cold compiles, kill-and-resume, the wheel)
+test-e2e: $(VENV)/.installed-test  ## tests/e2e alone: the slow tests (subprocesses, cold compiles, kill-and-resume, the wheel, the doc pages run)
 	$(BIN)/python -m pytest -q $(XDIST) -m slow tests/e2e
 
 # The kernels compile (an empty numba cache: about a minute on one core) while ruff, mypy

@@ -1,22 +1,20 @@
 """The docs site: the README's length, the API reference's coverage, the results markers.
 
 `make docs` builds the site with ``mkdocs build --strict`` (a broken link or an API name
-mkdocstrings cannot find fails it); these tests hold what a build cannot see.
+mkdocstrings cannot find fails it); these tests hold what a build cannot see. Every page's
+code runs in tests/e2e/test_doc_pages.py.
 """
 
 from __future__ import annotations
 
 import codeop
-import importlib.util
 import re
-import shlex
 from pathlib import Path
-from typing import Any
 
 import pytest
 
 import sgreward
-from sgreward.cli import main
+from _support.docs import NO_TEST, Block, python_blocks
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -108,43 +106,10 @@ def test_the_repl_check_catches_a_dedent_without_a_blank_line() -> None:
     assert pastes_into_repl('s = """a\n\nb"""\nprint(s)\n') is None
 
 
-PAGES = [*sorted((ROOT / "docs").glob("*.md")), ROOT / "README.md"]
-
-
-FENCE = re.compile(r"^```(\w*)[^\n]*\n(.*?)^```[ \t]*$", re.S | re.M)
-
-
-class Block:
-    """A fenced code block of a page."""
-
-    def __init__(self, page: Path, lang: str, code: str, line: int, marker: str) -> None:
-        self.page, self.lang, self.code, self.line, self.marker = page, lang, code, line, marker
-
-    def __repr__(self) -> str:
-        return f"{self.page.relative_to(ROOT)}:{self.line}"
-
-
-def page_blocks(page: Path) -> list[Block]:
-    text = page.read_text(encoding="utf-8")
-    out = []
-    for m in FENCE.finditer(text):
-        before = text[: m.start()].rstrip("\n").rsplit("\n", 1)[-1].strip()
-        line = text.count("\n", 0, m.start()) + 2
-        out.append(Block(page, m.group(1), m.group(2), line, before))
-    return out
-
-
-def python_blocks() -> list[Block]:
-    return [b for page in PAGES for b in page_blocks(page) if b.lang == "python"]
-
-
 @pytest.mark.parametrize("block", python_blocks(), ids=repr)
 def test_block_pastes_into_a_repl(block: Block) -> None:
     error = pastes_into_repl(block.code)
     assert error is None, f"{block}: {error}"
-
-
-NO_TEST = "<!-- no-test -->"
 
 
 def test_the_docs_have_code() -> None:
@@ -152,40 +117,3 @@ def test_the_docs_have_code() -> None:
     assert len(blocks) >= 15
     skipped = [b for b in blocks if b.marker == NO_TEST]
     assert len(skipped) <= 5, f"keep the untested blocks few: {skipped}"
-
-
-RUN = "<!-- run -->"
-
-
-#: Optional dependencies: a page whose blocks import one is skipped where it is missing.
-OPTIONAL = ("stable_baselines3", "mujoco", "optuna", "dask")
-
-
-def _missing_optional(blocks: list[Block]) -> str | None:
-    for name in OPTIONAL:
-        needed = any(re.search(rf"\b(import|from) {name}\b", b.code) for b in blocks)
-        if needed and importlib.util.find_spec(name) is None:
-            return name
-    return None
-
-
-PAGES_WITH_CODE = [p for p in PAGES if any(b.lang == "python" for b in page_blocks(p))]
-
-
-@pytest.mark.parametrize("page", PAGES_WITH_CODE, ids=lambda p: str(p.relative_to(ROOT)))
-def test_page_runs(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    blocks = [b for b in page_blocks(page) if b.marker != NO_TEST]
-    missing = _missing_optional([b for b in blocks if b.lang == "python"])
-    if missing:
-        pytest.skip(f"{page.name} needs the optional {missing}")
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("MPLBACKEND", "Agg")
-    namespace: dict[str, Any] = {"__name__": "__main__"}
-    for block in blocks:
-        if block.lang == "python":
-            exec(compile(block.code, f"{block}", "exec"), namespace)
-        elif block.lang == "sh" and block.marker == RUN:
-            for line in block.code.strip().splitlines():
-                argv = shlex.split(line)
-                assert argv[0] == "sgreward", f"{block}: only sgreward commands run"
-                assert main(argv[1:]) == 0, f"{block}: {line}"

@@ -40,7 +40,20 @@ from sgreward.replay import evaluate_log
 
 SEED = 20261213
 CONFIG = sgreward.paper_config()
-COUNTS: dict[str, int] = {}
+COUNTS: dict[str, int] = {}  # the cases each family ran, for the summary line
+#: Cases per family: each family runs all of its own (Outcome.check), whichever pytest-xdist
+#: worker runs it, and together they are at least 10,000 (test_fuzz_suite_size).
+CASES = {
+    "sensor inputs (fast engine)": 5000,
+    "sensor inputs (reference engine)": 400,
+    "sensor inputs (fast vs reference validation)": 1500,
+    "call orders (both engines)": 1200,
+    "indicators and integrations": 2500,
+    "configs (TOML documents and files)": 1500,
+    "CSV logs": 900,
+    "maps": 800,
+    "wrapper sensor functions": 600,
+}
 
 
 REFUSED = "refused"
@@ -74,8 +87,11 @@ class Outcome:
             self.failures.append(f"{description}: warning {caught[0].message}")
 
     def check(self, mixed: bool = True) -> None:
-        """No failure; with ``mixed``, both accepted and refused inputs among the cases."""
+        """No failure, all of the family's :data:`CASES`; with ``mixed``, both accepted and
+        refused inputs among the cases."""
         COUNTS[self.family] = self.cases
+        expected = CASES.get(self.family, self.cases)
+        assert self.cases == expected, f"{self.family}: {self.cases} cases of {expected}"
         assert not self.failures, f"{len(self.failures)} failures, first: {self.failures[:5]}"
         if mixed:  # a fuzzer that only ever hits one side tests little
             share = self.refused / self.cases
@@ -216,7 +232,7 @@ def _engine_case(gen: Any, integration: str, rng: np.random.Generator, single: b
 def test_fuzz_sensor_inputs(engine):
     rng = np.random.default_rng([SEED, 1, engine == "fast"])
     out = Outcome(f"sensor inputs ({engine} engine)")
-    n_cases = 5000 if engine == "fast" else 400
+    n_cases = CASES[out.family]
     gens = {i: make_generator(CONFIG, i, engine) for i in ("logarithmic", "weighted_average")}
     for k in range(n_cases):
         integration = "logarithmic" if k % 2 else "weighted_average"
@@ -235,7 +251,7 @@ def test_fuzz_both_engines_accept_and_refuse_the_same_inputs():
     fast = make_generator(CONFIG, engine="fast")
     ref = make_generator(CONFIG, engine="reference")
     out = Outcome("sensor inputs (fast vs reference validation)")
-    for k in range(1500):
+    for k in range(CASES[out.family]):
         readings = _readings(rng, 3, single=False)
 
         def run(readings: Any = readings) -> object:
@@ -260,7 +276,7 @@ def test_fuzz_call_orders():
     rng = np.random.default_rng([SEED, 3])
     out = Outcome("call orders (both engines)")
     good = np.array([[2.0, 20.0, 0.0], [2.2, 20.0, 0.0], [7.9, 70.0, 1.0]])
-    for k in range(1200):
+    for k in range(CASES[out.family]):
         engine = "reference" if k % 6 == 0 else "fast"
         gen = make_generator(CONFIG, engine=engine)
         calls = rng.choice(_CALLS, size=int(rng.integers(1, 12)))
@@ -296,7 +312,7 @@ def test_fuzz_indicators_and_integrations():
     rng = np.random.default_rng([SEED, 4])
     out = Outcome("indicators and integrations")
     pool = np.array([*_EXTREMES, 0.08, 0.5, 20.0, 250.0, 2e6, -5.0])
-    for k in range(2500):
+    for k in range(CASES[out.family]):
         a, b, c, d = (rng.choice(pool, size=int(rng.integers(1, 6))) for _ in range(4))
 
         def run(a: Any = a, b: Any = b, c: Any = c, d: Any = d, k: int = k) -> object:
@@ -422,7 +438,7 @@ def _use_config(config: sgreward.SGRConfig, rng: np.random.Generator) -> None:
 def test_fuzz_configs(tmp_path):
     rng = np.random.default_rng([SEED, 5])
     out = Outcome("configs (TOML documents and files)")
-    for k in range(1500):
+    for k in range(CASES[out.family]):
         out.case(f"config #{k}", lambda k=k: _config_case(rng, tmp_path, k))
     out.check()
 
@@ -485,7 +501,7 @@ def _csv_case(rng: np.random.Generator, tmp: Path, k: int) -> object:
 def test_fuzz_csv_logs(tmp_path):
     rng = np.random.default_rng([SEED, 6])
     out = Outcome("CSV logs")
-    for k in range(900):
+    for k in range(CASES[out.family]):
         out.case(f"csv #{k}", lambda k=k: _csv_case(rng, tmp_path, k))
     out.check()
 
@@ -525,7 +541,7 @@ def _map_case(rng: np.random.Generator, k: int) -> object:
 def test_fuzz_maps():
     rng = np.random.default_rng([SEED, 7])
     out = Outcome("maps")
-    for k in range(800):
+    for k in range(CASES[out.family]):
         out.case(f"map #{k}", lambda k=k: _map_case(rng, k))
     out.check()
 
@@ -536,7 +552,7 @@ def test_fuzz_wrapper_inputs():
     out = Outcome("wrapper sensor functions")
     junk: list[Any] = [None, "x", np.zeros((0, 3)), np.full((5, 3), np.nan), [[1, 2]], 7]
 
-    for k in range(600):
+    for k in range(CASES[out.family]):
         choice = int(rng.integers(len(junk) + 2))
 
         def sensors(obs: Any, info: dict[str, Any], choice: int = choice) -> Any:
@@ -566,7 +582,5 @@ def test_fuzz_wrapper_inputs():
 
 
 def test_fuzz_suite_size():
-    """The families above together: >= 10,000 cases (runs last; time in the summary line)."""
-    if len(COUNTS) < 9:
-        pytest.skip("run with the whole module to check the total")
-    assert sum(COUNTS.values()) >= 10_000, COUNTS
+    """The families above together: >= 10,000 cases (each runs all of its own)."""
+    assert sum(CASES.values()) >= 10_000, CASES

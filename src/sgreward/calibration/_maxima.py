@@ -101,20 +101,25 @@ def errors_and_zeros(
     The predictor is fitted exactly as SGR fits it (the generator runs over the actions,
     with traces); the zero counter is Eq. 8's ``d``, read back from ``E_T`` at ``k = 1e6``.
     """
+    if not blocks:
+        return [np.zeros(0) for _ in specs], [np.zeros(0) for _ in specs]
     gen = RewardGenerator(specs, base.integration_method(), base.gamma_e)
-    n = len(specs)
-    err = [np.zeros(len(blocks)) for _ in range(n)]
-    zeros = [np.zeros(len(blocks)) for _ in range(n)]
-    for a, block in enumerate(blocks):
+    predictions, no_input = [], []
+    for block in blocks:
         trace = gen.evaluate_action(block, trace=True).trace
         assert trace is not None
-        inputs = gen.check_block(block)
-        known = ~np.isnan(trace.prediction)
-        d_err = np.abs(np.where(known, inputs - np.where(known, trace.prediction, 0.0), 0.0))
-        d_zero = -1e6 * np.log(np.maximum(trace.e_t, 1e-300))
-        for j in range(n):
-            err[j][a] = d_err[:, j].max()
-            zeros[j][a] = d_zero[:, j].max()
+        predictions.append(trace.prediction)
+        no_input.append(trace.e_t)
+    # every action's inputs at once, (n_inputs, n_sensors) rows; reduced per action below
+    inputs = gen.check_block(np.concatenate(blocks))
+    prediction, e_t = np.concatenate(predictions), np.concatenate(no_input)
+    known = ~np.isnan(prediction)
+    d_err = np.abs(np.where(known, inputs - np.where(known, prediction, 0.0), 0.0))
+    d_zero = -1e6 * np.log(np.maximum(e_t, 1e-300))
+    starts = np.cumsum([0] + [len(b) for b in blocks[:-1]])
+    err_max, zero_max = (np.maximum.reduceat(x, starts, axis=0) for x in (d_err, d_zero))
+    err = [np.ascontiguousarray(err_max[:, j]) for j in range(len(specs))]
+    zeros = [np.ascontiguousarray(zero_max[:, j]) for j in range(len(specs))]
     return err, zeros
 
 
