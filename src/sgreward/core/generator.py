@@ -123,7 +123,7 @@ class RewardGenerator:
         self._clipped: IntArray = np.zeros(len(specs), dtype=np.int64)
         self._traces: list[FloatArray] | None = None
         self._last_reward: float | None = None
-        self._observed: float | None = None  # M* so far in the open action; None: no input
+        self._observed, self._n_observed = 0.0, 0  # the open action's M* so far, its inputs
         self._begin_due = False  # the open action's begin_action, deferred to its first input
 
     @classmethod
@@ -267,7 +267,7 @@ class RewardGenerator:
             raise ActionStateError("begin_action() called twice; call end_action() first")
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
         self._traces = [] if trace else None
-        self._observed = None
+        self._n_observed = 0
         self._in_action = self._begin_due = True
 
     def _settle(self) -> None:
@@ -300,7 +300,7 @@ class RewardGenerator:
             if self._traces:
                 self._traces.pop()
             raise self._rules.refusal(readings, single=True)
-        self._observed = reward  # M* of the action so far
+        self._observed, self._n_observed = reward, self._n_observed + 1  # M* so far, inputs
 
     def end_action(self) -> ActionEvaluation:
         """Close the action and integrate its sensor evaluations (Eqs. 13-17).
@@ -313,13 +313,13 @@ class RewardGenerator:
             raise ActionStateError(
                 "end_action() called outside an action; call begin_action() first"
             )
-        if self._observed is None:
+        if self._n_observed == 0:
             raise ActionStateError(
                 "end_action() called before any observe(); an action needs at least one "
                 "input (the action stays open)"
             )
         reward = self._observed if self._method >= 0 else 0.0  # M* at the last input
-        result = self._result(reward, self._clipped)  # begin_action makes a fresh one
+        result = self._result(reward, self._clipped, self._n_observed)  # a fresh _clipped
         self._last_reward, self._in_action, self._traces = reward, False, None
         return result
 
