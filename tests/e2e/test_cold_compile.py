@@ -41,11 +41,14 @@ def test_an_edited_kernel_reaches_the_compiled_loop(tmp_path):
 
     numba alone would keep the loop's cached machine code, built with the old Eq. 12
     (its cache follows the loop's own file only); sgreward's cache key hashes every
-    kernel module (``sgreward._jit``).
+    kernel module (``sgreward._jit``). The copy takes the package's numba cache with it
+    (numba stamps a cache by its source file's content), so its first run loads the old
+    machine code where the suite's warm-up built it, and only the edited run compiles.
     """
     src = tmp_path / "src"
-    shutil.copytree(PACKAGE, src / "sgreward", ignore=shutil.ignore_patterns("__pycache__"))
-    env = {**os.environ, "PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    shutil.copytree(PACKAGE, src / "sgreward", ignore=shutil.ignore_patterns("*.pyc"))
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(src)  # the copy's cache is its own __pycache__ folders
 
     def run() -> str:
         out = subprocess.run(
@@ -54,20 +57,23 @@ def test_an_edited_kernel_reaches_the_compiled_loop(tmp_path):
         return out.stdout.strip()
 
     before = run()
-    assert run() == before  # from the cache, the same
     sensor = src / "sgreward" / "core" / "sensor.py"
     text = sensor.read_text()
     eq12 = "m_e = m_e + gamma_e * (e - m_e)  # Eq. 12"
     assert eq12 in text
     sensor.write_text(text.replace(eq12, "m_e = m_e + 0.5 * gamma_e * (e - m_e)  # Eq. 12"))
     assert run() != before
+    sensor.write_text(text)  # the old sources again: the old machine code, the old result
+    assert run() == before
 
 
 def test_a_cold_numba_cache_announces_the_compile_first(tmp_path):
+    """The notice comes first and once (a last-value config: the fewest kernels, 11 s)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     code = (
         "import numpy as np, sgreward\n"
-        "g = sgreward.RewardGenerator.from_config(sgreward.paper_config())\n"
+        "config = sgreward.paper_config().with_predictor(kind='last')\n"
+        "g = sgreward.RewardGenerator.from_config(config)\n"
         "g.evaluate_action(np.ones((3, 3)))\n"
         "print('evaluated', flush=True)\n"
     )
