@@ -10,6 +10,9 @@ SKAB   ?= ../shared/datasets/skab
 LOCK   ?= requirements/test-lock.txt
 CONSTRAIN := $(if $(LOCK),-c $(LOCK))
 EXTRAS := test,sb3,mujoco,dask,optuna,docs,ros,reference
+# Bytecode is cached (a machine may set PYTHONDONTWRITEBYTECODE): without it every pytest
+# worker rewrites and compiles all test modules again, 1.5-2 s of each one's collection.
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: help install test test-fast test-e2e test-latest lock lint typecheck pytest reproduce search bench bench-rl skab sweeps paper-calibrated ant-config demo-ant clean
 
