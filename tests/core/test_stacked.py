@@ -38,3 +38,23 @@ def test_the_stacked_engine_gives_each_generators_own_numbers_bit_for_bit() -> N
     for a, b in zip(alone, together, strict=True):
         np.testing.assert_array_equal(a.state.hist, b.state.hist)
         np.testing.assert_array_equal(a.state.lin, b.state.lin)
+
+
+def test_blocks_of_another_dtype_or_layout_give_their_float64_values_numbers() -> None:
+    """The stack's bound kernel keeps its first call's types; a float32 or a strided block
+    after a float64 one is made C-contiguous float64 first (numba refused float32 before)."""
+    config = paper_config().with_predictor(kind="linear")
+    rng = np.random.default_rng(12)
+    engine = stacked.StackedGenerators([RewardGenerator.from_config(config) for _ in range(2)])
+    twin = stacked.StackedGenerators([RewardGenerator.from_config(config) for _ in range(2)])
+    stepped = np.ones(2, dtype=np.bool_)
+    for step in range(20):
+        values = np.stack(
+            [np.column_stack([rng.uniform(1, 9, 3), rng.uniform(15, 70, 3), np.zeros(3)])] * 2
+        ).astype(np.float32)  # exactly representable as float32 and as float64
+        wide = np.zeros((2, 3, 6))
+        wide[:, :, ::2] = values
+        given = values.astype(np.float64) if step == 0 else [values, wide[:, :, ::2]][step % 2]
+        _, got, _ = engine.evaluate(given, stepped)
+        _, expected, _ = twin.evaluate(values.astype(np.float64), stepped)
+        np.testing.assert_array_equal(got, expected)

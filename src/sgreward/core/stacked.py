@@ -81,7 +81,7 @@ class StackedGenerators:
         """One action for each env where ``stepped``.
 
         Args:
-            blocks: ``(n_envs, n_inputs, n_sensors)`` float64.
+            blocks: ``(n_envs, n_inputs, n_sensors)``, made C-contiguous float64.
             stepped: ``(n_envs,)``: which envs to evaluate.
 
         Returns:
@@ -99,7 +99,7 @@ class StackedGenerators:
         out = np.empty((n_envs, 1 + 2 * n_sensors))
         clipped = np.zeros((n_envs, n_sensors), dtype=np.int64)
         assert self._stacked is not None
-        blocks = np.ascontiguousarray(blocks)  # the bound kernel's argument types
+        blocks = np.ascontiguousarray(blocks, dtype=np.float64)  # the bound kernel's types
         stepped = np.ascontiguousarray(stepped, dtype=np.bool_)
         refused = self._evaluate.call(
             *self._stacked, self._scratch, blocks, stepped, self._rules, self._methods,
