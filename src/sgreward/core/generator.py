@@ -201,7 +201,8 @@ class RewardGenerator:
     @property
     def packed(self) -> PackedState:
         """The buffers the compiled kernels take (:mod:`sgreward.core.packed`)."""
-        self._settle()
+        if self._begin_due:  # tested here: a vector step reads every generator's
+            self._settle()
         return self._packed
 
     def kernel_constants(self) -> tuple[FloatArray, int, FloatArray, KindSwitches, int]:
@@ -413,9 +414,8 @@ class RewardGenerator:
     def reset(self) -> None:
         """Forget everything learned: thresholds, counters, histories, predictors."""
         self._set_state(self._new_state())
-        self._in_action = self._begin_due = False
+        self._in_action, self._begin_due, self._traces, self._last_reward = False, False, None, None
         self._clipped = np.zeros(self.n_sensors, dtype=np.int64)
-        self._traces, self._last_reward = None, None
 
     def copy(self) -> RewardGenerator:
         """An independent deep copy (e.g. to probe evaluations without changing learning)."""
