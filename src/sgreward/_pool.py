@@ -82,7 +82,8 @@ def map_unordered(
     else:
         options["n_jobs"] = -1
     try:
-        yield from Parallel(**options)(delayed(fn)(item) for item in items)
+        with _ManagerThreadErrors():
+            yield from Parallel(**options)(delayed(fn)(item) for item in items)
     except RuntimeError as exc:
         # A signal that lands while loky starts its manager thread makes loky's own abort
         # fail ("cannot join thread before it is started"): the signal is what happened.
@@ -90,3 +91,35 @@ def map_unordered(
         if isinstance(cause, BaseException) and not isinstance(cause, Exception):
             raise cause from None
         raise
+
+
+class _ManagerThreadErrors:
+    """Hold back what loky's manager thread raises while a run is stopped by a signal.
+
+    A signal that stops a run races loky's own abort: its manager thread may find a work
+    item gone (``KeyError`` in ``add_call_item_to_queue``) and print a traceback beside the
+    command line's one-line message. Inside this context such an error is kept; it is
+    reported as before when the run ends any other way, and dropped after a signal
+    (``KeyboardInterrupt``, :class:`~sgreward.errors.Terminated`: what happened is the
+    signal).
+    """
+
+    THREAD = "ExecutorManagerThread"  # loky's name for it
+
+    def __enter__(self) -> _ManagerThreadErrors:
+        self.held: list[Any] = []
+        self.previous = threading.excepthook
+        threading.excepthook = self._hook
+        return self
+
+    def _hook(self, args: Any) -> None:
+        if args.thread is not None and args.thread.name == self.THREAD:
+            self.held.append(args)
+        else:
+            self.previous(args)
+
+    def __exit__(self, kind: type[BaseException] | None, *rest: object) -> None:
+        threading.excepthook = self.previous
+        stopped = kind is not None and not issubclass(kind, Exception)
+        for args in [] if stopped else self.held:
+            self.previous(args)
