@@ -2,25 +2,25 @@
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
+from _support import ROOT
+from _support.docs import page_blocks
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+README = ROOT / "README.md"
 
 
-def _python_blocks() -> list[str]:
-    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+def _blocks(lang: str) -> list[str]:
+    """The README's fenced blocks in ``lang``, in order (the docs tests' parser)."""
+    return [b.code for b in page_blocks(README) if b.lang == lang]
 
 
 def test_readme_opens_with_the_two_setup_commands():
-    first_block = re.search(r"```sh\n(.*?)```", README.read_text(), flags=re.S)
-    assert first_block is not None
-    commands = [line.split("#")[0].strip() for line in first_block.group(1).splitlines()]
+    first_block = _blocks("sh")[0]
+    commands = [line.split("#")[0].strip() for line in first_block.splitlines()]
     assert commands == ["make reproduce", "make test"]
 
 
 def test_quick_start_runs_and_says_what_it_claims():
-    blocks = _python_blocks()
+    blocks = _blocks("python")
     namespace: dict[str, object] = {}
     exec(blocks[0], namespace)  # the RL use: CartPole calibrated and wrapped
     info = namespace["info"]
