@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import codeop
 import re
-from pathlib import Path
 
 import pytest
 
 import sgreward
+from _support import ROOT
 from _support.docs import NO_TEST, Block, python_blocks
 
-ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 README = ROOT / "README.md"
 BEGIN = "<!-- BEGIN results (filled from a measured run by the lead) -->"
